@@ -1,0 +1,558 @@
+"""Scenarios: TOML files loaded into frozen, validated dataclasses.
+
+A scenario is data: the search space, the UAV team, obstacles, targets, sensing, the
+episode limits and every reward constant of the paper (equations 10-19, Table 1). Files
+live in ``sim/scenarios/*.toml`` and ship as package data; ``load_scenario`` takes either a
+shipped name (``"paper"``) or a path to a TOML file.
+
+Frames and units: world coordinates are x east, y north, z up, in *world units* with the
+origin at a corner of the space, so a valid position satisfies ``0 <= p < size``.
+Speeds are world units per step; ``step_s`` gives the seconds a step lasts and
+``meters_per_unit`` the metres a unit measures (used by the MAVLink side only).
+
+Every unknown key or out-of-range value raises :class:`ScenarioError` naming the file and
+the dotted key (``obstacles[1].radius``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+ACTION_SETS = ("paper5", "axis6+hover", "continuous")
+OBSTACLE_MOTIONS = ("static", "bounce", "patrol", "random_walk")
+TARGET_MOTIONS = ("static", "bounce", "random_walk")
+LAYOUTS = ("fixed", "random")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Space:
+    """The search volume.
+
+    size: (3,) world units, x east, y north, z up; positions lie in [0, size).
+    cell_size: edge of a visit-grid cell in world units (the paper's ``n_p`` counts visits
+    per cell).
+    """
+
+    size: tuple[float, float, float]
+    meters_per_unit: float
+    step_s: float
+    cell_size: float
+
+    @property
+    def grid_shape(self) -> tuple[int, int, int]:
+        """Visit-grid shape (gx, gy, gz): ceil(size / cell_size) per axis."""
+        return tuple(int(math.ceil(s / self.cell_size - 1e-9)) for s in self.size)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class Home:
+    """Geodetic origin of the world frame for MAVLink: world (0, 0, 0) sits at this point."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class UavTeam:
+    """The searching UAVs (S-UAVs).
+
+    starts: (n_uav, 3) start positions, world units.
+    speed: |V|, world units per step (Table 1: 0.2).
+    radar_range: radius within which obstacles and targets are sensed, world units.
+    avoid_distance: d_s of eq. 13, distance to an obstacle surface that triggers the reflex.
+    separation: UAV-UAV distance (centres) at or below which two UAVs collide.
+    """
+
+    starts: tuple[tuple[float, float, float], ...]
+    speed: float
+    action_set: str
+    radar_range: float
+    avoid_distance: float
+    separation: float
+
+    @property
+    def count(self) -> int:
+        return len(self.starts)
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """Radar model: Gaussian position/velocity noise (world units, per step) and the
+    per-step probability that an object in range is detected."""
+
+    position_noise_sigma: float
+    velocity_noise_sigma: float
+    obstacle_detection_prob: float
+    target_detection_prob: float
+
+
+@dataclass(frozen=True)
+class Episode:
+    """time_limit_steps is the paper's T: success means all targets found by step T, and
+    each step past T costs r6 (eq. 17-18). max_steps truncates the episode (>= T)."""
+
+    time_limit_steps: int
+    max_steps: int
+
+
+@dataclass(frozen=True)
+class Reward:
+    """Constants of equations 10-19 (Table 1). delta = (delta1..delta5) weights r_f, r_s,
+    r_c, r_o and r_T in eq. 19."""
+
+    r0: float
+    r1: float
+    r2: float
+    r3: float
+    r4: float
+    r5: float
+    r6: float
+    delta: tuple[float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Training:
+    """Algorithm-1 settings the paper gives: initial epsilon and the discount gamma (the
+    paper's eta = 0.99 read as gamma, since it names no other)."""
+
+    epsilon: float
+    gamma: float
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A spherical obstacle.
+
+    motion: static | bounce (constant ``velocity`` reflected at the space bounds) | patrol
+    (back and forth between ``waypoints[0]`` and ``waypoints[1]`` at ``speed``) |
+    random_walk (heading perturbed by ``turn_sigma_rad`` each step at ``speed``, reflected
+    at the bounds). Speeds are world units per step.
+    """
+
+    position: tuple[float, float, float]
+    radius: float
+    motion: str = "static"
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    waypoints: tuple[tuple[float, float, float], ...] = ()
+    speed: float = 0.0
+    turn_sigma_rad: float = 0.3
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    """A hostile drone to find. motion: static | bounce | random_walk (as obstacles)."""
+
+    position: tuple[float, float, float]
+    motion: str = "static"
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    speed: float = 0.0
+    turn_sigma_rad: float = 0.3
+
+
+@dataclass(frozen=True)
+class RandomLayout:
+    """How a ``layout = "random"`` scenario places targets and obstacles each episode.
+
+    Positions are uniform in the space shrunk by ``margin`` on every side, rejected while
+    closer than ``clearance`` (plus radii) to a UAV start or to each other. The first
+    ``n_moving_obstacles`` obstacles move with ``moving_obstacle_motion`` at
+    ``moving_obstacle_speed``.
+    """
+
+    n_targets: int
+    n_obstacles: int
+    n_moving_obstacles: int
+    obstacle_radius_range: tuple[float, float]
+    moving_obstacle_motion: str
+    moving_obstacle_speed: float
+    target_motion: str
+    target_speed: float
+    margin: float
+    clearance: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario. ``obstacles``/``targets`` hold the fixed layout (``layout =
+    "fixed"``); a random layout draws them from ``random_layout`` at each reset."""
+
+    name: str
+    description: str
+    space: Space
+    home: Home
+    uav: UavTeam
+    sensing: Sensing
+    episode: Episode
+    reward: Reward
+    training: Training
+    layout: str
+    obstacles: tuple[ObstacleSpec, ...]
+    targets: tuple[TargetSpec, ...]
+    random_layout: RandomLayout | None
+    source: str
+    sha256: str
+
+    @property
+    def n_uav(self) -> int:
+        return self.uav.count
+
+    @property
+    def n_targets(self) -> int:
+        if self.layout == "random":
+            assert self.random_layout is not None
+            return self.random_layout.n_targets
+        return len(self.targets)
+
+    @property
+    def n_obstacles(self) -> int:
+        if self.layout == "random":
+            assert self.random_layout is not None
+            return self.random_layout.n_obstacles
+        return len(self.obstacles)
+
+    @property
+    def step_m(self) -> float:
+        """Distance flown per step at full speed, metres."""
+        return self.uav.speed * self.space.meters_per_unit
+
+    @property
+    def speed_m_s(self) -> float:
+        """Full UAV speed in metres per second."""
+        return self.uav.speed * self.space.meters_per_unit / self.space.step_s
+
+
+# ----------------------------------------------------------------------------- parsing
+
+
+class _Reader:
+    """Pulls typed, range-checked values out of a TOML table and rejects leftovers."""
+
+    def __init__(self, table: Mapping[str, Any], prefix: str, source: str) -> None:
+        if not isinstance(table, Mapping):
+            raise ScenarioError(f"{source}: '{prefix}' must be a table")
+        self._table = dict(table)
+        self._prefix = prefix
+        self._source = source
+        self._used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self._prefix}.{name}" if self._prefix else name
+
+    def fail(self, name: str, why: str) -> ScenarioError:
+        return ScenarioError(f"{self._source}: key '{self.key(name)}' {why}")
+
+    def has(self, name: str) -> bool:
+        return name in self._table
+
+    def raw(self, name: str, default: Any = ...) -> Any:
+        self._used.add(name)
+        if name not in self._table:
+            if default is ...:
+                raise self.fail(name, "is missing")
+            return default
+        return self._table[name]
+
+    def number(self, name: str, default: Any = ..., lo: float | None = None,
+               hi: float | None = None, lo_open: bool = False) -> float:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(name, f"must be a finite number, got {value!r}")
+        if lo is not None and (value < lo or (lo_open and value <= lo)):
+            raise self.fail(name, f"must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+        if hi is not None and value > hi:
+            raise self.fail(name, f"must be <= {hi}, got {value!r}")
+        return float(value)
+
+    def integer(self, name: str, default: Any = ..., lo: int | None = None) -> int:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(name, f"must be an integer, got {value!r}")
+        if lo is not None and value < lo:
+            raise self.fail(name, f"must be >= {lo}, got {value!r}")
+        return int(value)
+
+    def string(self, name: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            raise self.fail(name, f"must be a string, got {value!r}")
+        if choices is not None and value not in choices:
+            raise self.fail(name, f"must be one of {list(choices)}, got {value!r}")
+        return value
+
+    def vector(self, name: str, length: int, default: Any = ...) -> tuple[float, ...]:
+        value = self.raw(name, default)
+        if not isinstance(value, (list, tuple)) or len(value) != length:
+            raise self.fail(name, f"must be a list of {length} numbers, got {value!r}")
+        for item in value:
+            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+                raise self.fail(name, f"must hold finite numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def table(self, name: str) -> _Reader:
+        return _Reader(self.raw(name), self.key(name), self._source)
+
+    def table_list(self, name: str, default: Any = ...) -> list[_Reader]:
+        value = self.raw(name, default)
+        if not isinstance(value, list):
+            raise self.fail(name, "must be an array of tables")
+        return [_Reader(item, f"{self.key(name)}[{i}]", self._source) for i, item in enumerate(value)]
+
+    def done(self) -> None:
+        unknown = sorted(set(self._table) - self._used)
+        if unknown:
+            raise self.fail(unknown[0], "is not a known key" + (
+                f" (also unknown: {', '.join(unknown[1:])})" if len(unknown) > 1 else ""))
+
+
+def _inside(reader: _Reader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
+    if not all(0.0 <= p <= s for p, s in zip(point, size)):
+        raise reader.fail(name, f"{tuple(point)} lies outside the space {tuple(size)}")
+
+
+def _parse_space(r: _Reader) -> Space:
+    size = r.vector("size", 3)
+    if min(size) <= 0:
+        raise r.fail("size", f"must be positive on every axis, got {size}")
+    space = Space(
+        size=size,  # type: ignore[arg-type]
+        meters_per_unit=r.number("meters_per_unit", lo=0.0, lo_open=True),
+        step_s=r.number("step_s", lo=0.0, lo_open=True),
+        cell_size=r.number("cell_size", lo=0.0, lo_open=True),
+    )
+    r.done()
+    return space
+
+
+def _parse_home(r: _Reader) -> Home:
+    home = Home(
+        lat_deg=r.number("lat_deg", lo=-90.0, hi=90.0),
+        lon_deg=r.number("lon_deg", lo=-180.0, hi=180.0),
+        alt_m=r.number("alt_m", lo=-500.0, hi=9000.0),
+    )
+    r.done()
+    return home
+
+
+def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
+    starts_raw = r.raw("starts")
+    if not isinstance(starts_raw, list) or not starts_raw:
+        raise r.fail("starts", "must be a non-empty list of [x, y, z] positions")
+    starts = []
+    for i, start in enumerate(starts_raw):
+        sub = _Reader({"p": start}, r.key(f"starts[{i}]"), r._source)
+        point = sub.vector("p", 3)
+        if not all(0.0 <= p < s for p, s in zip(point, size)):
+            raise r.fail(f"starts[{i}]", f"{point} lies outside the space {tuple(size)}")
+        starts.append(point)
+    team = UavTeam(
+        starts=tuple(starts),  # type: ignore[arg-type]
+        speed=r.number("speed", lo=0.0, lo_open=True),
+        action_set=r.string("action_set", choices=ACTION_SETS),
+        radar_range=r.number("radar_range", lo=0.0, lo_open=True),
+        avoid_distance=r.number("avoid_distance", lo=0.0),
+        separation=r.number("separation", lo=0.0),
+    )
+    r.done()
+    return team
+
+
+def _parse_sensing(r: _Reader) -> Sensing:
+    sensing = Sensing(
+        position_noise_sigma=r.number("position_noise_sigma", 0.0, lo=0.0),
+        velocity_noise_sigma=r.number("velocity_noise_sigma", 0.0, lo=0.0),
+        obstacle_detection_prob=r.number("obstacle_detection_prob", 1.0, lo=0.0, hi=1.0),
+        target_detection_prob=r.number("target_detection_prob", 1.0, lo=0.0, hi=1.0),
+    )
+    r.done()
+    return sensing
+
+
+def _parse_episode(r: _Reader) -> Episode:
+    limit = r.integer("time_limit_steps", lo=1)
+    max_steps = r.integer("max_steps", limit, lo=1)
+    if max_steps < limit:
+        raise r.fail("max_steps", f"must be >= time_limit_steps ({limit}), got {max_steps}")
+    r.done()
+    return Episode(time_limit_steps=limit, max_steps=max_steps)
+
+
+def _parse_reward(r: _Reader) -> Reward:
+    delta = r.vector("delta", 5)
+    if min(delta) < 0 or abs(sum(delta) - 1.0) > 1e-6:
+        raise r.fail("delta", f"must be five non-negative weights summing to 1 (eq. 19), got {delta}")
+    reward = Reward(
+        r0=r.number("r0"), r1=r.number("r1"), r2=r.number("r2"), r3=r.number("r3"),
+        r4=r.number("r4"), r5=r.number("r5"), r6=r.number("r6"),
+        delta=delta,  # type: ignore[arg-type]
+    )
+    r.done()
+    return reward
+
+
+def _parse_training(r: _Reader) -> Training:
+    training = Training(
+        epsilon=r.number("epsilon", lo=0.0, hi=1.0),
+        gamma=r.number("gamma", lo=0.0, hi=1.0),
+    )
+    r.done()
+    return training
+
+
+def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
+    position = r.vector("position", 3)
+    _inside(r, "position", position, size)
+    motion = r.string("motion", "static", choices=OBSTACLE_MOTIONS)
+    waypoints: tuple[tuple[float, ...], ...] = ()
+    if motion == "patrol":
+        raw = r.raw("waypoints")
+        if not isinstance(raw, list) or len(raw) != 2:
+            raise r.fail("waypoints", "must be two [x, y, z] points for a patrol")
+        pts = []
+        for i, point in enumerate(raw):
+            sub = _Reader({"p": point}, r.key(f"waypoints[{i}]"), r._source)
+            pts.append(sub.vector("p", 3))
+            _inside(r, f"waypoints[{i}]", pts[-1], size)
+        waypoints = tuple(pts)
+    spec = ObstacleSpec(
+        position=position,  # type: ignore[arg-type]
+        radius=r.number("radius", lo=0.0, lo_open=True),
+        motion=motion,
+        velocity=r.vector("velocity", 3, (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+        waypoints=waypoints,  # type: ignore[arg-type]
+        speed=r.number("speed", 0.0, lo=0.0),
+        turn_sigma_rad=r.number("turn_sigma_rad", 0.3, lo=0.0),
+    )
+    if motion in ("patrol", "random_walk") and spec.speed <= 0:
+        raise r.fail("speed", f"must be > 0 for motion '{motion}'")
+    r.done()
+    return spec
+
+
+def _parse_target(r: _Reader, size: Sequence[float]) -> TargetSpec:
+    position = r.vector("position", 3)
+    _inside(r, "position", position, size)
+    spec = TargetSpec(
+        position=position,  # type: ignore[arg-type]
+        motion=r.string("motion", "static", choices=TARGET_MOTIONS),
+        velocity=r.vector("velocity", 3, (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+        speed=r.number("speed", 0.0, lo=0.0),
+        turn_sigma_rad=r.number("turn_sigma_rad", 0.3, lo=0.0),
+    )
+    if spec.motion == "random_walk" and spec.speed <= 0:
+        raise r.fail("speed", "must be > 0 for motion 'random_walk'")
+    r.done()
+    return spec
+
+
+def _parse_random_layout(r: _Reader) -> RandomLayout:
+    radius_range = r.vector("obstacle_radius_range", 2)
+    if not 0 < radius_range[0] <= radius_range[1]:
+        raise r.fail("obstacle_radius_range", f"must be 0 < low <= high, got {radius_range}")
+    n_obstacles = r.integer("n_obstacles", lo=0)
+    layout = RandomLayout(
+        n_targets=r.integer("n_targets", lo=1),
+        n_obstacles=n_obstacles,
+        n_moving_obstacles=r.integer("n_moving_obstacles", 0, lo=0),
+        obstacle_radius_range=radius_range,  # type: ignore[arg-type]
+        moving_obstacle_motion=r.string("moving_obstacle_motion", "random_walk",
+                                        choices=("bounce", "random_walk")),
+        moving_obstacle_speed=r.number("moving_obstacle_speed", 0.0, lo=0.0),
+        target_motion=r.string("target_motion", "static", choices=TARGET_MOTIONS),
+        target_speed=r.number("target_speed", 0.0, lo=0.0),
+        margin=r.number("margin", 0.5, lo=0.0),
+        clearance=r.number("clearance", 0.5, lo=0.0),
+    )
+    if layout.n_moving_obstacles > n_obstacles:
+        raise r.fail("n_moving_obstacles", f"must be <= n_obstacles ({n_obstacles})")
+    if layout.n_moving_obstacles and layout.moving_obstacle_speed <= 0:
+        raise r.fail("moving_obstacle_speed", "must be > 0 when obstacles move")
+    if layout.target_motion != "static" and layout.target_speed <= 0:
+        raise r.fail("target_speed", "must be > 0 when targets move")
+    r.done()
+    return layout
+
+
+def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
+    """Validate a decoded TOML document and build a :class:`Scenario`.
+
+    ``source`` names the file in error messages. The sha256 is taken over the canonical
+    dataclass content, so two files that mean the same scenario hash the same.
+    """
+    r = _Reader(data, "", source)
+    name = r.string("name")
+    description = r.string("description", "")
+    space = _parse_space(r.table("space"))
+    home = _parse_home(r.table("home"))
+    uav = _parse_uav(r.table("uav"), space.size)
+    sensing = _parse_sensing(r.table("sensing") if r.has("sensing") else _Reader({}, "sensing", source))
+    episode = _parse_episode(r.table("episode"))
+    reward = _parse_reward(r.table("reward"))
+    training = _parse_training(r.table("training"))
+    layout = r.string("layout", "fixed", choices=LAYOUTS)
+    obstacles = tuple(_parse_obstacle(o, space.size) for o in r.table_list("obstacles", []))
+    targets = tuple(_parse_target(t, space.size) for t in r.table_list("targets", []))
+    random_layout = None
+    if layout == "random":
+        random_layout = _parse_random_layout(r.table("random_layout"))
+    else:
+        if r.has("random_layout"):
+            raise r.fail("random_layout", "is only allowed with layout = \"random\"")
+        if not targets:
+            raise r.fail("targets", "must list at least one target for a fixed layout")
+    r.done()
+    scenario = Scenario(
+        name=name, description=description, space=space, home=home, uav=uav, sensing=sensing,
+        episode=episode, reward=reward, training=training, layout=layout, obstacles=obstacles,
+        targets=targets, random_layout=random_layout, source=source, sha256="",
+    )
+    digest = hashlib.sha256(repr(dataclasses.replace(scenario, source="")).encode()).hexdigest()
+    return dataclasses.replace(scenario, sha256=digest)
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in ``sim/scenarios``."""
+    folder = resources.files("sim") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def scenario_text(name_or_path: str | Path) -> tuple[str, str]:
+    """Return (toml_text, source) for a shipped scenario name or a file path."""
+    candidate = Path(name_or_path)
+    if candidate.suffix == ".toml" or candidate.exists():
+        if not candidate.is_file():
+            raise ScenarioError(f"{candidate}: no such scenario file")
+        return candidate.read_text(encoding="utf-8"), str(candidate)
+    name = str(name_or_path)
+    resource = resources.files("sim") / "scenarios" / f"{name}.toml"
+    if not resource.is_file():
+        raise ScenarioError(f"unknown scenario '{name}': shipped scenarios are {scenario_names()}, "
+                            "or give a path to a .toml file")
+    return resource.read_text(encoding="utf-8"), f"sim/scenarios/{name}.toml"
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and validate a scenario by shipped name or path. Raises ScenarioError."""
+    text, source = scenario_text(name_or_path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    return parse_scenario(data, source)

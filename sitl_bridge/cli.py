@@ -1,0 +1,72 @@
+"""The ``swarmsearch`` command line.
+
+Each subcommand lives in its own module under :mod:`sitl_bridge.commands` and exposes
+``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``. Command modules
+import their heavy dependencies (torch, zenoh, mavsdk) inside ``run`` so that ``--help``
+and the agent path stay light.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+#: subcommand name -> module path. Order is the order ``--help`` lists them in.
+COMMAND_MODULES: dict[str, str] = {
+    "scenario": "sitl_bridge.commands.scenario",
+    "eval": "sitl_bridge.commands.evaluate",
+    "bench": "sitl_bridge.commands.bench",
+}
+
+log = logging.getLogger("swarmsearch")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with one subparser per available command module."""
+    parser = argparse.ArgumentParser(
+        prog="swarmsearch",
+        description="Multi-UAV cooperative target search: scenarios, training, evaluation, "
+        "simulated autopilots over MAVLink and per-UAV agents over zenoh.",
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more logging (-v info, -vv debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, module_path in COMMAND_MODULES.items():
+        module = importlib.import_module(module_path)
+        cmd = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(cmd)
+        cmd.set_defaults(_module=module)
+    return parser
+
+
+def configure_logging(verbosity: int) -> None:
+    """Log to stderr; warnings by default, more with -v."""
+    level = logging.WARNING if verbosity <= 0 else logging.INFO if verbosity == 1 else logging.DEBUG
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+                        stream=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``swarmsearch`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    configure_logging(args.verbose)
+    try:
+        return int(args._module.run(args) or 0)
+    except KeyboardInterrupt:
+        log.warning("interrupted")
+        return 130
+    except (ValueError, OSError) as exc:
+        # Bad input (scenario, artifact, config, file) ends with one clear line, not a traceback.
+        log.debug("command failed", exc_info=True)
+        print(f"swarmsearch {args.command}: error: {exc}", file=sys.stderr)  # noqa: T201
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
