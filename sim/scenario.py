@@ -58,7 +58,7 @@ class Space:
     @property
     def grid_shape(self) -> tuple[int, int, int]:
         """Visit-grid shape (gx, gy, gz): ceil(size / cell_size) per axis."""
-        return tuple(int(math.ceil(s / self.cell_size - 1e-9)) for s in self.size)  # type: ignore[return-value]
+        return tuple(math.ceil(s / self.cell_size - 1e-9) for s in self.size)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -323,7 +323,7 @@ class _Reader:
 
 
 def _inside(reader: _Reader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
-    if not all(0.0 <= p <= s for p, s in zip(point, size)):
+    if not all(0.0 <= p <= s for p, s in zip(point, size, strict=True)):
         raise reader.fail(name, f"{tuple(point)} lies outside the space {tuple(size)}")
 
 
@@ -359,7 +359,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
     for i, start in enumerate(starts_raw):
         sub = _Reader({"p": start}, r.key(f"starts[{i}]"), r._source)
         point = sub.vector("p", 3)
-        if not all(0.0 <= p < s for p, s in zip(point, size)):
+        if not all(0.0 <= p < s for p, s in zip(point, size, strict=True)):
             raise r.fail(f"starts[{i}]", f"{point} lies outside the space {tuple(size)}")
         starts.append(point)
     team = UavTeam(
