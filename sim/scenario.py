@@ -17,6 +17,7 @@ the dotted key (``obstacles[1].radius``).
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import math
 import sys
@@ -265,9 +266,12 @@ class _Reader:
     def raw(self, name: str, default: Any = ...) -> Any:
         self._used.add(name)
         if name not in self._table:
-            if default is ...:
-                raise self.fail(name, "is missing")
-            return default
+            if default is not ...:
+                return default
+            typo = difflib.get_close_matches(name, [k for k in self._table if k not in self._used], n=1)
+            if typo:
+                raise self.fail(typo[0], f"is not a known key (did you mean '{name}'?)")
+            raise self.fail(name, "is missing")
         return self._table[name]
 
     def number(self, name: str, default: Any = ..., lo: float | None = None,

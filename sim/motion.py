@@ -1,0 +1,86 @@
+"""Motion of obstacles and targets, one step at a time, batched.
+
+Models (codes in :data:`sim.state.MOTION_CODES`):
+
+- static: never moves.
+- bounce: constant velocity; a component flips when the object would leave the space
+  (spheres keep their radius inside the walls).
+- patrol: straight back and forth between two waypoints at constant speed.
+- random_walk: the velocity direction is perturbed by Gaussian noise of ``turn_sigma`` rad
+  per step (seeded), speed kept, then bounced at the walls like ``bounce``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim.state import MOTION_CODES
+
+_BOUNCE = MOTION_CODES["bounce"]
+_PATROL = MOTION_CODES["patrol"]
+_WALK = MOTION_CODES["random_walk"]
+
+
+def _reflect(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, size: np.ndarray) -> None:
+    """Mirror positions (..., 3) that left [radius, size - radius] back inside, in place,
+    flipping the matching velocity components."""
+    lo = radius[..., None]
+    hi = size - radius[..., None]
+    below = pos < lo
+    above = pos > hi
+    pos[below] = (2 * lo - pos)[below]
+    pos[above] = (2 * hi - pos)[above]
+    vel[below | above] *= -1.0
+    np.clip(pos, lo, np.maximum(hi, lo), out=pos)
+
+
+def _turn(vel: np.ndarray, speed: np.ndarray, sigma: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Perturb directions (N, 3) by angle noise ~ sigma, keep speed (N,)."""
+    noise = rng.standard_normal(vel.shape) * (sigma * speed)[:, None]
+    turned = vel + noise
+    norm = np.linalg.norm(turned, axis=1, keepdims=True)
+    return turned / np.maximum(norm, 1e-12) * speed[:, None]
+
+
+def move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: np.ndarray,
+                 speed: np.ndarray, turn_sigma: np.ndarray, size: np.ndarray,
+                 rng: np.random.Generator, waypoints: np.ndarray | None = None,
+                 to_second: np.ndarray | None = None) -> None:
+    """Advance objects of shape (E, K) one step, in place.
+
+    pos, vel (E,K,3) world units and units/step; radius, speed, turn_sigma (E,K); motion (E,K)
+    int codes; size (3,). waypoints (E,K,2,3) and to_second (E,K) bool are needed for patrols.
+    On return ``vel`` holds the displacement of this step.
+    """
+    walk = motion == _WALK
+    if walk.any():
+        vel[walk] = _turn(vel[walk], speed[walk], turn_sigma[walk], rng)
+    free = (motion == _BOUNCE) | walk
+    if free.any():
+        moved = pos[free] + vel[free]
+        new_vel = vel[free]
+        _reflect(moved, new_vel, radius[free], size)
+        pos[free] = moved
+        vel[free] = new_vel
+    patrol = motion == _PATROL
+    if patrol.any():
+        assert waypoints is not None and to_second is not None
+        _patrol(pos, vel, speed, waypoints, to_second, patrol)
+
+
+def _patrol(pos: np.ndarray, vel: np.ndarray, speed: np.ndarray, waypoints: np.ndarray,
+            to_second: np.ndarray, mask: np.ndarray) -> None:
+    """Move patrolling objects toward their current waypoint, turning round on arrival."""
+    here = pos[mask]
+    goal = np.where(to_second[mask][:, None], waypoints[mask][:, 1], waypoints[mask][:, 0])
+    delta = goal - here
+    dist = np.linalg.norm(delta, axis=1)
+    step = speed[mask]
+    arrive = dist <= step
+    direction = delta / np.maximum(dist, 1e-12)[:, None]
+    new = np.where(arrive[:, None], goal, here + direction * step[:, None])
+    vel[mask] = new - here
+    pos[mask] = new
+    flip = to_second[mask]
+    flip[arrive] = ~flip[arrive]
+    to_second[mask] = flip
