@@ -99,7 +99,8 @@ def test_moving_obstacles_and_targets_stay_inside(motion: str) -> None:
     rng = np.random.default_rng(1)
     for _ in range(300):
         step_world(s, state, np.zeros((1, 1, 3)), rng)
-        assert np.all(state.obstacle_pos >= 0.5 - 1e-9) and np.all(state.obstacle_pos <= np.array([13.5, 13.5, 2.5]) + 1e-9)
+        assert np.all(state.obstacle_pos >= 0.5 - 1e-9)
+        assert np.all(state.obstacle_pos <= np.array([13.5, 13.5, 2.5]) + 1e-9)
         assert np.all(state.target_pos >= 0) and np.all(state.target_pos <= np.array([14, 14, 3]))
         expected_speed = 0.3 if motion == "random_walk" else np.linalg.norm(obstacle["velocity"])
         assert np.isclose(np.linalg.norm(state.obstacle_vel[0, 0]), expected_speed)
