@@ -1,0 +1,125 @@
+"""One decision step of a deployed UAV: team knowledge and tracks in, a safe NED velocity out.
+
+The observation is built by :func:`sim.observation.build_observations`, the very function
+training uses, from the agent's own inputs converted to the world frame:
+
+- own position (local NED m -> world units) and velocity (m/s -> world units per step);
+- tracked obstacles (the Kalman tracks, predicted to decision time);
+- team knowledge: found targets, the merged visit grid, peers' positions;
+- the step count since the mission started.
+
+The policy's action becomes a world displacement per step through the scenario's action set,
+then a NED velocity in m/s, then passes the safety layer (:mod:`sitl_bridge.agent.safety`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from sim.actions import action_set_for
+from sim.geo import ned_m_to_world, world_to_ned_m
+from sim.observation import ObservationInputs, build_observations
+from sim.scenario import Scenario
+from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig, apply_safety
+
+
+class Policy(Protocol):
+    """What the agent needs of a policy: one observation (D,) -> an action for UAV i."""
+
+    def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,
+            agent_index: int | None = None) -> np.ndarray: ...
+
+
+@dataclass
+class DecisionInputs:
+    """Everything one decision needs (local NED metres and m/s; visits in the scenario grid).
+
+    visits: (gx, gy, gz) team visit counts; found_targets: how many the team has found.
+    """
+
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+    obstacles: list[ObstacleEstimate]
+    peers: list[PeerEstimate]
+    visits: np.ndarray
+    found_targets: int
+    step: int
+
+
+@dataclass
+class Decision:
+    """The outcome: the raw action, the policy's velocity and the safe one (m/s NED)."""
+
+    action: np.ndarray
+    policy_vel_ned_m_s: np.ndarray
+    safe_vel_ned_m_s: np.ndarray
+    safety_fired: list[str] = field(default_factory=list)
+    observation: np.ndarray | None = None
+
+
+def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
+                      fence_margin_m: float = 1.0) -> SafetyConfig:
+    """Safety limits from the scenario: the space is the geofence, d_s the avoid distance."""
+    mpu = scenario.space.meters_per_unit
+    corner = world_to_ned_m(np.asarray(scenario.space.size), mpu)
+    lo = np.minimum(0.0, corner)
+    hi = np.maximum(0.0, corner)
+    return SafetyConfig(
+        max_speed_m_s=max_speed_m_s if max_speed_m_s is not None else scenario.speed_m_s,
+        avoid_distance_m=scenario.uav.avoid_distance * mpu,
+        separation_m=max(scenario.uav.separation * mpu, 0.0) * 1.5,
+        fence_min_ned=tuple(lo),  # type: ignore[arg-type]
+        fence_max_ned=tuple(hi),  # type: ignore[arg-type]
+        fence_margin_m=fence_margin_m,
+        horizon_s=scenario.space.step_s,
+    )
+
+
+class DecisionMaker:
+    """Builds the observation, asks the policy and applies the safety layer for UAV ``uav``."""
+
+    def __init__(self, scenario: Scenario, policy: Policy, uav: int, safety: SafetyConfig | None = None,
+                 greedy: bool = True, seed: int = 0) -> None:
+        self.scenario = scenario
+        self.policy = policy
+        self.uav = uav
+        self.safety = safety or safety_config_for(scenario)
+        self.action_set = action_set_for(scenario.uav.action_set)
+        self.greedy = greedy
+        self.rng = np.random.default_rng(seed)
+        self._mpu = scenario.space.meters_per_unit
+        self._step_s = scenario.space.step_s
+
+    def observation(self, inp: DecisionInputs) -> np.ndarray:
+        """The policy's observation (D,) float32 for these inputs."""
+        mpu, step_s = self._mpu, self._step_s
+        own = ned_m_to_world(inp.pos_ned_m, mpu)[None]
+        vel = ned_m_to_world(inp.vel_ned_m_s, mpu)[None] * step_s
+        n_obs = len(inp.obstacles)
+        obs_pos = ned_m_to_world(np.array([o.pos_ned_m for o in inp.obstacles]).reshape(n_obs, 3), mpu)
+        obs_vel = ned_m_to_world(np.array([o.vel_ned_m_s for o in inp.obstacles]).reshape(n_obs, 3), mpu) * step_s
+        peers = ned_m_to_world(np.array([p.pos_ned_m for p in inp.peers]).reshape(len(inp.peers), 3), mpu)
+        inputs = ObservationInputs(
+            own_pos=own, own_vel=vel,
+            obstacle_pos=obs_pos[None], obstacle_vel=obs_vel[None],
+            obstacle_radius=np.array([o.radius_m / mpu for o in inp.obstacles]).reshape(1, n_obs),
+            obstacle_valid=np.ones((1, n_obs), bool),
+            peer_pos=peers[None], peer_valid=np.ones((1, len(inp.peers)), bool),
+            visits=inp.visits[None].astype(np.int32), grid_index=np.zeros(1, np.int64),
+            found_fraction=np.array([inp.found_targets / max(self.scenario.n_targets, 1)], float),
+            step=np.array([float(inp.step)]),
+        )
+        return build_observations(self.scenario, inputs)[0]
+
+    def decide(self, inp: DecisionInputs) -> Decision:
+        """Observation -> policy -> NED velocity -> safety layer."""
+        obs = self.observation(inp)
+        action = np.asarray(self.policy.act(obs, greedy=self.greedy, rng=self.rng, agent_index=self.uav))
+        displacement = self.action_set.displacement(action[None], self.scenario.uav.speed)[0]
+        vel = world_to_ned_m(displacement, self._mpu) / self._step_s
+        result = apply_safety(inp.pos_ned_m, vel, inp.obstacles, inp.peers, self.safety)
+        return Decision(action=action, policy_vel_ned_m_s=vel, safe_vel_ned_m_s=result.vel_ned_m_s,
+                        safety_fired=result.fired, observation=obs)

@@ -1,0 +1,135 @@
+"""The agent's safety layer: what the policy asks for, made safe before it reaches MAVLink.
+
+All quantities are local NED: positions in metres, velocities in m/s. Each decision holds for
+``horizon_s`` (the scenario's ``step_s``). In order:
+
+1. Speed limit: the command is clipped to ``max_speed_m_s`` in norm.
+2. Obstacle reflex (the paper's eq. 14, on tracked obstacles with their predicted motion):
+   if the position reached after ``horizon_s`` would come within ``avoid_distance_m`` of a
+   tracked obstacle's surface (predicted to the same time), the command is reversed. If the
+   reversed command is unsafe too, the UAV flies straight away from the nearest obstacle.
+3. Peer separation: a command that would bring the UAV within ``separation_m`` of a peer's
+   predicted position loses its component toward that peer.
+4. Geofence: a command that would leave the box ``[fence_min_ned, fence_max_ned]`` (shrunk
+   by ``fence_margin_m``) has the offending components zeroed.
+
+:func:`apply_safety` is pure and returns the safe velocity and the rules that fired.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Limits in metres, seconds and m/s (local NED). fence_min/max_ned are (3,) corners."""
+
+    max_speed_m_s: float
+    avoid_distance_m: float
+    separation_m: float
+    fence_min_ned: tuple[float, float, float]
+    fence_max_ned: tuple[float, float, float]
+    fence_margin_m: float = 1.0
+    horizon_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class ObstacleEstimate:
+    """A tracked obstacle: position (3,) m and velocity (3,) m/s NED at decision time, radius m."""
+
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+    radius_m: float
+
+
+@dataclass(frozen=True)
+class PeerEstimate:
+    """A peer UAV: position (3,) m and velocity (3,) m/s NED at decision time."""
+
+    pos_ned_m: np.ndarray
+    vel_ned_m_s: np.ndarray
+
+
+@dataclass
+class SafetyResult:
+    """The safe command (3,) m/s NED and the names of the rules that changed it."""
+
+    vel_ned_m_s: np.ndarray
+    fired: list[str] = field(default_factory=list)
+
+
+def _surface_clearance(pos: np.ndarray, obstacles: list[ObstacleEstimate], horizon_s: float) -> np.ndarray:
+    """Distance (n_obstacles,) from ``pos`` to each obstacle's surface, predicted ahead."""
+    if not obstacles:
+        return np.zeros(0)
+    centres = np.array([o.pos_ned_m + o.vel_ned_m_s * horizon_s for o in obstacles])
+    radii = np.array([o.radius_m for o in obstacles])
+    return np.linalg.norm(centres - pos, axis=1) - radii
+
+
+def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleEstimate],
+                     cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
+    if not obstacles or not vel.any():
+        return vel
+    ahead = _surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s)
+    if ahead.min() > cfg.avoid_distance_m:
+        return vel
+    fired.append("obstacle_reflex")
+    reversed_vel = -vel
+    back = _surface_clearance(pos + reversed_vel * cfg.horizon_s, obstacles, cfg.horizon_s)
+    if back.min() > cfg.avoid_distance_m:
+        return reversed_vel
+    fired.append("obstacle_escape")
+    nearest = obstacles[int(np.argmin(_surface_clearance(pos, obstacles, cfg.horizon_s)))]
+    away = pos - (nearest.pos_ned_m + nearest.vel_ned_m_s * cfg.horizon_s)
+    norm = np.linalg.norm(away)
+    direction = away / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
+    return direction * cfg.max_speed_m_s
+
+
+def _peer_separation(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate],
+                     cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
+    for peer in peers:
+        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
+        if np.linalg.norm(pos + vel * cfg.horizon_s - peer_next) > cfg.separation_m:
+            continue
+        toward = peer_next - pos
+        norm = np.linalg.norm(toward)
+        if norm < 1e-9:
+            continue
+        unit = toward / norm
+        closing = float(vel @ unit)
+        if closing > 0:
+            vel = vel - closing * unit
+            fired.append("peer_separation")
+    return vel
+
+
+def _geofence(pos: np.ndarray, vel: np.ndarray, cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
+    lo = np.asarray(cfg.fence_min_ned) + cfg.fence_margin_m
+    hi = np.asarray(cfg.fence_max_ned) - cfg.fence_margin_m
+    nxt = pos + vel * cfg.horizon_s
+    leaving = ((nxt < lo) & (vel < 0)) | ((nxt > hi) & (vel > 0))
+    if leaving.any():
+        fired.append("geofence")
+        vel = np.where(leaving, 0.0, vel)
+    return vel
+
+
+def apply_safety(pos_ned_m: np.ndarray, vel_cmd_ned_m_s: np.ndarray, obstacles: list[ObstacleEstimate],
+                 peers: list[PeerEstimate], cfg: SafetyConfig) -> SafetyResult:
+    """Make a velocity command safe (see the module docstring for the rules and order)."""
+    pos = np.asarray(pos_ned_m, dtype=np.float64)
+    vel = np.nan_to_num(np.asarray(vel_cmd_ned_m_s, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    fired: list[str] = []
+    speed = float(np.linalg.norm(vel))
+    if speed > cfg.max_speed_m_s:
+        vel = vel * (cfg.max_speed_m_s / speed)
+        fired.append("speed_limit")
+    vel = _obstacle_reflex(pos, vel, obstacles, cfg, fired)
+    vel = _peer_separation(pos, vel, peers, cfg, fired)
+    vel = _geofence(pos, vel, cfg, fired)
+    return SafetyResult(vel_ned_m_s=vel, fired=fired)
