@@ -24,24 +24,24 @@ def test_speed_limit_clips_norm() -> None:
 def test_reflex_reverses_toward_a_moving_obstacle() -> None:
     # Obstacle 6.5 m north, radius 5, closing at 1 m/s: after 0.5 s at 4 m/s north the
     # clearance would be 6.5 - 0.5 - 2 - 5 = -1 < 2 m -> reverse.
-    obstacle = ObstacleEstimate(HERE + [6.5, 0, 0], np.array([-1.0, 0, 0]), 5.0)
+    obstacle = ObstacleEstimate(HERE + np.array([6.5, 0, 0]), np.array([-1.0, 0, 0]), 5.0)
     res = apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [obstacle], [], CFG)
     assert np.allclose(res.vel_ned_m_s, [-4.0, 0.0, 0.0]) and "obstacle_reflex" in res.fired
     # The same obstacle moving away fast is no threat.
-    leaving = ObstacleEstimate(HERE + [6.5, 0, 0], np.array([8.0, 0, 0]), 5.0)
+    leaving = ObstacleEstimate(HERE + np.array([6.5, 0, 0]), np.array([8.0, 0, 0]), 5.0)
     assert apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [leaving], [], CFG).fired == []
 
 
 def test_trapped_between_obstacles_escapes_away_from_nearest() -> None:
-    ahead = ObstacleEstimate(HERE + [6.0, 0, 0], np.zeros(3), 5.0)
-    behind = ObstacleEstimate(HERE + [-6.5, 0, 0], np.zeros(3), 5.0)
+    ahead = ObstacleEstimate(HERE + np.array([6.0, 0, 0]), np.zeros(3), 5.0)
+    behind = ObstacleEstimate(HERE + np.array([-6.5, 0, 0]), np.zeros(3), 5.0)
     res = apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [ahead, behind], [], CFG)
     assert "obstacle_escape" in res.fired
     assert res.vel_ned_m_s[0] < 0 and np.isclose(np.linalg.norm(res.vel_ned_m_s), 4.0)
 
 
 def test_peer_separation_removes_closing_component() -> None:
-    peer = PeerEstimate(HERE + [3.0, 0, 0], np.zeros(3))
+    peer = PeerEstimate(HERE + np.array([3.0, 0, 0]), np.zeros(3))
     res = apply_safety(HERE, np.array([3.0, 2.0, 0.0]), [], [peer], CFG)
     assert np.allclose(res.vel_ned_m_s, [0.0, 2.0, 0.0]) and res.fired == ["peer_separation"]
 
@@ -76,7 +76,8 @@ def test_agent_observation_equals_training_observation() -> None:
     st = env.state
     for uav in range(4):
         own = st.uav_pos[0, uav]
-        in_range = (np.linalg.norm(st.obstacle_pos[0] - own, axis=1) - st.obstacle_radius[0]) <= scenario.uav.radar_range
+        clearance = np.linalg.norm(st.obstacle_pos[0] - own, axis=1) - st.obstacle_radius[0]
+        in_range = clearance <= scenario.uav.radar_range
         obstacles = [ObstacleEstimate(world_to_ned_m(st.obstacle_pos[0, k], mpu),
                                       world_to_ned_m(st.obstacle_vel[0, k], mpu) / step_s,
                                       st.obstacle_radius[0, k] * mpu) for k in np.flatnonzero(in_range)]
