@@ -318,3 +318,17 @@ def test_tentative_status_is_reported_for_unconfirmed_tracks():
     tracker.update(0.0, [det((0, 0, 0))])
     assert tracker.tracks() == []
     assert [t.status for t in tracker.tracks(confirmed_only=False)] == [TENTATIVE]
+
+
+def test_tracking_bench_reports_rmse_and_nees_for_the_paper_obstacle():
+    from sitl_bridge.bench.tracking_bench import tracking_bench
+
+    report = tracking_bench("paper", n_runs=4, seed=3, n_scans=40)
+    moving, matched = report["moving_obstacle"], report["model_matched"]
+    assert moving["motion"] == "patrol" and moving["runs_with_confirmed_track"] == 4
+    assert moving["sigma_m"] == pytest.approx(0.5)
+    assert moving["rmse_per_axis_m"] < moving["sigma_m"]
+    assert 0.0 < matched["nees_mean"] < 20.0
+    lo, hi = matched["nees_band_95"]
+    assert lo < 6.0 < hi
+    assert tracking_bench("paper", n_runs=4, seed=3, n_scans=40) == report  # seeded: repeats exactly

@@ -1,0 +1,1 @@
+"""Benchmarks behind ``swarmsearch bench ...``: plain functions returning JSON-ready dicts."""
