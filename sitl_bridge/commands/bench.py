@@ -1,0 +1,39 @@
+"""``swarmsearch bench BENCHMARK``: the performance figures the issues ask for.
+
+Each sub-benchmark is a module (usually under :mod:`sitl_bridge.bench`) exposing ``HELP``,
+optional ``DESCRIPTION``, ``add_arguments(parser)`` and ``run(args) -> int``, with its heavy
+imports inside ``run``, exactly like a top-level command. Adding one is one line in
+:data:`BENCHMARKS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+HELP = "measure performance figures (env step throughput, ...)"
+DESCRIPTION = """Measure the performance figures the project reports.
+
+examples:
+  OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 swarmsearch bench env --json
+  swarmsearch bench env --help"""
+
+#: sub-benchmark name -> module path. Order is the order ``--help`` lists them in.
+BENCHMARKS: dict[str, str] = {
+    "env": "sitl_bridge.bench.env_bench",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK")
+    sub.required = True
+    for name, module_path in BENCHMARKS.items():
+        module = importlib.import_module(module_path)
+        cmd = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+        module.add_arguments(cmd)
+        cmd.set_defaults(_benchmark=module)
+
+
+def run(args: argparse.Namespace) -> int:
+    return int(args._benchmark.run(args) or 0)
