@@ -17,6 +17,7 @@ from collections.abc import Sequence
 #: subcommand name -> module path. Order is the order ``--help`` lists them in.
 COMMAND_MODULES: dict[str, str] = {
     "scenario": "sitl_bridge.commands.scenario",
+    "bench": "sitl_bridge.commands.bench",
 }
 
 log = logging.getLogger("swarmsearch")
