@@ -1,0 +1,62 @@
+"""Open an autopilot link by backend name: ``open_link("mavsdk", "udpin://0.0.0.0:14540")``."""
+
+from __future__ import annotations
+
+import os
+import time
+
+from sitl_bridge.links.base import AutopilotLink, Clock, LinkConfigError
+from sitl_bridge.links.signing import SigningKeyError, read_key_file
+from sitl_bridge.links.urls import LinkUrlError, parse_link_url
+
+BACKENDS = ("mavsdk", "pymavlink")
+DEFAULT_BACKEND = "mavsdk"
+
+
+def make_link(backend: str, url: str, *, system_id: int | None = None,
+              signing_key_file: str | os.PathLike[str] | None = None, accept_unsigned: bool = False,
+              clock: Clock = time.monotonic) -> AutopilotLink:
+    """A link that is not connected yet; all configuration errors are raised here, as
+    :class:`LinkConfigError` naming the backend, URL or key file.
+
+    ``signing_key_file`` (a :mod:`~sitl_bridge.links.signing` key file) makes every outgoing
+    frame signed; only the pymavlink backend can do that. ``accept_unsigned`` lets a signing
+    link accept unsigned frames from the vehicle (for autopilots that verify but do not sign).
+    """
+    if backend not in BACKENDS:
+        raise LinkConfigError(f"unknown autopilot link backend {backend!r} (choose from {', '.join(BACKENDS)})")
+    try:
+        parse_link_url(url)
+    except LinkUrlError as exc:
+        raise LinkConfigError(str(exc)) from None
+    if backend == "mavsdk":
+        if signing_key_file is not None:
+            raise LinkConfigError(
+                "MAVLink 2 signing was requested, but the mavsdk backend cannot sign: MAVSDK sends every "
+                "message unsigned and does not check signatures. Use --backend pymavlink for a signed link.")
+        from sitl_bridge.links.mavsdk_link import MavsdkLink
+
+        return MavsdkLink(url, system_id=system_id, clock=clock)
+    key = None
+    if signing_key_file is not None:
+        try:
+            key = read_key_file(signing_key_file)
+        except SigningKeyError as exc:
+            raise LinkConfigError(str(exc)) from None
+    from sitl_bridge.links.pymavlink_link import PymavlinkLink
+
+    return PymavlinkLink(url, system_id=system_id, signing_key=key, accept_unsigned=accept_unsigned, clock=clock)
+
+
+def open_link(backend: str, url: str, *, connect_timeout_s: float = 30.0, system_id: int | None = None,
+              signing_key_file: str | os.PathLike[str] | None = None, accept_unsigned: bool = False,
+              clock: Clock = time.monotonic) -> AutopilotLink:
+    """:func:`make_link`, then ``connect(connect_timeout_s)``; the link is closed if that fails."""
+    link = make_link(backend, url, system_id=system_id, signing_key_file=signing_key_file,
+                     accept_unsigned=accept_unsigned, clock=clock)
+    try:
+        link.connect(connect_timeout_s)
+    except BaseException:
+        link.close()
+        raise
+    return link
