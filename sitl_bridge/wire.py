@@ -17,7 +17,7 @@ from typing import Any
 #: Why a message was refused. ``invalid`` covers every field-level problem (missing, extra,
 #: wrong type, NaN/inf, out of range); the others have their own counters.
 DROP_REASONS = ("oversized", "decode", "schema", "invalid", "stale", "future", "spoofed",
-                "bad_key", "own_echo", "overflow")
+                "bad_key", "own_echo", "overflow", "not_put")
 
 
 class MessageError(ValueError):
