@@ -18,6 +18,7 @@ from collections.abc import Sequence
 COMMAND_MODULES: dict[str, str] = {
     "scenario": "sitl_bridge.commands.scenario",
     "bench": "sitl_bridge.commands.bench",
+    "sitl": "sitl_bridge.commands.sitl",
     "keygen": "sitl_bridge.commands.keygen",
 }
 

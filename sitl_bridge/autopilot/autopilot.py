@@ -1,0 +1,270 @@
+"""One vehicle's PX4-like state machine: arming, modes, flight logic and failsafes.
+
+Pure logic, no sockets, no clock: every call takes ``now_s``, the simulated seconds since
+boot. Each tick the server hands :meth:`Autopilot.update` the vehicle's kinematics and
+gets back a :class:`Guidance` (what the controller should fly); messages the autopilot
+wants sent (STATUSTEXT) go to :attr:`Autopilot.outbox`.
+
+Frames: local NED metres around the world origin; ``home_ned_m`` is where this vehicle
+started, on the ground.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_bridge.autopilot import flight
+from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
+from sitl_bridge.autopilot.modes import FlightMode
+from sitl_bridge.autopilot.params import ParamTable
+from sitl_bridge.autopilot.setpoints import OffboardSetpoint
+
+NAN = math.nan
+ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
+DENIED = mavlink.MAV_RESULT_DENIED
+TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+FAILED = mavlink.MAV_RESULT_FAILED
+
+LANDED_ON_GROUND = mavlink.MAV_LANDED_STATE_ON_GROUND
+LANDED_IN_AIR = mavlink.MAV_LANDED_STATE_IN_AIR
+LANDED_TAKEOFF = mavlink.MAV_LANDED_STATE_TAKEOFF
+LANDED_LANDING = mavlink.MAV_LANDED_STATE_LANDING
+
+
+@dataclass
+class AutopilotConfig:
+    """Fixed facts of one vehicle: MAVLink ids, where it starts, when it is ready."""
+
+    sysid: int
+    home_ned_m: tuple[float, float, float]
+    home_yaw_rad: float = 0.0
+    ready_after_s: float = 1.0
+    compid: int = 1
+    fence_min_ned_m: tuple[float, float, float] = (-math.inf, -math.inf, -math.inf)
+    fence_max_ned_m: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+
+
+@dataclass
+class FlightState:
+    """The mutable part: mode, arming, phase timers and the current targets."""
+
+    mode: FlightMode = FlightMode.HOLD
+    armed: bool = False
+    crashed: bool = False
+    airborne: bool = False
+    was_airborne: bool = False
+    armed_at_s: float = 0.0
+    landed_since_s: float | None = None
+    hold_ned_m: tuple[float, float, float] | None = None
+    hold_yaw_rad: float = NAN
+    takeoff_target_ned_m: tuple[float, float, float] | None = None
+    land_xy_ned_m: tuple[float, float] | None = None
+    rtl_phase: str = "climb"
+    rtl_target_ned_m: tuple[float, float, float] | None = None
+    setpoint: OffboardSetpoint | None = None
+    setpoint_at_s: float = -math.inf
+    reboot_requested: bool = False
+    fence_warned_at_s: float = -math.inf
+    last_kin: Kinematics | None = None
+    texts: list[str] = field(default_factory=list)
+
+
+class Autopilot:
+    """A PX4-like multicopter autopilot for one vehicle (no I/O)."""
+
+    def __init__(self, config: AutopilotConfig, params: ParamTable) -> None:
+        self.config = config
+        self.params = params
+        self.state = FlightState()
+        self.outbox: list[mavlink.MAVLink_message] = []
+
+    # ------------------------------------------------------------------ status
+
+    def is_ready(self, now_s: float) -> bool:
+        """GPS fix, estimator and home are up (PX4's pre-arm checks would pass)."""
+        return now_s >= self.config.ready_after_s and not self.state.crashed
+
+    @property
+    def in_air(self) -> bool:
+        return self.state.airborne
+
+    def landed_state(self) -> int:
+        s = self.state
+        if not s.airborne:
+            return LANDED_ON_GROUND
+        if s.mode == FlightMode.TAKEOFF:
+            return LANDED_TAKEOFF
+        if s.mode == FlightMode.LAND or (s.mode == FlightMode.RTL and s.rtl_phase == "land"):
+            return LANDED_LANDING
+        return LANDED_IN_AIR
+
+    def statustext(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (at most 50 characters, as the message holds)."""
+        self.state.texts.append(text)
+        self.outbox.append(mavlink.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+
+    def offboard_signal_ok(self, now_s: float) -> bool:
+        """A setpoint arrived less than COM_OF_LOSS_T ago (PX4 offboardCheck)."""
+        return now_s - self.state.setpoint_at_s < self.params["COM_OF_LOSS_T"]
+
+    # ------------------------------------------------------------------ commands
+
+    def arm(self, now_s: float, force: bool = False) -> int:
+        s = self.state
+        if s.armed:
+            return ACCEPTED
+        if s.crashed:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: crashed, reboot required")
+            return TEMPORARILY_REJECTED
+        if not force and not self.is_ready(now_s):
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: system not ready")
+            return TEMPORARILY_REJECTED
+        if not force and s.mode == FlightMode.OFFBOARD and not self.offboard_signal_ok(now_s):
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard signal")
+            return TEMPORARILY_REJECTED
+        s.armed, s.armed_at_s, s.was_airborne, s.landed_since_s = True, now_s, s.airborne, None
+        if s.last_kin is not None and s.mode == FlightMode.HOLD:
+            s.hold_ned_m, s.hold_yaw_rad = s.last_kin.pos_ned_m, s.last_kin.yaw_rad
+        self.statustext(mavlink.MAV_SEVERITY_INFO, "Armed")
+        return ACCEPTED
+
+    def disarm(self, now_s: float, force: bool = False, reason: str = "") -> int:
+        s = self.state
+        if not s.armed:
+            return ACCEPTED
+        if s.airborne and not force:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return TEMPORARILY_REJECTED
+        s.armed, s.landed_since_s = False, None
+        self.statustext(mavlink.MAV_SEVERITY_INFO, f"Disarmed{': ' + reason if reason else ''}")
+        return ACCEPTED
+
+    def set_mode(self, mode: FlightMode, now_s: float) -> int:
+        """DO_SET_MODE / SET_MODE: switch if PX4 would allow it."""
+        s = self.state
+        if mode == s.mode:
+            return ACCEPTED
+        if mode == FlightMode.OFFBOARD:
+            if not self.offboard_signal_ok(now_s):
+                self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard denied: no setpoints")
+                return TEMPORARILY_REJECTED
+        elif mode == FlightMode.HOLD:
+            self._enter_hold()
+            return ACCEPTED
+        elif mode == FlightMode.TAKEOFF:
+            return self.takeoff(NAN, now_s)
+        elif mode == FlightMode.LAND:
+            return self.land(now_s)
+        elif mode == FlightMode.RTL:
+            return self.return_to_launch(now_s)
+        elif mode == FlightMode.POSCTL:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Position mode denied: no manual control")
+            return TEMPORARILY_REJECTED
+        elif mode == FlightMode.MISSION:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Mission denied: no mission")
+            return TEMPORARILY_REJECTED
+        s.mode = mode
+        return ACCEPTED
+
+    def takeoff(self, alt_amsl_m: float, now_s: float, home_alt_amsl_m: float = 0.0) -> int:
+        """NAV_TAKEOFF: climb to ``alt_amsl_m`` (NaN: MIS_TAKEOFF_ALT above home), then Hold."""
+        s = self.state
+        if not s.armed:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+            return TEMPORARILY_REJECTED
+        kin = s.last_kin
+        if kin is None:
+            return TEMPORARILY_REJECTED
+        home_down = self.config.home_ned_m[2]
+        if math.isfinite(alt_amsl_m):
+            target_down = -(alt_amsl_m - home_alt_amsl_m)
+        else:
+            target_down = home_down - self.params["MIS_TAKEOFF_ALT"]
+        target_down = min(target_down, kin.pos_ned_m[2]) if s.airborne else target_down
+        s.takeoff_target_ned_m = (kin.pos_ned_m[0], kin.pos_ned_m[1], target_down)
+        s.mode = FlightMode.TAKEOFF
+        self.statustext(mavlink.MAV_SEVERITY_INFO, "Takeoff detected" if s.airborne else "Takeoff")
+        return ACCEPTED
+
+    def land(self, now_s: float) -> int:
+        s = self.state
+        kin = s.last_kin
+        s.land_xy_ned_m = (kin.pos_ned_m[0], kin.pos_ned_m[1]) if kin else None
+        s.mode = FlightMode.LAND
+        if s.airborne:
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "Landing at current position")
+        return ACCEPTED
+
+    def return_to_launch(self, now_s: float) -> int:
+        s = self.state
+        s.mode, s.rtl_phase, s.rtl_target_ned_m = FlightMode.RTL, "climb", None
+        if s.airborne:
+            self.statustext(mavlink.MAV_SEVERITY_INFO, "Return to launch")
+        return ACCEPTED
+
+    def reposition(self, target_ned_m: tuple[float, float, float], now_s: float) -> int:
+        """DO_REPOSITION: fly to a point and hold there (Hold mode)."""
+        if not self.state.armed or not self.state.airborne:
+            return TEMPORARILY_REJECTED
+        self.state.mode = FlightMode.HOLD
+        self.state.hold_ned_m = target_ned_m
+        return ACCEPTED
+
+    def on_setpoint(self, setpoint: OffboardSetpoint, now_s: float) -> None:
+        self.state.setpoint, self.state.setpoint_at_s = setpoint, now_s
+
+    def request_reboot(self) -> int:
+        if self.state.armed:
+            return DENIED
+        self.state.reboot_requested = True
+        return ACCEPTED
+
+    def _enter_hold(self) -> None:
+        s = self.state
+        s.mode = FlightMode.HOLD
+        s.hold_ned_m = None  # set from the stopping point on the next update
+        s.hold_yaw_rad = s.last_kin.yaw_rad if s.last_kin else NAN
+
+    # ------------------------------------------------------------------ events
+
+    def crash(self, reason: str, now_s: float) -> None:
+        """A collision: motors off, on the ground, refuses to arm until rebooted."""
+        s = self.state
+        s.crashed, s.armed, s.airborne, s.landed_since_s = True, False, False, None
+        self.statustext(mavlink.MAV_SEVERITY_EMERGENCY, f"Crash: {reason}")
+
+    def fence_breach(self, now_s: float, what: str) -> None:
+        """GF_ACTION for a breach: 1 warn, 2 Hold, 3 RTL, 4 terminate (lands here), 5 Land.
+        Called every tick the vehicle presses against the fence; acts once per mode change."""
+        s = self.state
+        action = int(self.params["GF_ACTION"])
+        if action == 0 or not s.armed:
+            return
+        target = {2: FlightMode.HOLD, 3: FlightMode.RTL, 4: FlightMode.LAND, 5: FlightMode.LAND}.get(action)
+        if target is None or s.mode == target:
+            if now_s - s.fence_warned_at_s >= 5.0:
+                s.fence_warned_at_s = now_s
+                self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Geofence: {what}")
+            return
+        s.fence_warned_at_s = now_s
+        self.statustext(mavlink.MAV_SEVERITY_CRITICAL, f"Geofence breached: {what}")
+        if target == FlightMode.HOLD:
+            self._enter_hold()
+        elif target == FlightMode.RTL:
+            self.return_to_launch(now_s)
+        else:
+            self.land(now_s)
+
+    def clamp_to_fence(self, point: tuple[float, float, float]) -> tuple[float, float, float]:
+        """The point moved inside the fence box."""
+        lo, hi = self.config.fence_min_ned_m, self.config.fence_max_ned_m
+        return tuple(min(max(p, a), b) for p, a, b in zip(point, lo, hi, strict=True))  # type: ignore[return-value]
+
+    # ------------------------------------------------------------------ per tick
+
+    def update(self, kin: Kinematics, now_s: float) -> Guidance:
+        """Advance the state machine one tick and say what to fly (see :mod:`.flight`)."""
+        return flight.update(self, kin, now_s)

@@ -1,0 +1,99 @@
+"""Telemetry streams: which message goes out when, at PX4 SITL's rates unless a client asks
+otherwise with SET_MESSAGE_INTERVAL.
+
+Times are simulated seconds. Default rates (Hz): position and attitude (GLOBAL_POSITION_INT,
+LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION) 50; SYS_STATUS, EXTENDED_SYS_STATE,
+GPS_RAW_INT 5; HEARTBEAT, HOME_POSITION, BATTERY_STATUS, SYSTEM_TIME 1. VFR_HUD is available
+but off until asked for. Message building lives in :mod:`.messages`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import common as mavlink
+
+HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+SYS_STATUS = mavlink.MAVLINK_MSG_ID_SYS_STATUS
+SYSTEM_TIME = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME
+GPS_RAW_INT = mavlink.MAVLINK_MSG_ID_GPS_RAW_INT
+ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
+ATTITUDE_QUATERNION = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+LOCAL_POSITION_NED = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+GLOBAL_POSITION_INT = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+VFR_HUD = mavlink.MAVLINK_MSG_ID_VFR_HUD
+BATTERY_STATUS = mavlink.MAVLINK_MSG_ID_BATTERY_STATUS
+HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
+EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+
+#: msgid -> default rate in Hz (0: available, off by default).
+DEFAULT_RATES_HZ: dict[int, float] = {
+    GLOBAL_POSITION_INT: 50.0,
+    LOCAL_POSITION_NED: 50.0,
+    ATTITUDE: 50.0,
+    ATTITUDE_QUATERNION: 50.0,
+    SYS_STATUS: 5.0,
+    EXTENDED_SYS_STATE: 5.0,
+    GPS_RAW_INT: 5.0,
+    HEARTBEAT: 1.0,
+    HOME_POSITION: 1.0,
+    BATTERY_STATUS: 1.0,
+    SYSTEM_TIME: 1.0,
+    VFR_HUD: 0.0,
+}
+
+#: Fastest interval a client may ask for, s (PX4 caps streams too).
+MIN_INTERVAL_S = 0.001
+
+
+class StreamSchedule:
+    """Per-vehicle stream intervals and due times.
+
+    ``heartbeat_interval_s`` overrides the HEARTBEAT interval (the server shortens it in
+    simulated time when running slower than real time, so clients still see one per
+    wall-clock second).
+    """
+
+    def __init__(self, heartbeat_interval_s: float = 1.0, start_s: float = 0.0) -> None:
+        self._default_s = {msgid: (1.0 / hz if hz > 0 else None) for msgid, hz in DEFAULT_RATES_HZ.items()}
+        self._default_s[HEARTBEAT] = heartbeat_interval_s
+        self.interval_s: dict[int, float | None] = dict(self._default_s)
+        self._next_s: dict[int, float] = dict.fromkeys(self.interval_s, start_s)
+        self._order = list(self.interval_s)
+
+    def streamable(self, msgid: int) -> bool:
+        return msgid in self.interval_s
+
+    def set_interval_us(self, msgid: int, interval_us: float, now_s: float) -> bool:
+        """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, >0 microseconds.
+        Returns False if the message is not streamable or the value is invalid."""
+        if msgid not in self.interval_s or not math.isfinite(interval_us):
+            return False
+        if interval_us == -1:
+            self.interval_s[msgid] = None
+        elif interval_us == 0:
+            self.interval_s[msgid] = self._default_s[msgid]
+        elif 0 < interval_us < 1e10:
+            self.interval_s[msgid] = max(interval_us * 1e-6, MIN_INTERVAL_S)
+        else:
+            return False
+        self._next_s[msgid] = now_s
+        return True
+
+    def interval_us(self, msgid: int) -> int:
+        """MESSAGE_INTERVAL semantics: -1 off (or unknown), else microseconds."""
+        interval = self.interval_s.get(msgid)
+        return -1 if interval is None else round(interval * 1e6)
+
+    def due(self, now_s: float) -> list[int]:
+        """Message ids due at ``now_s``; advances their schedule."""
+        out = []
+        next_s, interval_s = self._next_s, self.interval_s
+        for msgid in self._order:
+            interval = interval_s[msgid]
+            if interval is None or now_s < next_s[msgid] - 1e-6:
+                continue
+            out.append(msgid)
+            nxt = next_s[msgid] + interval
+            next_s[msgid] = nxt if nxt > now_s else now_s + interval
+        return out

@@ -1,0 +1,107 @@
+"""``swarmsearch sitl``: N simulated PX4-like autopilots of a scenario over MAVLink/UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import time
+from pathlib import Path
+
+HELP = "simulated autopilots over MAVLink: one process flies N vehicles (PX4 SITL ports)"
+DESCRIPTION = """Simulated PX4-like autopilots over MAVLink. Vehicle i (0-based) has system id i+1,
+binds UDP BIND_BASE_PORT+i and sends to TARGET_HOST:BASE_PORT+i, as PX4 SITL does, so a
+client listens with udpin://0.0.0.0:14540+i (MAVSDK) or udpin:0.0.0.0:14540+i (pymavlink).
+
+examples:
+  swarmsearch sitl --scenario paper
+  swarmsearch sitl --scenario large --vehicles 8 --speed 2 --tlog-dir runs/tlogs
+  swarmsearch sitl --scenario paper --gcs udp:127.0.0.1:14550"""
+
+log = logging.getLogger(__name__)
+
+
+def parse_udp_address(text: str) -> tuple[str, int]:
+    """``udp:HOST:PORT`` (or ``HOST:PORT``) -> (host, port); ValueError names the problem."""
+    body = text[4:] if text.startswith("udp:") else text
+    host, sep, port = body.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--gcs: expected udp:HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
+    parser.add_argument("--vehicles", type=int, default=None, help="number of vehicles (default: the scenario's)")
+    parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--gcs", default=None, help="also send to a ground station, e.g. udp:127.0.0.1:14550")
+    parser.add_argument("--tlog-dir", type=Path, default=None, help="write vehicle<sysid>.tlog files here")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the world's randomness (default 0)")
+    parser.add_argument("--base-port", type=int, default=14540, help="vehicle i sends to BASE_PORT+i (14540)")
+    parser.add_argument("--target-host", default="127.0.0.1", help="where vehicles send first (127.0.0.1)")
+    parser.add_argument("--bind-host", default="0.0.0.0", help="address the vehicle sockets bind (0.0.0.0)")
+    parser.add_argument("--bind-base-port", type=int, default=14580,
+                        help="vehicle i binds BIND_BASE_PORT+i (14580, as PX4); 0 picks free ports")
+    parser.add_argument("--gcs-bind-base-port", type=int, default=18570,
+                        help="GCS link of vehicle i binds this +i (18570, as PX4); 0 picks free ports")
+    parser.add_argument("--rate-hz", type=float, default=100.0, help="simulation ticks per simulated second")
+    parser.add_argument("--ready-after", type=float, default=1.0,
+                        help="simulated seconds from boot until the vehicles may arm (default 1)")
+    parser.add_argument("--battery-drain", type=float, default=0.0,
+                        help="battery percent used per minute with motors on (default 0: no drain)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    parser.add_argument("--stats-json", type=Path, default=None, help="write run statistics here on exit")
+
+
+def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-untyped-def]
+    from sitl_bridge.autopilot import telemetry as tm
+
+    position_counts = [vio.sent_by_msgid[tm.GLOBAL_POSITION_INT] for vio in server.vehicles]
+    return {
+        "vehicles": server.fleet.n,
+        "sim_time_s": server.sim_time_s,
+        "wall_time_s": wall_s,
+        "cpu_time_s": cpu_s,
+        "speed": server.config.speed,
+        "real_time_factor": server.real_time_factor(),
+        "ticks": server.ticks,
+        "lag_resets": server.lag_resets,
+        "position_messages_min": min(position_counts),
+        "crashes": server.fleet.crashes,
+        "rejected_input": dict(server.rejects()),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.scenario import load_scenario
+    from sitl_bridge.autopilot.fleet import FleetConfig
+    from sitl_bridge.autopilot.server import ServerConfig, SitlServer
+
+    scenario = load_scenario(args.scenario)
+    n = args.vehicles if args.vehicles is not None else scenario.n_uav
+    config = ServerConfig(
+        fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain),
+        speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
+        target_host=args.target_host, base_port=args.base_port,
+        gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
+        tlog_dir=args.tlog_dir,
+    )
+    server = SitlServer(config)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: server.stop())
+    local = server.addresses()
+    print(f"swarmsearch sitl: {n} vehicles of scenario '{scenario.name}' at speed {args.speed:g}; "  # noqa: T201
+          f"vehicle 1 (sysid 1) on udp {local[0][0]}:{local[0][1]} -> "
+          f"{args.target_host}:{args.base_port}", flush=True)
+    wall0, cpu0 = time.monotonic(), time.process_time()
+    try:
+        server.serve(args.duration)
+    finally:
+        wall_s, cpu_s = time.monotonic() - wall0, time.process_time() - cpu0
+        stats = _stats(server, wall_s, cpu_s)
+        server.log_stats(logging.WARNING if server.rejects() else logging.INFO)
+        server.close()
+        if args.stats_json is not None:
+            args.stats_json.write_text(json.dumps(stats, indent=2))
+    return 0
