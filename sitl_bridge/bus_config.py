@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 
-class BusError(RuntimeError):
+class BusError(ValueError):
     """The bus could not be configured or opened; the message names the file or endpoint."""
 
 
