@@ -20,6 +20,7 @@ COMMAND_MODULES: dict[str, str] = {
     "bench": "sitl_bridge.commands.bench",
     "sitl": "sitl_bridge.commands.sitl",
     "keygen": "sitl_bridge.commands.keygen",
+    "train": "sitl_bridge.commands.train",
 }
 
 log = logging.getLogger("swarmsearch")
