@@ -56,28 +56,30 @@ class FrameDecoder:
         self.frames_ok = 0
 
     def decode(self, data: bytes) -> list[mavlink.MAVLink_message]:
-        """All good messages in ``data``, in order; every reject is counted."""
+        """All good messages in ``data``, in order; every reject is counted. Bytes skipped
+        while resynchronising after a rejected frame are not counted again as garbage."""
         out: list[mavlink.MAVLink_message] = []
-        pos, end = 0, len(data)
+        pos, end, resync = 0, len(data), False
         while pos < end:
-            magic = data[pos]
-            if magic not in (_V2, _V1):
+            if data[pos] not in (_V2, _V1):
                 start = pos
                 while pos < end and data[pos] not in (_V2, _V1):
                     pos += 1
-                self.rejects["garbage_bytes"] += pos - start
+                if not resync:
+                    self.rejects["garbage_bytes"] += pos - start
                 continue
             frame_len = self._frame_length(data, pos)
             if frame_len is None or pos + frame_len > end:
-                self.rejects["truncated"] += 1
-                pos += 1
+                if not resync:
+                    self.rejects["truncated"] += 1
+                pos, resync = pos + 1, True
                 continue
-            msg = self._decode_frame(data[pos:pos + frame_len])
+            msg = self._decode_frame(data[pos:pos + frame_len], count=not resync)
             if msg is None:
-                pos += 1
+                pos, resync = pos + 1, True
                 continue
             out.append(msg)
-            pos += frame_len
+            pos, resync = pos + frame_len, False
         return out
 
     @staticmethod
@@ -91,27 +93,29 @@ class FrameDecoder:
             return None
         return _HEADER_V1 + data[pos + 1] + 2
 
-    def _decode_frame(self, frame: bytes) -> mavlink.MAVLink_message | None:
+    def _decode_frame(self, frame: bytes, count: bool = True) -> mavlink.MAVLink_message | None:
+        """The message in one complete frame, or None (rejects counted when ``count``)."""
+        rejects = self.rejects if count else RejectCounters()
         if frame[0] == _V2 and frame[2] & ~_IFLAG_SIGNED:
-            self.rejects["bad_flags"] += 1
+            rejects["bad_flags"] += 1
             return None
         try:
             msg = self._mav.decode(bytearray(frame))
         except mavlink.MAVError as exc:
-            self.rejects[_classify(str(exc))] += 1
+            rejects[_classify(str(exc))] += 1
             return None
         except Exception:  # pymavlink raising something unexpected on hostile input
             log.debug("pymavlink decode failed", exc_info=True)
-            self.rejects["malformed"] += 1
+            rejects["malformed"] += 1
             return None
         if isinstance(msg, mavlink.MAVLink_unknown) or msg.get_type() == "BAD_DATA":
-            self.rejects["unknown_msgid"] += 1
+            rejects["unknown_msgid"] += 1
             return None
         msgtype = mavlink.mavlink_map[msg.get_msgId()]
         payload_len = frame[1]
         wire_len = msgtype.unpacker.size
-        if (frame[0] == _V1 and payload_len != wire_len) or payload_len > wire_len:
-            self.rejects["bad_length"] += 1
+        if payload_len > wire_len:
+            rejects["bad_length"] += 1
             return None
         self.frames_ok += 1
         return msg
