@@ -21,6 +21,7 @@ COMMAND_MODULES: dict[str, str] = {
     "sitl": "sitl_bridge.commands.sitl",
     "keygen": "sitl_bridge.commands.keygen",
     "train": "sitl_bridge.commands.train",
+    "agent": "sitl_bridge.commands.agent",
 }
 
 log = logging.getLogger("swarmsearch")

@@ -28,18 +28,7 @@ from sim.geo import world_to_ned_m
 from sim.scenario import ObstacleSpec, Scenario, load_scenario
 from sitl_bridge.messages import RadarDetection
 from sitl_bridge.tracking import ObstacleTracker, TrackerConfig, cv_process_noise, cv_transition
-
-
-def tracker_config_for(scenario: Scenario, **overrides: Any) -> TrackerConfig:
-    """Tracker settings scaled to a scenario: prior speed from the UAV speed (obstacles are
-    slower), default radius from the largest obstacle, in metres and seconds."""
-    mpu = scenario.space.meters_per_unit
-    radii = [o.radius for o in scenario.obstacles] or (
-        [scenario.random_layout.obstacle_radius_range[1]] if scenario.random_layout else [1.0])
-    settings: dict[str, Any] = {"init_vel_sigma_m_s": max(scenario.speed_m_s, 0.5),
-                                "default_radius_m": max(radii) * mpu}
-    settings.update(overrides)
-    return TrackerConfig(**settings)
+from sitl_bridge.tracking.config import tracker_config_for
 
 
 def _patrol_truth(spec: ObstacleSpec, times_s: np.ndarray, mpu: float, step_s: float

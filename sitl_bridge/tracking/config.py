@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
+from sim.scenario import Scenario
 from sitl_bridge.tracking.association import ASSOCIATION_METHODS
 
 
@@ -57,3 +59,15 @@ class TrackerConfig:
                 raise ValueError(f"TrackerConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.default_radius_m < 0:
             raise ValueError(f"TrackerConfig.default_radius_m must be >= 0, got {self.default_radius_m}")
+
+
+def tracker_config_for(scenario: Scenario, **overrides: Any) -> TrackerConfig:
+    """Tracker settings scaled to a scenario: prior speed from the UAV speed (obstacles are
+    slower), default radius from the largest obstacle, in metres and seconds."""
+    mpu = scenario.space.meters_per_unit
+    radii = [o.radius for o in scenario.obstacles] or (
+        [scenario.random_layout.obstacle_radius_range[1]] if scenario.random_layout else [1.0])
+    settings: dict[str, Any] = {"init_vel_sigma_m_s": max(scenario.speed_m_s, 0.5),
+                                "default_radius_m": max(radii) * mpu}
+    settings.update(overrides)
+    return TrackerConfig(**settings)

@@ -1,0 +1,279 @@
+"""The per-UAV agent process: MAVLink link + zenoh swarm bus + obstacle tracker + policy.
+
+Lifecycle (:meth:`AgentRunner.run`):
+
+1. connect to the autopilot and wait until it is healthy;
+2. get airborne at the UAV's start altitude — a vehicle already in the air (an agent restarted
+   mid-mission) is never re-armed or taken off again — and enter OFFBOARD after streaming a
+   zero-velocity setpoint (``--dry-run`` skips all of this: nothing is armed or sent);
+3. every decision step (the scenario's ``step_s`` of swarm time): read telemetry, feed the
+   radar into the tracker (targets seen become found targets of the team), merge peers' team
+   messages and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`),
+   replace the streamed velocity setpoint, publish the team message, log the decision;
+4. when the team has found all targets: hold (or land / return to launch) and say so on the
+   bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
+
+A lost autopilot link stops commanding until the link is back; then OFFBOARD is re-entered.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sim.geo import world_to_ned_m
+from sim.scenario import Scenario
+from sitl_bridge.agent.clock import SwarmClock
+from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
+from sitl_bridge.agent.eventlog import EventLog
+from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate
+from sitl_bridge.bus import SwarmBus
+from sitl_bridge.links.base import AutopilotLink, LinkError, VehicleTelemetry
+from sitl_bridge.links.flight import ensure_airborne
+from sitl_bridge.team import TeamKnowledge
+from sitl_bridge.tracking import ObstacleTracker
+from sitl_bridge.tracking.config import tracker_config_for
+
+log = logging.getLogger(__name__)
+
+ON_COMPLETE = ("hold", "land", "rtl")
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    """How one agent flies. Times are swarm seconds unless named ``wall``."""
+
+    uav: int
+    swarm_id: str = "default"
+    on_complete: str = "hold"
+    dry_run: bool = False
+    greedy: bool = True
+    max_speed_m_s: float | None = None
+    max_mission_s: float | None = None
+    connect_timeout_s: float = 30.0
+    linger_s: float = 1.0
+
+
+@dataclass
+class AgentSummary:
+    """What the run did; written as the log's last record and returned."""
+
+    uav: int
+    outcome: str = "not started"
+    steps: int = 0
+    targets_found: int = 0
+    mission_complete: bool = False
+    took_off: bool = False
+    link_losses: int = 0
+    safety_counts: dict[str, int] = field(default_factory=dict)
+    latency_ms: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        lat = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
+        return {"uav": self.uav, "outcome": self.outcome, "steps": self.steps,
+                "targets_found": self.targets_found, "mission_complete": self.mission_complete,
+                "took_off": self.took_off, "link_losses": self.link_losses,
+                "safety_counts": self.safety_counts,
+                "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99))}
+
+
+class AgentRunner:
+    """One UAV's decision loop over ready-built parts (link, bus, policy); see the module doc."""
+
+    def __init__(self, scenario: Scenario, policy: Policy, link: AutopilotLink, bus: SwarmBus,
+                 options: AgentOptions, clock: SwarmClock, events: EventLog) -> None:
+        if options.on_complete not in ON_COMPLETE:
+            raise ValueError(f"on_complete must be one of {ON_COMPLETE}, got {options.on_complete!r}")
+        if not 0 <= options.uav < scenario.n_uav:
+            raise ValueError(f"--uav {options.uav} is not a UAV of scenario '{scenario.name}' "
+                             f"(0..{scenario.n_uav - 1})")
+        self.scenario = scenario
+        self.link = link
+        self.bus = bus
+        self.options = options
+        self.clock = clock
+        self.events = events
+        self.maker = DecisionMaker(scenario, policy, options.uav,
+                                   safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy)
+        self.tracker = ObstacleTracker(tracker_config_for(scenario))
+        self.team = TeamKnowledge(scenario, options.uav)
+        self.summary = AgentSummary(uav=options.uav)
+        self.stop_event = threading.Event()
+        self._seq = 0
+        self._mpu = scenario.space.meters_per_unit
+        self._radar_range_m = scenario.uav.radar_range * self._mpu
+        self._default_radius_m = 0.5 * self._mpu
+        self._commanding = False
+
+    # ----------------------------------------------------------------- lifecycle
+    def run(self) -> AgentSummary:
+        """Fly the mission; returns the summary (also logged). Never raises on Ctrl-C."""
+        try:
+            self._start()
+            self._loop()
+        except KeyboardInterrupt:
+            self.summary.outcome = "interrupted"
+        finally:
+            self._finish()
+        return self.summary
+
+    def start_altitude_m(self) -> float:
+        """Take-off altitude above home: the scenario start height of this UAV, metres."""
+        return float(self.scenario.uav.starts[self.options.uav][2] * self._mpu)
+
+    def _start(self) -> None:
+        self.summary.outcome = "connecting"
+        self.link.connect(self.options.connect_timeout_s)
+        self.link.wait_healthy(self.options.connect_timeout_s)
+        self._log_link("connected")
+        self._publish("starting")
+        if self.options.dry_run:
+            log.warning("dry run: not arming, not taking off, not sending setpoints")
+        else:
+            self.summary.took_off = ensure_airborne(self.link, self.start_altitude_m())
+            self.link.start_offboard((0.0, 0.0, 0.0))
+            self._commanding = True
+        self.summary.outcome = "searching"
+        self.start_s = self.clock.now()
+
+    def _loop(self) -> None:
+        step_s = self.scenario.space.step_s
+        next_wall = time.monotonic()
+        limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s
+        while not self.stop_event.is_set():
+            if self._tick():
+                return
+            if self.clock.now() - self.start_s > limit_s:
+                self.summary.outcome = "time limit"
+                log.warning("mission time limit of %.0f s reached", limit_s)
+                return
+            next_wall += self.clock.wall_seconds(step_s)
+            delay = next_wall - time.monotonic()
+            if delay < 0:
+                next_wall = time.monotonic()
+            elif self.stop_event.wait(delay):
+                return
+
+    def _finish(self) -> None:
+        try:
+            if self._commanding and self.link.link_alive():
+                self._complete_action()
+        except LinkError as exc:
+            log.warning("could not hand the vehicle back: %s", exc)
+        self._publish("done" if self.summary.mission_complete else "holding")
+        self.summary.targets_found = len(self.team.found_targets)
+        self.events.write("summary", self.clock.now(), **self.summary.as_dict(), bus=self.bus.stats())
+
+    def _complete_action(self) -> None:
+        action = self.options.on_complete
+        if action == "land":
+            self.link.land()
+        elif action == "rtl":
+            self.link.return_to_launch()
+        else:
+            self.link.hold()
+        self._commanding = False
+        self._log_link(f"mission end: {action}")
+
+    # ----------------------------------------------------------------- one step
+    def _tick(self) -> bool:
+        """One decision step; True when the mission is complete."""
+        t0 = time.perf_counter()
+        now = self.clock.now()
+        telemetry = self.link.telemetry()
+        if not self._link_ok(telemetry):
+            return False
+        self._ingest_bus(now, telemetry)
+        pos = np.asarray(telemetry.position_ned_m, float)
+        self.team.record_own_position(pos)
+        inputs = DecisionInputs(
+            pos_ned_m=pos, vel_ned_m_s=np.asarray(telemetry.velocity_ned_m_s, float),
+            obstacles=self._obstacles(now), peers=[PeerEstimate(p.pos_ned_m, p.vel_ned_m_s)
+                                                   for p in self.team.peers(now)],
+            visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps)
+        complete = self.team.all_found(self.scenario.n_targets)
+        decision = self.maker.decide(inputs)
+        if not complete and self._commanding:
+            self.link.set_velocity_ned(*decision.safe_vel_ned_m_s.tolist())
+        latency_ms = (time.perf_counter() - t0) * 1e3
+        self.summary.latency_ms.append(latency_ms)
+        for rule in decision.safety_fired:
+            self.summary.safety_counts[rule] = self.summary.safety_counts.get(rule, 0) + 1
+        self.events.write("decision", now, step=self.summary.steps, pos_ned_m=pos, action=decision.action,
+                          vel_ned_m_s=decision.safe_vel_ned_m_s, policy_vel_ned_m_s=decision.policy_vel_ned_m_s,
+                          safety=decision.safety_fired, tracks=len(inputs.obstacles), peers=len(inputs.peers),
+                          found=len(self.team.found_targets), latency_ms=latency_ms,
+                          sent=bool(self._commanding and not complete))
+        self.summary.steps += 1
+        if complete:
+            self.summary.mission_complete = True
+            self.summary.outcome = "complete"
+            self._publish("done")
+            log.info("team found all %d targets", self.scenario.n_targets)
+            if self._commanding:
+                self._complete_action()
+            self.stop_event.wait(self.clock.wall_seconds(0) + self.options.linger_s)
+            return True
+        self._publish("searching")
+        return False
+
+    def _link_ok(self, telemetry: VehicleTelemetry) -> bool:
+        if telemetry.link_alive:
+            if not self._commanding and not self.options.dry_run and self.summary.outcome == "link lost":
+                self._log_link("link back: re-entering offboard")
+                self.link.start_offboard((0.0, 0.0, 0.0))
+                self._commanding = True
+                self.summary.outcome = "searching"
+            return True
+        if self.summary.outcome != "link lost":
+            self.summary.link_losses += 1
+            self.summary.outcome = "link lost"
+            self._commanding = False
+            self._log_link("link lost: not commanding")
+        return False
+
+    def _ingest_bus(self, now: float, telemetry: VehicleTelemetry) -> None:
+        for event in self.bus.poll_peer_events():
+            self.team.peer_alive(event.uav, event.alive)
+            self.events.write("bus", now, peer=event.uav, alive=event.alive)
+        for msg, heard in self.bus.poll_team():
+            self.team.merge(msg, heard)
+        for radar, _heard in self.bus.poll_radar():
+            self.clock.observe(radar.stamp_s)
+            report = self.tracker.ingest(radar, sensor_pos_m=telemetry.position_ned_m,
+                                         sensor_range_m=self._radar_range_m)
+            for det in radar.detections:
+                if det.kind == "target":
+                    self.team.add_found_target(det.pos_ned_m, radar.stamp_s, found_by=self.options.uav,
+                                               target_id=det.sensor_id)
+            if report is not None and (report.initiated or report.deleted or report.confirmed_ids):
+                self.events.write("track", now, initiated=report.initiated, deleted=report.deleted,
+                                  confirmed_ids=report.confirmed_ids,
+                                  confirmed=len(self.tracker.tracks()))
+
+    def _obstacles(self, now: float) -> list[ObstacleEstimate]:
+        return [ObstacleEstimate(np.asarray(tr.pos_m), np.asarray(tr.vel_m_s),
+                                 tr.radius_m if tr.radius_m is not None else self._default_radius_m)
+                for tr in self.tracker.predict_to(now)]
+
+    def _publish(self, status: str) -> None:
+        telemetry = self.link.telemetry()
+        pos = telemetry.position_ned_m if telemetry.has_position else world_to_ned_m(
+            np.asarray(self.scenario.uav.starts[self.options.uav]), self._mpu)
+        vel = telemetry.velocity_ned_m_s if telemetry.has_position else np.zeros(3)
+        msg = self.team.team_message(self._seq, self.clock.now(), np.nan_to_num(pos), np.nan_to_num(vel), status,
+                                     mission_complete=self.summary.mission_complete)
+        self._seq += 1
+        try:
+            self.bus.publish_team(msg)
+        except Exception as exc:  # the bus must never take the agent down
+            log.warning("team publish failed: %s", exc)
+
+    def _log_link(self, what: str) -> None:
+        log.info("uav %d: %s", self.options.uav, what)
+        self.events.write("link", self.clock.now(), event=what)
