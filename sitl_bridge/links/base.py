@@ -207,3 +207,9 @@ def height_above_home_m(t: VehicleTelemetry) -> float:
         return t.relative_alt_m
     down = float(t.position_ned_m[2])
     return -down if math.isfinite(down) else -math.inf
+
+
+def takeoff_done(t: VehicleTelemetry, altitude_m: float) -> bool:
+    """Within :func:`takeoff_tolerance_m` of ``altitude_m`` and past the takeoff phase."""
+    return (height_above_home_m(t) >= altitude_m - takeoff_tolerance_m(altitude_m)
+            and t.landed_state == "IN_AIR")

@@ -26,14 +26,14 @@ from sitl_bridge.links.base import (
     LinkCallback,
     LinkError,
     VehicleTelemetry,
-    height_above_home_m,
-    takeoff_tolerance_m,
+    takeoff_done,
     validate_velocity,
 )
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
 from sitl_bridge.links.urls import parse_link_url
 
 log = logging.getLogger(__name__)
+core_log = logging.getLogger("mavsdk.core")
 
 _AUTOPILOT_NAMES = {0: "unknown", 1: "px4", 2: "ardupilot", 3: "generic"}
 
@@ -64,6 +64,7 @@ class MavsdkLink(AutopilotLink):
     def connect(self, timeout_s: float = 30.0) -> None:
         from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
 
+        _route_core_logs()
         kinds = {"ground_station": ComponentType.GROUND_STATION,
                  "companion_computer": ComponentType.COMPANION_COMPUTER}
         if self._component_type not in kinds:
@@ -202,9 +203,7 @@ class MavsdkLink(AutopilotLink):
             raise LinkError(f"mavsdk link: takeoff altitude must be a positive number of metres, got {altitude_m}")
         self._call("set takeoff altitude", self._action and self._action.set_takeoff_altitude, float(altitude_m))
         self._call("takeoff", self._action and self._action.takeoff)
-        tolerance = takeoff_tolerance_m(altitude_m)
-        self._store.wait_for(lambda t: height_above_home_m(t) >= altitude_m - tolerance, timeout_s,
-                             f"takeoff to {altitude_m:g} m")
+        self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
@@ -250,3 +249,20 @@ class MavsdkLink(AutopilotLink):
         self._stop_offboard()
         self._call("return to launch", self._action and self._action.return_to_launch)
 
+
+
+def _route_core_logs() -> None:
+    """Send the MAVSDK core's log lines (printed to stdout by default) to :mod:`logging`.
+
+    MAVSDK keeps one log callback per process; subscribing again replaces it with an equal one.
+    """
+    from mavsdk import LogLevel, log_subscribe
+
+    levels = {LogLevel.DEBUG: logging.DEBUG, LogLevel.INFO: logging.INFO, LogLevel.WARN: logging.WARNING,
+              LogLevel.ERROR: logging.ERROR}
+
+    def on_log(level: Any, message: str, _file: str | None, _line: int) -> bool:
+        core_log.log(levels.get(level, logging.INFO), "%s", message)
+        return True  # suppress MAVSDK's own printing
+
+    log_subscribe(on_log)

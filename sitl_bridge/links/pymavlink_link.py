@@ -30,8 +30,7 @@ from sitl_bridge.links.base import (
     LinkCallback,
     LinkError,
     VehicleTelemetry,
-    height_above_home_m,
-    takeoff_tolerance_m,
+    takeoff_done,
     validate_velocity,
 )
 from sitl_bridge.links.personality import PX4, Personality, personality_for
@@ -92,11 +91,10 @@ class PymavlinkLink(AutopilotLink):
                              accept_unsigned=self._accept_unsigned)
         self._io.start()
         try:
-            self._store.wait_for(lambda t: t.system_id != 0, timeout_s,
-                                 f"an autopilot HEARTBEAT on {self.url}" + self._heard_text())
-        except LinkError:
+            self._store.wait_for(lambda t: t.system_id != 0, timeout_s, f"an autopilot HEARTBEAT on {self.url}")
+        except LinkError as exc:
             self.close()
-            raise
+            raise LinkError(f"pymavlink link: {exc}{self._heard_text()}") from None
         self._commands = CommandChannel(self._io, self._sysid, self._store.clock)
         self._monitor.start()
         self._streamer.start()
@@ -107,7 +105,8 @@ class PymavlinkLink(AutopilotLink):
     def _heard_text(self) -> str:
         if self._io is None or not self._io.rejects:
             return ""
-        return f" (rejected: {dict(self._io.rejects)})"
+        hint = "; is the vehicle signing with the same key?" if self._io.rejects["bad_signature"] else ""
+        return f" (frames dropped: {dict(self._io.rejects)}{hint})"
 
     def _request_streams(self) -> None:
         commands = self._require_commands()
@@ -255,9 +254,7 @@ class PymavlinkLink(AutopilotLink):
             commands.command("takeoff", MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
         else:
             commands.command("takeoff", MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, 0, 0, float(altitude_m))
-        tolerance = takeoff_tolerance_m(altitude_m)
-        self._store.wait_for(lambda t: height_above_home_m(t) >= altitude_m - tolerance, timeout_s,
-                             f"takeoff to {altitude_m:g} m")
+        self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
