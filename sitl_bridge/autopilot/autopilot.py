@@ -80,6 +80,7 @@ class Autopilot:
         self.params = params
         self.state = FlightState()
         self.outbox: list[mavlink.MAVLink_message] = []
+        self.boots = 1
 
     # ------------------------------------------------------------------ status
 

@@ -189,6 +189,7 @@ class Fleet:
                 fresh = self._make_autopilot(i, boot_s=now_s)
                 fresh.params = ap.params  # parameters survive a reboot
                 ap.state, ap.config = fresh.state, fresh.config
+                ap.boots += 1
                 self.batch.pos_ned_m[i] = self.starts_ned_m[i]
                 self.batch.vel_ned_m_s[i] = 0.0
                 self.batch.yaw_rad[i] = 0.0

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_bridge.autopilot import telemetry as tm
 from sitl_bridge.autopilot.clock import Clock, SystemClock
 from sitl_bridge.autopilot.encoders import MessageBuilder, TelemetrySnapshot
 from sitl_bridge.autopilot.fleet import Fleet, FleetConfig, WorldTruth
@@ -80,6 +81,8 @@ class VehicleIO:
         self.decoders: dict[int, FrameDecoder] = {}
         self.tlog: TlogWriter | None = None
         self.sent_by_msgid: Counter[int] = Counter()
+        self.announced: tuple[int, bool] | None = None  # (mode, armed) of the last heartbeat
+        self.boots_seen = ap.boots
         bind_port = config.bind_base_port + index if config.bind_base_port else 0
         target_port = config.target_ports[index] if config.target_ports else config.base_port + index
         self._add_link("api", (config.bind_host, bind_port), (config.target_host, target_port))
@@ -162,9 +165,17 @@ class SitlServer:
             link.send(chunk)
 
     def _flush_replies(self, vio: VehicleIO) -> None:
+        """Send what the vehicle queued; a mode or arming change goes out in a heartbeat at
+        once, not at the next 1 Hz one (clients wait for it to confirm a mode switch)."""
         handler = vio.handler
         out = list(handler.outbox)
         handler.outbox.clear()
+        state = (int(vio.ap.state.mode), vio.ap.state.armed)
+        if state != vio.announced and not any(m.id == tm.HEARTBEAT for m in out):
+            out.append(vio.builder.heartbeat(self._snapshot, self.sim_time_s))
+        for msg in out:
+            if msg.id == tm.HEARTBEAT:
+                vio.announced = state
         if handler.deferred_requests:
             for msgid in handler.deferred_requests:
                 msg = vio.builder.build(msgid, self._snapshot, self.sim_time_s)
@@ -181,7 +192,7 @@ class SitlServer:
             messages = decoder.decode(data)
             if not messages:
                 continue
-            link.peer = addr
+            link.note_peer(addr, self.clock.monotonic())
             stamp = self.unix_us()
             for msg in messages:
                 if vio.tlog is not None:
@@ -207,6 +218,9 @@ class SitlServer:
         unix_us = self.unix_us()
         battery = self.fleet.battery_pct.tolist()
         for vio in self.vehicles:
+            if vio.ap.boots != vio.boots_seen:
+                vio.boots_seen = vio.ap.boots
+                vio.schedule.reset(now)
             due = vio.schedule.due(now)
             builder = vio.builder
             builder.unix_time_us, builder.battery_pct = unix_us, battery[vio.index]
@@ -223,6 +237,7 @@ class SitlServer:
         start = self.wall_start_s = clock.monotonic()
         next_tick = start
         next_stats = start + self.config.stats_interval_s
+        next_housekeeping = start + 1.0
         while not self._stop.is_set():
             now = clock.monotonic()
             if duration_s is not None and now - start >= duration_s:
@@ -234,6 +249,11 @@ class SitlServer:
                 if now - next_tick > MAX_LAG_S:
                     self.lag_resets += 1
                     next_tick = now
+                if now >= next_housekeeping:
+                    next_housekeeping = now + 1.0
+                    for vio in self.vehicles:
+                        for link in vio.links:
+                            link.expire_peers(now)
                 if now >= next_stats:
                     next_stats = now + self.config.stats_interval_s
                     self.log_stats(logging.INFO)

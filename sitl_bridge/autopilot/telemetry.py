@@ -61,13 +61,19 @@ class StreamSchedule:
         self._next_s: dict[int, float] = dict.fromkeys(self.interval_s, start_s)
         self._order = list(self.interval_s)
 
+    def reset(self, now_s: float) -> None:
+        """Back to the default rates (a reboot)."""
+        self.interval_s = dict(self._default_s)
+        self._next_s = dict.fromkeys(self.interval_s, now_s)
+
     def streamable(self, msgid: int) -> bool:
         return msgid in self.interval_s
 
     def set_interval_us(self, msgid: int, interval_us: float, now_s: float) -> bool:
         """SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, >0 microseconds.
-        Returns False if the message is not streamable or the value is invalid."""
-        if msgid not in self.interval_s or not math.isfinite(interval_us):
+        Returns False if the message is not streamable or the value is invalid. HEARTBEAT
+        keeps its rate: a link without heartbeats is a lost link to every client."""
+        if msgid not in self.interval_s or msgid == HEARTBEAT or not math.isfinite(interval_us):
             return False
         if interval_us == -1:
             self.interval_s[msgid] = None
