@@ -38,6 +38,9 @@ UNSIGNED_ALLOWED_MSGIDS = frozenset({109, 166})  # RADIO_STATUS, RADIO
 #: udpin: forget a peer after this long without a packet from it (MAVSDK uses 10 s).
 UDP_PEER_TIMEOUT_S = 10
 
+#: A datagram is re-scanned after at most this many frames that run past its end.
+MAX_RESCANS_PER_DATAGRAM = 64
+
 MessageHandler = Callable[[Any], None]
 
 
@@ -132,7 +135,7 @@ class MavlinkIO:
 
     def _read_ready(self) -> list[Any]:
         if self.url.is_udp:
-            return self._parse_datagram(self.conn.recv())
+            return self._parse_datagram(bytes(self.conn.recv()))
         messages = []
         for _ in range(256):  # stream link: drain what is buffered, then select again
             msg = self.conn.recv_msg()
@@ -142,17 +145,37 @@ class MavlinkIO:
         return messages
 
     def _parse_datagram(self, data: bytes) -> list[Any]:
-        """All frames of one UDP datagram; a partial frame left at its end is dropped."""
-        if not data:
-            return []
+        """All frames of one UDP datagram.
+
+        A frame that runs past the end of the datagram (truncated, or lying about its length)
+        is counted and scanning resumes at the next frame marker after its start, so good
+        frames behind it are still found; nothing is carried over to the next datagram.
+        """
         mav = self.conn.mav
-        messages = mav.parse_buffer(data) or []
-        if mav.buf_len() > 0:
+        messages: list[Any] = []
+        start = 0
+        for _ in range(MAX_RESCANS_PER_DATAGRAM):
+            if start >= len(data):
+                break
+            self._reset_parser()
+            messages.extend(mav.parse_buffer(data[start:]) or [])
+            if mav.buf_len() == 0:
+                break
             self.rejects["truncated"] += 1
-            mav.buf = bytearray()
-            mav.buf_index = 0
-            mav.expected_length = self.mavlink.HEADER_LEN_V1 + 2
+            stuck_at = start + mav.buf_index
+            markers = [i for i in (data.find(b"\xfd", stuck_at + 1), data.find(b"\xfe", stuck_at + 1)) if i >= 0]
+            if not markers:
+                break
+            start = min(markers)
+        self._reset_parser()
         return messages
+
+    def _reset_parser(self) -> None:
+        mav = self.conn.mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = self.mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
 
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":

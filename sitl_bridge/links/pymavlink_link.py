@@ -91,7 +91,8 @@ class PymavlinkLink(AutopilotLink):
                              accept_unsigned=self._accept_unsigned)
         self._io.start()
         try:
-            self._store.wait_for(lambda t: t.system_id != 0, timeout_s, f"an autopilot HEARTBEAT on {self.url}")
+            source = "" if self._expected_sysid is None else f" from system id {self._expected_sysid}"
+            self._store.wait_for(lambda t: t.system_id != 0, timeout_s, f"an autopilot HEARTBEAT{source} on {self.url}")
         except LinkError as exc:
             self.close()
             raise LinkError(f"pymavlink link: {exc}{self._heard_text()}") from None

@@ -151,7 +151,12 @@ def test_fly_hold_reconnect_airborne_land(backend: str, sitl: Sitl, links: list[
         after = relink.telemetry()
         assert after.flight_mode == "HOLD", "ensure_airborne changed the mode of a flying vehicle"
         assert after.armed and abs(after.position_ned_m[2] - before.position_ned_m[2]) < 0.5
-        if again == other:
+        if again == backend:
+            relink.return_to_launch()
+            wait_until(lambda link=relink: link.telemetry().flight_mode == "RETURN_TO_LAUNCH", 10.0, "RTL mode")
+            relink.hold()  # back to Hold before the next agent restart
+            assert relink.telemetry().flight_mode == "HOLD"
+        else:
             fly_and_check_velocity(relink)  # the restarted agent can command it
             relink.land(timeout_s=60.0)
             assert relink.telemetry().landed_state == "ON_GROUND"
@@ -181,6 +186,17 @@ def test_link_loss_detected_within_3_s_and_recovered(backend: str, sitl: Sitl, l
     assert link.link_alive()
     link.wait_healthy(30.0)
     assert not link.is_airborne()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_system_id_selects_the_vehicle(backend: str, sitl: Sitl, links: list[AutopilotLink]) -> None:
+    port = free_udp_port()
+    sitl.start(port)
+    link = connect(links, backend, port, system_id=1)
+    assert link.telemetry().system_id == 1
+    link.close()
+    with pytest.raises(LinkError, match="system id 2"):
+        open_link(backend, f"udpin://127.0.0.1:{port}", connect_timeout_s=2.0, system_id=2)
 
 
 def _frames_from(tlog: Path, sysid: int, key: bytes) -> list[tuple[str, bool]]:
