@@ -17,6 +17,7 @@ from collections.abc import Sequence
 #: subcommand name -> module path. Order is the order ``--help`` lists them in.
 COMMAND_MODULES: dict[str, str] = {
     "scenario": "sitl_bridge.commands.scenario",
+    "eval": "sitl_bridge.commands.evaluate",
     "bench": "sitl_bridge.commands.bench",
     "sitl": "sitl_bridge.commands.sitl",
     "keygen": "sitl_bridge.commands.keygen",

@@ -1,0 +1,222 @@
+"""Lane geometry of the coordinated boustrophedon sweep, from the radar and the space.
+
+The search region (where targets may lie) is the space shrunk by ``margin`` on every side
+(the scenario's ``random_layout.margin`` when it has one, else :data:`DEFAULT_REGION_MARGIN`).
+It is divided in x into one strip per UAV (UAVs take strips in the order of their start x).
+
+A lane is a straight pass at one altitude. A target at cross-track offset ``dx`` and height
+offset ``dz`` from a lane is seen when ``dx^2 + dz^2 <= R^2``; to be seen on at least ``k``
+steps of the pass (each step detects with probability p, so a target at the worst spot is
+missed with probability ``(1 - p)^k <= miss_prob``) it must satisfy
+``dx^2 + dz^2 <= R_eff^2 = R^2 - (k * speed / 2)^2``. With ``n_x`` lanes per strip of width
+``W`` and ``n_z`` altitude layers over a height ``H``, every point is covered when
+``(W / (2 n_x))^2 + (H / (2 n_z))^2 <= R_eff^2``; we take the (n_x, n_z) of least flight
+length (ties: fewer layers). Lanes stop ``slack = sqrt(R_eff^2 - (W/2n_x)^2 - (H/2n_z)^2)``
+inside the region's ends, which they still cover.
+
+Action sets that can fly south (-Y) sweep north-south lanes (lanes run along y, spaced in x).
+``paper5`` cannot: one lane per strip simply flies north; otherwise it sweeps east-west rows
+stepping north, each row flown at every altitude layer before the next.
+
+All legs are axis-aligned (altitude first, then x, then y) so discrete axis moves follow them
+exactly. World units throughout (x east, y north, z up).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.actions import ActionSet
+from sim.scenario import Scenario
+
+DEFAULT_REGION_MARGIN = 0.5
+MAX_LAYERS = 8
+
+
+@dataclass(frozen=True)
+class SweepGeometry:
+    """The chosen lane layout. region_lo/hi (3,) world units; n_lanes per strip across it;
+    altitudes (n_z,); lane_half_width, layer_half_height and end_slack in world units."""
+
+    region_lo: np.ndarray
+    region_hi: np.ndarray
+    n_lanes: int
+    altitudes: tuple[float, ...]
+    lane_half_width: float
+    layer_half_height: float
+    end_slack: float
+    north_only: bool
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """Waypoints per UAV, padded: waypoints (U, K, 3); count (U,) valid entries; wrap_to (U,)
+    the index the sweep continues from after the last waypoint (the plan loops)."""
+
+    waypoints: np.ndarray
+    count: np.ndarray
+    wrap_to: np.ndarray
+    geometry: SweepGeometry
+
+
+def can_fly(action_set: ActionSet, direction: tuple[float, float, float]) -> bool:
+    """Whether the set has a move along ``direction`` (the continuous set has every move)."""
+    if action_set.directions is None:
+        return True
+    return bool((action_set.directions @ np.asarray(direction, float) > 0.99).any())
+
+
+def effective_radius(radar_range: float, speed: float, detection_prob: float, miss_prob: float = 1e-3) -> float:
+    """R_eff of the module docstring: the offset within which a pass sees a target on >= k steps."""
+    k = 1 if detection_prob >= 1.0 else math.ceil(math.log(miss_prob) / math.log(1.0 - detection_prob))
+    return math.sqrt(max(radar_range ** 2 - (k * speed / 2.0) ** 2, 1e-12))
+
+
+def search_region(scenario: Scenario, margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) corners of the region the sweep must cover, world units."""
+    if margin is None:
+        rl = scenario.random_layout
+        margin = rl.margin if (scenario.layout == "random" and rl is not None) else DEFAULT_REGION_MARGIN
+    size = np.asarray(scenario.space.size, float)
+    margin_v = np.minimum(float(margin), size / 4.0)
+    return margin_v.copy(), size - margin_v
+
+
+def choose_geometry(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
+                    miss_prob: float = 1e-3) -> SweepGeometry:
+    """The least-flight (n_x lanes, n_z layers) layout that covers the region (module docstring)."""
+    lo, hi = search_region(scenario, margin)
+    width = (hi[0] - lo[0]) / scenario.n_uav
+    height, length = hi[2] - lo[2], hi[1] - lo[1]
+    r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed,
+                             scenario.sensing.target_detection_prob, miss_prob)
+    north_only = not can_fly(action_set, (0.0, -1.0, 0.0))
+    best: tuple[float, int, int] | None = None
+    for n_z in range(1, MAX_LAYERS + 1):
+        half_h = height / (2 * n_z)
+        if half_h >= r_eff:
+            continue
+        n_x = max(1, math.ceil(width / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9))
+        lanes = n_x * n_z
+        if north_only and lanes > 1:  # east-west rows stepping north: rows spaced like lanes
+            n_rows = max(1, math.ceil(length / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9))
+            cost = n_rows * n_z * width + length
+        else:
+            cost = lanes * length + n_x * width + height
+        if best is None or cost < best[0] - 1e-9:
+            best = (cost, n_x, n_z)
+    if best is None:
+        raise ValueError(f"scenario '{scenario.name}': radar_range {scenario.uav.radar_range} is too short to "
+                         f"sweep a {height:g}-unit-high region in <= {MAX_LAYERS} layers")
+    _, n_x, n_z = best
+    half_h = height / (2 * n_z)
+    if north_only and n_x * n_z > 1:
+        n_lanes = max(1, math.ceil(length / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9))
+        half_w = length / (2 * n_lanes)
+        slack = math.sqrt(max(r_eff ** 2 - half_w ** 2 - half_h ** 2, 0.0))
+    else:
+        n_lanes, half_w = n_x, width / (2 * n_x)
+        slack = math.sqrt(max(r_eff ** 2 - half_w ** 2 - half_h ** 2, 0.0))
+    altitudes = tuple(float(lo[2] + (k + 0.5) * height / n_z) for k in range(n_z))
+    return SweepGeometry(region_lo=lo, region_hi=hi, n_lanes=n_lanes, altitudes=altitudes,
+                         lane_half_width=half_w, layer_half_height=half_h, end_slack=slack,
+                         north_only=north_only)
+
+
+def _axis_legs(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """Waypoints from start to goal moving z, then x, then y (axis-aligned legs)."""
+    a = np.array([start[0], start[1], goal[2]])
+    b = np.array([goal[0], start[1], goal[2]])
+    return [a, b, goal.astype(float)]
+
+
+def _ns_lanes(geo: SweepGeometry, x_lo: float, x_hi: float, start: np.ndarray) -> list[np.ndarray]:
+    """North-south boustrophedon of one strip: every layer, lanes alternating direction."""
+    xs = [x_lo + (j + 0.5) * (x_hi - x_lo) / geo.n_lanes for j in range(geo.n_lanes)]
+    if abs(xs[-1] - start[0]) < abs(xs[0] - start[0]):
+        xs = xs[::-1]
+    y_a = min(geo.region_lo[1] + geo.end_slack, (geo.region_lo[1] + geo.region_hi[1]) / 2)
+    y_b = max(geo.region_hi[1] - geo.end_slack, y_a)
+    ends = (y_a, y_b) if abs(start[1] - y_a) <= abs(start[1] - y_b) else (y_b, y_a)
+    points, north = [], 0
+    for k, z in enumerate(geo.altitudes):
+        for x in (xs if k % 2 == 0 else xs[::-1]):
+            first, last = ends if north % 2 == 0 else ends[::-1]
+            points += [np.array([x, first, z]), np.array([x, last, z])]
+            north += 1
+    return points
+
+
+def _north_rows(geo: SweepGeometry, x_lo: float, x_hi: float, start: np.ndarray) -> list[np.ndarray]:
+    """North-only sweep of one strip: east-west rows stepping north, every layer per row."""
+    x_mid = (x_lo + x_hi) / 2
+    if geo.n_lanes == 1 and len(geo.altitudes) == 1:  # a single lane flies straight north
+        y_a = max(min(geo.region_lo[1] + geo.end_slack, (geo.region_lo[1] + geo.region_hi[1]) / 2), start[1])
+        y_b = max(geo.region_hi[1] - geo.end_slack, y_a)
+        z = geo.altitudes[0]
+        return [np.array([x_mid, y_a, z]), np.array([x_mid, y_b, z])]
+    slack_x = min(geo.end_slack, (x_hi - x_lo) / 2)
+    x_ends = [x_lo + slack_x, x_hi - slack_x]
+    if abs(start[0] - x_ends[1]) < abs(start[0] - x_ends[0]):
+        x_ends = x_ends[::-1]
+    length = geo.region_hi[1] - geo.region_lo[1]
+    points, east = [], 0
+    for i in range(geo.n_lanes):
+        y = max(geo.region_lo[1] + (i + 0.5) * length / geo.n_lanes, start[1])
+        for z in (geo.altitudes if i % 2 == 0 else geo.altitudes[::-1]):
+            a, b = x_ends if east % 2 == 0 else x_ends[::-1]
+            points += [np.array([a, y, z]), np.array([b, y, z])]
+            east += 1
+    return points
+
+
+def _with_transits(start: np.ndarray, lane_points: list[np.ndarray]) -> list[np.ndarray]:
+    """Insert axis-aligned transit waypoints before and between lane points."""
+    out: list[np.ndarray] = []
+    here = start
+    for point in lane_points:
+        for leg in _axis_legs(here, point):
+            if not out or np.abs(leg - out[-1]).max() > 1e-9:
+                out.append(leg)
+        here = point
+    if np.abs(out[0] - start).max() <= 1e-9 and len(out) > 1:
+        out = out[1:]
+    return out
+
+
+def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
+               miss_prob: float = 1e-3) -> SweepPlan:
+    """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
+
+    After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
+    UAV patrols east-west along its last row.
+    """
+    geo = choose_geometry(scenario, action_set, margin, miss_prob)
+    starts = np.asarray(scenario.uav.starts, float)
+    order = np.argsort(starts[:, 0], kind="stable")
+    width = (geo.region_hi[0] - geo.region_lo[0]) / scenario.n_uav
+    plans: list[list[np.ndarray]] = [[] for _ in range(scenario.n_uav)]
+    wraps = np.zeros(scenario.n_uav, np.int64)
+    for strip, u in enumerate(order):
+        x_lo = geo.region_lo[0] + strip * width
+        lanes = (_north_rows if geo.north_only else _ns_lanes)(geo, x_lo, x_lo + width, starts[u])
+        sweep = _with_transits(starts[u], lanes)
+        if geo.north_only:
+            last = sweep[-1]
+            loop = [np.array([x_lo + width * f, last[1], last[2]]) for f in (0.25, 0.75)]
+            wraps[u] = len(sweep)
+            sweep = sweep + loop
+        else:  # fly the lanes back in reverse, then forward again from the first lane point
+            first = next(i for i, w in enumerate(sweep) if np.abs(w - lanes[0]).max() <= 1e-9)
+            wraps[u] = first + 1
+            sweep = sweep + sweep[-2:first - 1 if first else None:-1]
+        plans[u] = sweep
+    count = np.array([len(p) for p in plans], np.int64)
+    waypoints = np.zeros((scenario.n_uav, int(count.max()), 3))
+    for u, plan in enumerate(plans):
+        waypoints[u, : len(plan)] = plan
+        waypoints[u, len(plan):] = plan[-1]
+    return SweepPlan(waypoints=waypoints, count=count, wrap_to=wraps, geometry=geo)

@@ -1,0 +1,47 @@
+"""Policy resolution for evaluation: a baseline name, a shipped trained policy or a policy file
+becomes a controller factory (:func:`resolve_controller`, the one place to extend).
+
+Trained policies act through :class:`policy.policy_controller.RuntimeController` (the numpy
+:class:`policy.runtime.PolicyRuntime`, no torch), checked against the scenario when loaded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from policy.baselines import BASELINE_NAMES, Controller, get_baseline
+from sim.scenario import Scenario
+
+MODES = ("greedy", "sampled")
+
+
+def _shipped_policy_names() -> list[str]:
+    from policy.artifact import shipped_policy_names
+
+    return shipped_policy_names()
+
+
+def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
+                       mode: str = "greedy") -> Callable[[], Controller]:
+    """A zero-argument factory of fresh controllers for ``name_or_path``.
+
+    Baseline names (:data:`~policy.baselines.BASELINE_NAMES`) come first; otherwise a shipped
+    policy name or a path to a ``.npz`` policy file, loaded once here (so a bad file fails before
+    any episode runs) and checked against ``scenario``. ``mode``: greedy (most probable action)
+    or sampled (seeded). Raises ValueError naming the baselines and shipped policies for an
+    unknown name.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {list(MODES)}, got '{mode}'")
+    if name_or_path in BASELINE_NAMES:
+        return lambda: get_baseline(name_or_path, scenario, seed)
+    path = Path(name_or_path)
+    shipped = _shipped_policy_names()
+    if not (path.suffix == ".npz" or path.exists() or name_or_path in shipped):
+        raise ValueError(f"unknown policy '{name_or_path}': baselines are {list(BASELINE_NAMES)}, shipped "
+                         f"policies are {shipped}, or give a path to a .npz policy file")
+    from policy.policy_controller import RuntimeController
+
+    loaded = RuntimeController.from_file(name_or_path, scenario, greedy=mode == "greedy", seed=seed)
+    return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)
