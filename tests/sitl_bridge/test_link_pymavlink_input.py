@@ -167,3 +167,60 @@ def test_heartbeats_of_other_systems_are_ignored(port_and_link: tuple[int, Pymav
         link.close()
         other.close()
         ground_station.close()
+
+
+class TcpVehicle:
+    """A TCP server that accepts one client and sends it a HEARTBEAT every 0.1 s."""
+
+    def __init__(self) -> None:
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.received = bytearray()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        self.listener.settimeout(0.1)
+        while not self._stop.is_set():
+            try:
+                client, _ = self.listener.accept()
+            except TimeoutError:
+                continue
+            client.settimeout(0.1)
+            with client:
+                while not self._stop.is_set():
+                    hb = mavlink.MAVLink_heartbeat_message(
+                        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_HOLD, mavlink.MAV_STATE_STANDBY, 3)
+                    try:
+                        client.sendall(hb.pack(self.mav))
+                        self.received += client.recv(4096)
+                    except TimeoutError:
+                        continue
+                    except OSError:
+                        break
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.listener.close()
+
+
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_tcp_url_connects_both_backends(backend: str) -> None:
+    from sitl_bridge.links import open_link
+
+    vehicle = TcpVehicle()
+    link = None
+    try:
+        link = open_link(backend, f"tcpout://127.0.0.1:{vehicle.port}", connect_timeout_s=10.0)
+        snapshot = link.telemetry()
+        assert (snapshot.system_id, snapshot.flight_mode) == (1, "HOLD")
+        assert link.link_alive()
+        wait_until(lambda: len(vehicle.received) > 0, 10.0, "the link to send its own frames over TCP")
+    finally:
+        if link is not None:
+            link.close()
+        vehicle.close()
