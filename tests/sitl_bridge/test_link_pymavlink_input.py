@@ -125,11 +125,13 @@ def test_garbage_is_counted_and_the_link_keeps_working(port_and_link: tuple[int,
             vehicle.send(rng.integers(0, 256, int(rng.integers(0, 300)), dtype=np.uint8).tobytes())
         for data in (bytes(bad_crc), bytes(lying), b"\xfd", b"\xfe\x00", b""):
             vehicle.send(data)
-        vehicle.send(bytes(lying) + good)  # a lying frame first in the datagram: the good one after it survives
-        wait_until(lambda: link.telemetry().has_position, 10.0, "the good LOCAL_POSITION_NED")
+        # A lying frame first in the datagram: the good one after it must survive. (Re-sent
+        # until it arrives: the kernel may drop datagrams while the flood above is read.)
+        wait_until(lambda: (vehicle.send(bytes(lying) + good), link.telemetry().has_position)[1], 10.0,
+                   "the good LOCAL_POSITION_NED behind a lying frame")
         np.testing.assert_allclose(link.telemetry().position_ned_m, [1.0, 2.0, -3.0])
-        vehicle.send(vehicle.heartbeat(armed=True))
-        wait_until(lambda: link.telemetry().armed, 10.0, "a heartbeat after the garbage")
+        wait_until(lambda: (vehicle.send(vehicle.heartbeat(armed=True)), link.telemetry().armed)[1], 10.0,
+                   "a heartbeat after the garbage")
         rejects = link.rejects
         assert rejects.get("bad_data", 0) > 0, rejects
         assert rejects.get("handler_error", 0) == 0, rejects
