@@ -35,28 +35,75 @@ CELL_COUNT, CELL_FULL_V, CELL_EMPTY_V = 4, 4.15, 3.5
 UINT16_MAX, INT16_MAX = 65535, 32767
 
 
-class TelemetrySnapshot:
-    """The batch at one tick, converted for encoding: lists indexed by vehicle."""
+#: The 50 Hz streams, encoded for the whole fleet at once: numpy records laid out exactly
+#: as pymavlink's payload structs (little-endian, wire order, no padding).
+HOT_DTYPES: dict[int, np.dtype] = {
+    tm.GLOBAL_POSITION_INT: np.dtype([("t", "<u4"), ("lat", "<i4"), ("lon", "<i4"), ("alt", "<i4"),
+                                      ("rel", "<i4"), ("vx", "<i2"), ("vy", "<i2"), ("vz", "<i2"), ("hdg", "<u2")]),
+    tm.LOCAL_POSITION_NED: np.dtype([("t", "<u4"), ("p", "<f4", (3,)), ("v", "<f4", (3,))]),
+    tm.ATTITUDE: np.dtype([("t", "<u4"), ("rpy", "<f4", (3,)), ("rates", "<f4", (3,))]),
+    tm.ATTITUDE_QUATERNION: np.dtype([("t", "<u4"), ("q", "<f4", (4,)), ("rates", "<f4", (3,)),
+                                      ("offset", "<f4", (4,))]),
+}
+HOT_CLASSES = {msgid: mavlink.mavlink_map[msgid] for msgid in HOT_DTYPES}
 
-    def __init__(self, batch: MulticopterBatch, origin: GeoOrigin) -> None:
+
+class TelemetrySnapshot:
+    """The batch at one tick, converted for encoding: lists indexed by vehicle, and the
+    payloads of the 50 Hz streams for all vehicles (:meth:`payload`)."""
+
+    def __init__(self, batch: MulticopterBatch, origin: GeoOrigin, now_s: float = 0.0) -> None:
         pos, vel = batch.pos_ned_m, batch.vel_ned_m_s
         geo = origin.ned_to_geodetic(pos)
         roll, pitch = batch.roll_pitch_rad()
         yaw = batch.yaw_rad
         quat = euler_to_quaternion(roll, pitch, yaw)
-        self.lat_e7 = np.rint(geo[:, 0] * 1e7).astype(np.int64).tolist()
-        self.lon_e7 = np.rint(geo[:, 1] * 1e7).astype(np.int64).tolist()
-        self.alt_mm = np.rint(geo[:, 2] * 1e3).astype(np.int64).tolist()
-        self.rel_alt_mm = np.rint(-pos[:, 2] * 1e3).astype(np.int64).tolist()
+        self._n, self._boot_ms = pos.shape[0], int(now_s * 1000.0) & 0xFFFFFFFF
+        self._arrays = {"pos": pos, "vel": vel, "rpy": np.stack((roll, pitch, yaw), axis=1),
+                        "yawspeed": batch.yaw_rate_rad_s, "q": quat}
+        self._blobs: dict[int, bytes] = {}
+        lat_e7, lon_e7 = np.rint(geo[:, 0] * 1e7).astype(np.int64), np.rint(geo[:, 1] * 1e7).astype(np.int64)
+        alt_mm, rel_alt_mm = np.rint(geo[:, 2] * 1e3).astype(np.int64), np.rint(-pos[:, 2] * 1e3).astype(np.int64)
         vel_cm = np.clip(np.rint(vel * 100.0), -32768, 32767).astype(np.int64)
+        hdg_cdeg = np.rint(np.degrees(yaw) * 100.0).astype(np.int64) % 36000
+        self._ints = {"lat": lat_e7, "lon": lon_e7, "alt": alt_mm, "rel": rel_alt_mm, "vel_cm": vel_cm,
+                      "hdg": hdg_cdeg}
+        self.lat_e7, self.lon_e7, self.alt_mm = lat_e7.tolist(), lon_e7.tolist(), alt_mm.tolist()
+        self.rel_alt_mm = rel_alt_mm.tolist()
         self.vx_cm, self.vy_cm, self.vz_cm = (vel_cm[:, k].tolist() for k in range(3))
-        self.hdg_cdeg = (np.rint(np.degrees(yaw) * 100.0).astype(np.int64) % 36000).tolist()
+        self.hdg_cdeg = hdg_cdeg.tolist()
         self.ground_speed_m_s = np.hypot(vel[:, 0], vel[:, 1]).tolist()
         self.x, self.y, self.z = (pos[:, k].tolist() for k in range(3))
         self.vx, self.vy, self.vz = (vel[:, k].tolist() for k in range(3))
         self.roll, self.pitch, self.yaw = roll.tolist(), pitch.tolist(), yaw.tolist()
         self.yawspeed = batch.yaw_rate_rad_s.tolist()
         self.q = quat.tolist()
+
+    def payload(self, msgid: int, i: int) -> bytes:
+        """Vehicle i's payload of hot stream ``msgid`` (full length, as pymavlink packs it)."""
+        blob = self._blobs.get(msgid)
+        if blob is None:
+            blob = self._blobs[msgid] = self._encode_all(msgid)
+        size = HOT_DTYPES[msgid].itemsize
+        return blob[i * size:(i + 1) * size]
+
+    def _encode_all(self, msgid: int) -> bytes:
+        rec = np.zeros(self._n, dtype=HOT_DTYPES[msgid])
+        rec["t"] = self._boot_ms
+        a, ints = self._arrays, self._ints
+        if msgid == tm.GLOBAL_POSITION_INT:
+            for name in ("lat", "lon", "alt", "rel", "hdg"):
+                rec[name] = ints[name]
+            rec["vx"], rec["vy"], rec["vz"] = ints["vel_cm"][:, 0], ints["vel_cm"][:, 1], ints["vel_cm"][:, 2]
+        elif msgid == tm.LOCAL_POSITION_NED:
+            rec["p"], rec["v"] = a["pos"], a["vel"]
+        elif msgid == tm.ATTITUDE:
+            rec["rpy"] = a["rpy"]
+            rec["rates"][:, 2] = a["yawspeed"]
+        else:
+            rec["q"] = a["q"]
+            rec["rates"][:, 2] = a["yawspeed"]
+        return rec.tobytes()
 
 
 class MessageBuilder:

@@ -20,18 +20,23 @@ import threading
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot import telemetry as tm
 from sitl_bridge.autopilot.clock import Clock, SystemClock
-from sitl_bridge.autopilot.encoders import MessageBuilder, TelemetrySnapshot
+from sitl_bridge.autopilot.encoders import HOT_CLASSES, MessageBuilder, TelemetrySnapshot
+from sitl_bridge.autopilot.fastframe import frame_v2
 from sitl_bridge.autopilot.fleet import Fleet, FleetConfig, WorldTruth
 from sitl_bridge.autopilot.framing import FrameDecoder, RejectCounters
 from sitl_bridge.autopilot.handler import VehicleHandler
 from sitl_bridge.autopilot.link import MAX_DATAGRAM_BYTES, UdpLink
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.autopilot.tlog import TlogWriter
+
+if TYPE_CHECKING:
+    from sitl_bridge.autopilot.radar import WorldPublisher
 
 log = logging.getLogger(__name__)
 
@@ -113,8 +118,10 @@ class VehicleIO:
 class SitlServer:
     """N simulated PX4-like vehicles behind UDP sockets (see module docstring)."""
 
-    def __init__(self, config: ServerConfig, clock: Clock | None = None, world: WorldTruth | None = None) -> None:
+    def __init__(self, config: ServerConfig, clock: Clock | None = None, world: WorldTruth | None = None,
+                 publisher: WorldPublisher | None = None) -> None:
         self.config = config
+        self.publisher = publisher
         self.clock = clock or SystemClock()
         self.fleet = Fleet(config.fleet, world)
         self.sim_time_s = 0.0
@@ -145,15 +152,22 @@ class SitlServer:
 
     # ------------------------------------------------------------------ sending
 
-    def _send(self, vio: VehicleIO, messages: list[mavlink.MAVLink_message]) -> None:
+    def _send(self, vio: VehicleIO, messages: list) -> None:
+        """Frame, log and send messages: pymavlink messages, or (class, payload) pairs of
+        the hot streams (framed by :func:`.fastframe.frame_v2`, byte for byte the same)."""
         if not messages:
             return
-        enc, tlog, stamp = vio.encoder, vio.tlog, self.unix_us()
+        enc, tlog, stamp, sent = vio.encoder, vio.tlog, self.unix_us(), vio.sent_by_msgid
         chunk = bytearray()
         for msg in messages:
-            frame = msg.pack(enc)
+            if type(msg) is tuple:
+                cls, payload = msg
+                frame = frame_v2(cls, payload, enc.seq, enc.srcSystem, enc.srcComponent)
+                sent[cls.id] += 1
+            else:
+                frame = msg.pack(enc)
+                sent[msg.id] += 1
             enc.seq = (enc.seq + 1) & 0xFF
-            vio.sent_by_msgid[msg.id] += 1
             if tlog is not None:
                 tlog.write(frame, stamp)
             if len(chunk) + len(frame) > MAX_DATAGRAM_BYTES:
@@ -171,10 +185,10 @@ class SitlServer:
         out = list(handler.outbox)
         handler.outbox.clear()
         state = (int(vio.ap.state.mode), vio.ap.state.armed)
-        if state != vio.announced and not any(m.id == tm.HEARTBEAT for m in out):
+        if state != vio.announced and not any(getattr(m, "id", None) == tm.HEARTBEAT for m in out):
             out.append(vio.builder.heartbeat(self._snapshot, self.sim_time_s))
         for msg in out:
-            if msg.id == tm.HEARTBEAT:
+            if getattr(msg, "id", None) == tm.HEARTBEAT:
                 vio.announced = state
         if handler.deferred_requests:
             for msgid in handler.deferred_requests:
@@ -214,7 +228,9 @@ class SitlServer:
         self.sim_time_s += self.dt_s
         self.ticks += 1
         now = self.sim_time_s
-        snap = self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin)
+        if self.publisher is not None:
+            self.publisher.on_tick(now, self.unix_start_s + now, self.fleet)
+        snap = self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin, now)
         unix_us = self.unix_us()
         battery = self.fleet.battery_pct.tolist()
         for vio in self.vehicles:
@@ -226,6 +242,10 @@ class SitlServer:
             builder.unix_time_us, builder.battery_pct = unix_us, battery[vio.index]
             out = vio.handler.outbox
             for msgid in due:
+                hot = HOT_CLASSES.get(msgid)
+                if hot is not None:
+                    out.append((hot, snap.payload(msgid, vio.index)))
+                    continue
                 msg = builder.build(msgid, snap, now)
                 if msg is not None:
                     out.append(msg)

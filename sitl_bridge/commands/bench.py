@@ -21,6 +21,7 @@ examples:
 #: sub-benchmark name -> module path. Order is the order ``--help`` lists them in.
 BENCHMARKS: dict[str, str] = {
     "env": "sitl_bridge.bench.env_bench",
+    "sitl": "sitl_bridge.bench.sitl_bench",
 }
 
 

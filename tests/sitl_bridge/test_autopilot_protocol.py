@@ -208,3 +208,28 @@ def test_sys_status_health_bits_follow_readiness():
     assert ready.onboard_control_sensors_health & prearm and ready.onboard_control_sensors_health & gps
     home = builder.home_position(snap, 1.5)
     assert home.latitude == pytest.approx(h.fleet.origin.ned_to_geodetic(h.pos())[0] * 1e7, abs=1)
+
+
+def test_fast_frames_of_the_50hz_streams_equal_pymavlink_bytes():
+    import numpy as np
+
+    from sitl_bridge.autopilot.encoders import HOT_CLASSES, HOT_DTYPES, TelemetrySnapshot
+    from sitl_bridge.autopilot.fastframe import frame_v2
+
+    h = FleetHarness(n=5)
+    rng = np.random.default_rng(3)
+    b = h.fleet.batch
+    b.pos_ned_m[:] = rng.uniform(-200, 200, (5, 3))
+    b.vel_ned_m_s[:] = rng.uniform(-15, 15, (5, 3))
+    b.vel_ned_m_s[0] = 0.0  # trailing zeros are truncated the same way
+    b.accel_ned_m_s2[:] = rng.uniform(-3, 3, (5, 3))
+    b.yaw_rad[:] = rng.uniform(-3.1, 3.1, 5)
+    b.yaw_rate_rad_s[:] = rng.uniform(-1, 1, 5)
+    snap = TelemetrySnapshot(b, h.fleet.origin, 12.345)
+    for msgid, cls in HOT_CLASSES.items():
+        assert HOT_DTYPES[msgid].itemsize == cls.unpacker.size
+        for i in range(5):
+            enc = mavlink.MAVLink(None, srcSystem=i + 1, srcComponent=1)
+            enc.seq = 17
+            reference = h.handlers[i].builder.build(msgid, snap, 12.345).pack(enc)
+            assert frame_v2(cls, snap.payload(msgid, i), 17, i + 1, 1) == reference, cls.msgname
