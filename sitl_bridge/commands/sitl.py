@@ -50,6 +50,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated seconds from boot until the vehicles may arm (default 1)")
     parser.add_argument("--battery-drain", type=float, default=0.0,
                         help="battery percent used per minute with motors on (default 0: no drain)")
+    parser.add_argument("--swarm-id", default=None,
+                        help="publish radar and world truth over zenoh under swarmsearch/<ID>/... (off if unset)")
+    parser.add_argument("--radar-hz", type=float, default=None,
+                        help="radar scans per simulated second (default: one per scenario step)")
+    parser.add_argument("--world-hz", type=float, default=5.0, help="world-truth messages per simulated second")
+    parser.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 configuration file")
+    parser.add_argument("--zenoh-listen", action="append", default=[], help="zenoh listen endpoint (repeatable)")
+    parser.add_argument("--zenoh-connect", action="append", default=[], help="zenoh connect endpoint (repeatable)")
+    parser.add_argument("--no-multicast-scouting", action="store_true", help="turn zenoh multicast scouting off")
+    parser.add_argument("--no-obstacles", action="store_true",
+                        help="fly without the scenario's obstacles (no obstacle collisions, no radar)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--stats-json", type=Path, default=None, help="write run statistics here on exit")
 
@@ -69,16 +80,40 @@ def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-unty
         "lag_resets": server.lag_resets,
         "position_messages_min": min(position_counts),
         "crashes": server.fleet.crashes,
+        "radar_published": server.publisher.radar_published if server.publisher else 0,
+        "world_published": server.publisher.world_published if server.publisher else 0,
         "rejected_input": dict(server.rejects()),
     }
 
 
+def _open_feed(args: argparse.Namespace, world, rng):  # type: ignore[no-untyped-def]
+    """The zenoh publisher of radar and world truth, or None without --swarm-id."""
+    if args.swarm_id is None or world is None:
+        return None, None
+    from sitl_bridge.autopilot.radar import WorldPublisher
+    from sitl_bridge.bus import SwarmFeed, zenoh_config
+
+    config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
+                          multicast_scouting=False if args.no_multicast_scouting else None)
+    feed = SwarmFeed(args.swarm_id, config=config).open()
+    radar_hz = args.radar_hz if args.radar_hz is not None else 1.0 / world.step_s
+    return feed, WorldPublisher(feed, world, rng, radar_hz=radar_hz, world_hz=args.world_hz)
+
+
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from sim.scenario import load_scenario
     from sitl_bridge.autopilot.fleet import FleetConfig
     from sitl_bridge.autopilot.server import ServerConfig, SitlServer
 
     scenario = load_scenario(args.scenario)
+    world_rng, radar_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(args.seed).spawn(2))
+    world = None
+    if not args.no_obstacles:
+        from sitl_bridge.autopilot.world_truth import ScenarioWorld
+
+        world = ScenarioWorld(scenario, world_rng)
     n = args.vehicles if args.vehicles is not None else scenario.n_uav
     config = ServerConfig(
         fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain),
@@ -87,7 +122,13 @@ def run(args: argparse.Namespace) -> int:
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
         tlog_dir=args.tlog_dir,
     )
-    server = SitlServer(config)
+    feed, publisher = _open_feed(args, world, radar_rng)
+    try:
+        server = SitlServer(config, world=world, publisher=publisher)
+    except BaseException:
+        if feed is not None:
+            feed.close()
+        raise
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.stop())
     local = server.addresses()
@@ -102,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
         stats = _stats(server, wall_s, cpu_s)
         server.log_stats(logging.WARNING if server.rejects() else logging.INFO)
         server.close()
+        if feed is not None:
+            feed.close()
         if args.stats_json is not None:
             args.stats_json.write_text(json.dumps(stats, indent=2))
     return 0
