@@ -106,3 +106,17 @@ def test_commands_to_another_sysid_are_ignored(client):
         assert not client.last["HEARTBEAT"].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         assert server.vehicles[0].handler.ignored["other_system"] >= 1
         assert client.command(ARM, 1) == OK  # the same command to sysid 1 works
+
+
+def test_gcs_link_gets_the_same_vehicle(client):
+    gcs = MavClient()
+    try:
+        with running_sitl([client.port], gcs=("127.0.0.1", gcs.port), gcs_bind_base_port=0):
+            hb = gcs.conn.wait_heartbeat(timeout=10)
+            assert hb.get_srcSystem() == 1 and hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+            gcs.wait_type("SYS_STATUS", lambda m: m.onboard_control_sensors_health
+                          & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+            assert gcs.command(ARM, 1) == OK  # commands work from the ground station link too
+            client.wait_type("HEARTBEAT", lambda m: m.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+    finally:
+        gcs.close()
