@@ -114,6 +114,6 @@ class GreedyFrontier:
             if stale[:, u].any():
                 self._pick(env, u, stale[:, u], counts, blocked)
         target = np.where(self.goal[..., None] >= 0, self.centres[np.maximum(self.goal, 0)], st.uav_pos)
-        desired, *_ = leg_displacement(st.uav_pos, self.origin, target, env.scenario.uav.speed,
-                                       env.action_set.is_discrete, self.can_south, cross_track=False)
-        return self.steering.choose(env, desired)
+        leg = leg_displacement(st.uav_pos, self.origin, target, env.scenario.uav.speed,
+                               env.action_set.is_discrete, self.can_south, cross_track=False)
+        return self.steering.choose(env, leg.desired)

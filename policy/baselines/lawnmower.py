@@ -3,8 +3,13 @@
 The lanes come from :mod:`policy.baselines.sweep_plan` (spacing and altitude layers chosen from
 the radar range, the detection probability and the space); the moves from
 :mod:`policy.baselines.steering` (safe one-step look-ahead and a detour around sensed
-obstacles, so the env's reflex of eq. 14 never has to reverse a move). Knowledge used: own
-position, peers' positions and obstacles within radar range (see :mod:`policy.baselines.base`).
+obstacles, so the env's reflex of eq. 14 never has to reverse a move). A waypoint inside a known
+obstacle's keep-out counts as reached once the UAV is level with it. A watchdog catches the
+one trap the detour leaves: cross-track corrections that keep leading back into an obstacle's
+shadow. When a UAV has not gained along its leg for ``stall_steps`` steps it flies the plain
+along-leg move (detouring as needed) for ``stall_steps`` steps before correcting again.
+Knowledge used: own position, peers' positions and obstacles within radar range (see
+:mod:`policy.baselines.base`).
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from policy.baselines.base import restarted_rows
-from policy.baselines.steering import Steering, blocked_points, leg_displacement
+from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
 from policy.baselines.sweep_plan import SweepPlan, can_fly, plan_sweep
 from sim.env import SearchEnv
 
@@ -20,49 +25,70 @@ from sim.env import SearchEnv
 class Lawnmower:
     """Each UAV follows its looping waypoint plan; see the module docstring."""
 
-    def __init__(self, margin: float | None = None, miss_prob: float = 1e-3) -> None:
+    def __init__(self, margin: float | None = None, miss_prob: float = 1e-3, stall_steps: int = 8) -> None:
         self.region_margin = margin
         self.miss_prob = miss_prob
+        self.stall_steps = int(stall_steps)
         self.plan: SweepPlan | None = None
 
     def reset(self, env: SearchEnv) -> None:
         self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob)
         self.steering = Steering(env)
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))
-        E, U = env.n_envs, env.n_uav
-        self.index = np.zeros((E, U), np.int64)
-        self.origin = np.broadcast_to(np.asarray(env.scenario.uav.starts, float), (E, U, 3)).copy()
+        shape = (env.n_envs, env.n_uav)
+        self.index = np.zeros(shape, np.int64)
+        self.origin = np.broadcast_to(np.asarray(env.scenario.uav.starts, float), shape + (3,)).copy()
+        self.best_remaining = np.full(shape, np.inf)
+        self.stalled = np.zeros(shape, np.int64)
+        self.forward_only = np.zeros(shape, np.int64)
 
     def _restart(self, env: SearchEnv, rows: np.ndarray) -> None:
         self.index[rows] = 0
         self.origin[rows] = np.asarray(env.scenario.uav.starts, float)
         self.steering.clear(rows)
+        self.best_remaining[rows], self.stalled[rows], self.forward_only[rows] = np.inf, 0, 0
 
-    def _advance(self, rows_u: tuple[np.ndarray, np.ndarray]) -> None:
-        """Move the UAVs at ``rows_u`` (env, uav index arrays) on to their next waypoint."""
+    def _advance(self, arrived: np.ndarray) -> None:
+        """Move the UAVs where ``arrived`` (E,U) on to their next waypoint, on a fresh leg."""
         assert self.plan is not None
-        e, u = rows_u
+        e, u = np.nonzero(arrived)
         self.origin[e, u] = self.plan.waypoints[u, self.index[e, u]]
         nxt = self.index[e, u] + 1
         self.index[e, u] = np.where(nxt >= self.plan.count[u], self.plan.wrap_to[u], nxt)
+        self.steering.clear(arrived)
+        self.best_remaining[arrived], self.stalled[arrived], self.forward_only[arrived] = np.inf, 0, 0
+
+    def _leg(self, env: SearchEnv) -> LegCommand:
+        """The current leg's command, after skipping the legs already flown (they can be short)."""
+        assert self.plan is not None
+        uav = np.broadcast_to(np.arange(env.n_uav), self.index.shape)
+        for _ in range(3):
+            goal = self.plan.waypoints[uav, self.index]
+            leg = leg_displacement(env.state.uav_pos, self.origin, goal, env.scenario.uav.speed,
+                                   env.action_set.is_discrete, self.can_south)
+            arrived = leg.arrived | (leg.passed & blocked_points(env, goal))
+            if not arrived.any():
+                break
+            self._advance(arrived)
+        return leg
+
+    def _watchdog(self, leg: LegCommand) -> np.ndarray:
+        """(E,U) bool: UAVs that should fly the plain along-leg move this step."""
+        gained = leg.remaining < self.best_remaining - 1e-6
+        self.best_remaining = np.minimum(self.best_remaining, leg.remaining)
+        self.stalled = np.where(gained, 0, self.stalled + 1)
+        start = (self.stalled >= self.stall_steps) & (self.forward_only == 0)
+        self.forward_only = np.where(start, self.stall_steps, np.maximum(self.forward_only - 1, 0))
+        return self.forward_only > 0
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
         del obs
         if self.plan is None:
             self.reset(env)
-        assert self.plan is not None
         restarted = restarted_rows(env)
         if restarted.any():
             self._restart(env, restarted)
-        pos = env.state.uav_pos
-        uav = np.broadcast_to(np.arange(env.n_uav), self.index.shape)
-        discrete = env.action_set.is_discrete
-        for _ in range(3):  # legs can be shorter than a step: skip through them
-            goal = self.plan.waypoints[uav, self.index]
-            desired, arrived, passed, forward = leg_displacement(
-                pos, self.origin, goal, env.scenario.uav.speed, discrete, self.can_south)
-            arrived |= passed & blocked_points(env, goal)  # a waypoint inside an obstacle's keep-out
-            if not arrived.any():
-                break
-            self._advance(np.nonzero(arrived))
-        return self.steering.choose(env, desired, forward)
+        leg = self._leg(env)
+        forward_only = self._watchdog(leg) & np.linalg.norm(leg.forward, axis=-1).astype(bool)
+        desired = np.where(forward_only[..., None], leg.forward, leg.desired)
+        return self.steering.choose(env, desired, leg.forward)

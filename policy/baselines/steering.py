@@ -22,6 +22,8 @@ move is safe and does not undo D, or once the blocking hazard lies behind it alo
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from policy.baselines.base import sensed_obstacles
@@ -31,12 +33,23 @@ from sim.env import SearchEnv
 _AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
 
 
+@dataclass(frozen=True)
+class LegCommand:
+    """What :func:`leg_displacement` asks for, per UAV: desired and forward (E,U,3) world units
+    per step (forward = the plain along-leg move, the fallback when a cross-track correction is
+    blocked); arrived (E,U) within tolerance of the goal; passed (E,U) level with the goal or
+    beyond it along the leg; remaining (E,U) world units still to fly along the leg."""
+
+    desired: np.ndarray
+    forward: np.ndarray
+    arrived: np.ndarray
+    passed: np.ndarray
+    remaining: np.ndarray
+
+
 def leg_displacement(pos: np.ndarray, origin: np.ndarray, goal: np.ndarray, speed: float, discrete: bool,
-                     can_south: bool = True,
-                     cross_track: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Desired displacement (E,U,3) along the leg origin -> goal, arrived (E,U) bool (within
-    tolerance of the goal), passed (E,U) bool (level with the goal or beyond it along the leg)
-    and the plain along-leg move (E,U,3) (the fallback when a cross-track correction is blocked).
+                     can_south: bool = True, cross_track: bool = True) -> LegCommand:
+    """The move that flies the leg origin -> goal (see :class:`LegCommand`).
 
     pos, origin, goal (E,U,3) world units. Discrete: a cross-track error above speed/2 is
     corrected first (largest axis), then the leg is flown; axes within speed/2 are done.
@@ -50,24 +63,24 @@ def leg_displacement(pos: np.ndarray, origin: np.ndarray, goal: np.ndarray, spee
     length = np.linalg.norm(lane, axis=-1, keepdims=True)
     direction = np.where(length > 1e-9, lane / np.maximum(length, 1e-12), 0.0)
     along = np.sum(delta * direction, axis=-1, keepdims=True)
-    passed = along[..., 0] <= tol
     cross = delta - along * direction if cross_track else np.zeros_like(delta)
     if not can_south:
         cross[..., 1] = np.maximum(cross[..., 1], 0.0)
         delta = delta.copy()
         delta[..., 1] = np.maximum(delta[..., 1], 0.0)
     if not discrete:
-        step_along = direction * np.clip(along, -speed, speed)
-        desired = np.where(arrived[..., None], 0.0, np.where(length > 1e-9, cross + step_along, delta))
-        return desired, arrived, passed, np.where(arrived[..., None], 0.0, step_along)
-    big_cross = np.abs(cross).max(axis=-1) > tol
-    largest = np.argmax(np.abs(cross), axis=-1)
-    correction = np.zeros_like(cross)
-    np.put_along_axis(correction, largest[..., None], np.take_along_axis(cross, largest[..., None], -1), -1)
-    forward = np.where(np.abs(delta) > tol, delta, 0.0)
-    desired = np.where(big_cross[..., None], correction, forward)
-    along_move = np.where(np.abs(direction * along) > tol, direction * along, 0.0)
-    return np.where(arrived[..., None], 0.0, desired), arrived, passed, np.where(arrived[..., None], 0.0, along_move)
+        forward = direction * np.clip(along, -speed, speed)
+        desired = np.where(length > 1e-9, cross + forward, delta)
+    else:
+        largest = np.argmax(np.abs(cross), axis=-1)[..., None]
+        correction = np.zeros_like(cross)
+        np.put_along_axis(correction, largest, np.take_along_axis(cross, largest, -1), -1)
+        big_cross = np.abs(cross).max(axis=-1, keepdims=True) > tol
+        desired = np.where(big_cross, correction, np.where(np.abs(delta) > tol, delta, 0.0))
+        forward = np.where(np.abs(direction * along) > tol, direction * along, 0.0)
+    done = arrived[..., None]
+    return LegCommand(desired=np.where(done, 0.0, desired), forward=np.where(done, 0.0, forward),
+                      arrived=arrived, passed=along[..., 0] <= tol, remaining=along[..., 0])
 
 
 def blocked_points(env: SearchEnv, points: np.ndarray, margin: float = 0.1) -> np.ndarray:
@@ -119,7 +132,8 @@ class Steering:
         self.detour_steps = np.zeros(shape, np.int64)
 
     def clear(self, rows: np.ndarray) -> None:
-        """Forget the detours of the worlds where ``rows`` (E,) is True."""
+        """Forget the detours of the worlds where ``rows`` (E,) is True, or of the UAVs where
+        ``rows`` (E,U) is True (a UAV on a new leg: the old blocked direction no longer applies)."""
         self.in_detour[rows] = False
         self.detour_steps[rows] = 0
 

@@ -193,3 +193,28 @@ def test_baselines_never_read_target_positions(name: str) -> None:
         actions = honest.act(env, obs)
         assert np.array_equal(actions, blind.act(poisoned, obs))
         obs, *_ = env.step(actions)
+
+
+def _run_one(scenario, controller, steps: int):
+    env = SearchEnv(scenario, n_envs=1, seed=0)
+    obs = env.reset()
+    controller.reset(env)
+    for _ in range(steps):
+        obs, _, term, _, _ = env.step(controller.act(env, obs))
+        if term[0]:
+            return True, env
+    return False, env
+
+
+def test_lawnmower_watchdog_escapes_the_cross_track_trap() -> None:
+    """A recorded paper5 layout: an obstacle just north-east of UAV 0's start, over its transit to
+    the lane. Correcting cross-track error first keeps leading back under it; the watchdog's
+    plain forward moves get the UAV past (without it the UAV never leaves y = 1)."""
+    scenario = scenario_with("paper", sensing={"target_detection_prob": 1.0},
+                             obstacles=[{"position": [2.47004992, 1.63568119, 1.61298188], "radius": 0.5996495}],
+                             targets=[{"position": [2.0, 13.0, 1.5]}])
+    steps = scenario.episode.time_limit_steps
+    found, _ = _run_one(scenario, Lawnmower(), steps)
+    stuck, env = _run_one(scenario, Lawnmower(stall_steps=10**6), steps)
+    assert found and not stuck
+    assert env.state.uav_pos[0, 0, 1] < 1.5
