@@ -31,6 +31,7 @@ from sim.reward import combine, reward_terms
 from sim.scenario import Scenario
 from sim.sensing import sense_obstacles
 from sim.state import WorldState, allocate_state
+from sim.visits import VisitViews
 from sim.world import StepEvents, step_world
 
 
@@ -51,9 +52,14 @@ class SearchEnv:
         self.state: WorldState = allocate_state(scenario, self.n_envs)
         self.tracker = EpisodeTracker(self.n_envs, self.n_uav, scenario)
         self.last_events: StepEvents | None = None
-        U = self.n_uav
+        E, U = self.n_envs, self.n_uav
+        self._action_shape = (E, U) if self.action_set.is_discrete else (E, U, 3)
         self._peer_index = np.array([[j for j in range(U) if j != i] for i in range(U)], dtype=np.int64)
         self._peer_index = self._peer_index.reshape(U, max(U - 1, 0))
+        # Observation rows are built UAV-major (row u*E + e), the order of world-last state.
+        self._grid_index = np.tile(np.arange(E), U)
+        # The visit grid's views the observation reads, kept in step with state.visits.
+        self._visit_views = VisitViews(E, scenario.space.grid_shape)
 
     # ------------------------------------------------------------------ public API
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -63,33 +69,41 @@ class SearchEnv:
         every = np.arange(self.n_envs)
         reset_worlds(self.scenario, self.state, every, self.rng)
         self.tracker.reset(every)
+        self._visit_views.reset(every)
         self.last_events = None
         return self.observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every world one step (see the module docstring)."""
         actions = np.asarray(actions)
-        expected = (self.n_envs, self.n_uav) if self.action_set.is_discrete else (self.n_envs, self.n_uav, 3)
-        if actions.shape != expected:
-            raise ValueError(f"actions must have shape {expected}, got {actions.shape}")
-        displacement = self.action_set.displacement(actions, self.scenario.uav.speed)
-        active_before = self.state.uav_active.copy()
-        events = step_world(self.scenario, self.state, displacement, self.rng,
-                            reflex_enabled=not self.ablate_avoidance)
+        if actions.shape != self._action_shape:
+            raise ValueError(f"actions must have shape {self._action_shape}, got {actions.shape}")
+        scenario, st = self.scenario, self.state
+        displacement = self.action_set.displacement(actions, scenario.uav.speed)
+        active_before = st.uav_active.copy(order="K")
+        events = step_world(scenario, st, displacement, self.rng, reflex_enabled=not self.ablate_avoidance)
         self.last_events = events
-        terms = reward_terms(self.scenario.reward, events, self.state.step, self.scenario.episode.time_limit_steps,
+        assert events.cell is not None
+        first_visit = events.visit_count == 0
+        first_visit &= active_before
+        self._visit_views.entered(st.visits, events.cell, active_before, first_visit)
+        terms = reward_terms(scenario.reward, events, st.step, scenario.episode.time_limit_steps,
                              active_before, self.ablate_avoidance)
-        reward = combine(self.scenario.reward, terms)
-        self.tracker.record(events, reward, self.state, active_before)
-        terminated = self.state.target_found.all(axis=1) | ~self.state.uav_active.any(axis=1)
-        truncated = (self.state.step >= self.scenario.episode.max_steps) & ~terminated
+        reward = combine(scenario.reward, terms)
+        self.tracker.record(events, reward, st, active_before)
+        terminated = st.target_found.all(axis=1)
+        terminated |= ~np.logical_or.reduce(st.uav_active, axis=1)
+        truncated = st.step >= scenario.episode.max_steps
+        truncated &= ~terminated
         info: dict[str, Any] = {"active": active_before}
-        done = np.flatnonzero(terminated | truncated)
-        if done.size:
-            info["episode"] = self.tracker.finish(done, self.state)
+        ended = terminated | truncated
+        if ended.any():
+            done = np.flatnonzero(ended)
+            info["episode"] = self.tracker.finish(done, st)
             if self.autoreset:
-                reset_worlds(self.scenario, self.state, done, self.rng)
+                reset_worlds(scenario, st, done, self.rng)
                 self.tracker.reset(done)
+                self._visit_views.reset(done)
         obs = self.observe()
         return obs, reward.astype(np.float32), terminated, truncated, info
 
@@ -98,16 +112,24 @@ class SearchEnv:
         E, U = self.n_envs, self.n_uav
         st = self.state
         det = sense_obstacles(self.scenario, st, self.rng)
-        B = E * U
-        peer_pos = st.uav_pos[:, self._peer_index].reshape(B, U - 1, 3)
-        peer_valid = st.uav_active[:, self._peer_index].reshape(B, U - 1)
-        found = np.repeat(st.target_found.mean(axis=1), U)
+        B, O = E * U, det.valid.shape[2]
+        rows = self._grid_index
+        found = np.add.reduce(st.target_found, axis=1) / max(st.target_found.shape[1], 1)
+        peers = self._peer_index.T  # (P, U)
         inputs = ObservationInputs(
-            own_pos=st.uav_pos.reshape(B, 3), own_vel=st.uav_vel.reshape(B, 3),
-            obstacle_pos=det.position.reshape(B, -1, 3), obstacle_vel=det.velocity.reshape(B, -1, 3),
-            obstacle_radius=det.radius.reshape(B, -1), obstacle_valid=det.valid.reshape(B, -1),
-            peer_pos=peer_pos, peer_valid=peer_valid, visits=st.visits,
-            grid_index=np.repeat(np.arange(E), U), found_fraction=found,
-            step=np.repeat(st.step, U).astype(np.float64),
+            own_pos=_rows_last(st.uav_pos.T, (3, B)), own_vel=_rows_last(st.uav_vel.T, (3, B)),
+            obstacle_pos=_rows_last(det.position.T, (3, O, B)), obstacle_vel=_rows_last(det.velocity.T, (3, O, B)),
+            obstacle_radius=_rows_last(det.radius.T, (O, B)), obstacle_valid=_rows_last(det.valid.T, (O, B)),
+            peer_pos=_rows_last(st.uav_pos.T[:, peers], (3, U - 1, B)),
+            peer_valid=_rows_last(st.uav_active.T[peers], (U - 1, B)),
+            visits=st.visits, grid_index=rows, found_fraction=found.take(rows), step=st.step.take(rows),
+            visit_code=self._visit_views.code, unvisited_slabs=self._visit_views.slabs,
         )
-        return build_observations(self.scenario, inputs).reshape(E, U, self.obs_dim)
+        obs = build_observations(self.scenario, inputs)  # (U*E, D), row u*E + e
+        return np.ascontiguousarray(obs.reshape(U, E, self.obs_dim).transpose(1, 0, 2))
+
+
+def _rows_last(world_last: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """A world-last array (..., U, E) as builder input with rows u*E + e: reshaped to
+    ``shape`` (..., B) and given back in the builder's (B, ...) axis order."""
+    return world_last.reshape(shape).T

@@ -3,10 +3,14 @@ at random (seeded) for ``layout = "random"`` scenarios."""
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
+from sim.cache import per_scenario
 from sim.scenario import ObstacleSpec, RandomLayout, Scenario, TargetSpec
-from sim.state import MOTION_CODES, WorldState
+from sim.state import MOTION_CODES, WorldState, allocate_state
 
 _MAX_TRIES = 2000
 
@@ -84,9 +88,50 @@ def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
     return obstacles, targets
 
 
+@dataclass(frozen=True)
+class _FixedLayout:
+    """A fixed layout's start-of-episode arrays, (K, ...) per obstacle or target; the
+    random-walk objects, whose start velocity is drawn, are listed in ``*_walk``."""
+
+    obstacles: dict[str, np.ndarray]
+    targets: dict[str, np.ndarray]
+    obstacle_walk: tuple[tuple[int, ObstacleSpec], ...]
+    target_walk: tuple[tuple[int, TargetSpec], ...]
+
+
+@per_scenario
+def _fixed_layout(scenario: Scenario) -> _FixedLayout:
+    """The fixed layout written once into a one-world state; random-walk objects are written
+    as static ones with their motion code, their start heading being drawn at each reset."""
+    state = allocate_state(scenario, 1)
+    unused = np.random.default_rng(0)  # nothing but a random-walk start heading draws
+    for k, spec in enumerate(scenario.obstacles):
+        walk = spec.motion == "random_walk"
+        _write_obstacle(state, 0, k, dataclasses.replace(spec, motion="static") if walk else spec, unused)
+        state.obstacle_motion[0, k] = MOTION_CODES[spec.motion]
+    for k, tspec in enumerate(scenario.targets):
+        walk = tspec.motion == "random_walk"
+        _write_target(state, 0, k, dataclasses.replace(tspec, motion="static") if walk else tspec, unused)
+        state.target_motion[0, k] = MOTION_CODES[tspec.motion]
+    obstacles = {name: getattr(state, name)[0] for name in _OBSTACLE_FIELDS}
+    targets = {name: getattr(state, name)[0] for name in _TARGET_FIELDS}
+    return _FixedLayout(
+        obstacles, targets,
+        tuple((k, o) for k, o in enumerate(scenario.obstacles) if o.motion == "random_walk"),
+        tuple((k, t) for k, t in enumerate(scenario.targets) if t.motion == "random_walk"))
+
+
+_OBSTACLE_FIELDS = ("obstacle_pos", "obstacle_vel", "obstacle_radius", "obstacle_motion", "obstacle_speed",
+                    "obstacle_turn_sigma", "obstacle_waypoints", "obstacle_to_second")
+_TARGET_FIELDS = ("target_pos", "target_vel", "target_motion", "target_speed", "target_turn_sigma")
+
+
 def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
                  rng: np.random.Generator) -> None:
-    """Start a new episode, in place, in the worlds listed in ``env_index`` (1-D int array)."""
+    """Start a new episode, in place, in the worlds listed in ``env_index`` (1-D int array).
+
+    Draws, world by world in ``env_index`` order: a random layout (obstacles, then targets),
+    or for a fixed layout the start headings of its random-walk obstacles, then targets."""
     env_index = np.asarray(env_index, dtype=np.int64)
     if env_index.size == 0:
         return
@@ -97,13 +142,21 @@ def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
     state.target_found[env_index] = False
     state.visits[env_index] = 0
     state.step[env_index] = 0
-    for e in env_index:
-        if scenario.layout == "random":
-            assert scenario.random_layout is not None
+    if scenario.layout == "random":
+        assert scenario.random_layout is not None
+        for e in env_index:
             obstacles, targets = _draw_random_layout(scenario, scenario.random_layout, rng)
-        else:
-            obstacles, targets = list(scenario.obstacles), list(scenario.targets)
-        for k, spec in enumerate(obstacles):
-            _write_obstacle(state, int(e), k, spec, rng)
-        for k, tspec in enumerate(targets):
-            _write_target(state, int(e), k, tspec, rng)
+            for k, spec in enumerate(obstacles):
+                _write_obstacle(state, int(e), k, spec, rng)
+            for k, tspec in enumerate(targets):
+                _write_target(state, int(e), k, tspec, rng)
+        return
+    fixed = _fixed_layout(scenario)
+    for name, value in (fixed.obstacles | fixed.targets).items():
+        getattr(state, name)[env_index] = value
+    if fixed.obstacle_walk or fixed.target_walk:
+        for e in env_index:
+            for k, spec in fixed.obstacle_walk:
+                state.obstacle_vel[e, k] = _initial_velocity(spec.motion, spec.velocity, spec.speed, rng)
+            for k, tspec in fixed.target_walk:
+                state.target_vel[e, k] = _initial_velocity(tspec.motion, tspec.velocity, tspec.speed, rng)

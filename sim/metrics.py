@@ -24,35 +24,58 @@ METRIC_KEYS = ("env_index", "success", "steps_to_find_all", "targets_found", "co
 
 
 class EpisodeTracker:
-    """Running sums for E worlds of U UAVs."""
+    """Running sums for E worlds of U UAVs (kept per UAV, summed over the team on demand)."""
 
     def __init__(self, n_envs: int, n_uav: int, scenario: Scenario) -> None:
         self.time_limit = scenario.episode.time_limit_steps
         self.returns = np.zeros((n_envs, n_uav))
-        self.collisions = np.zeros(n_envs, np.int64)
-        self.borders = np.zeros(n_envs, np.int64)
-        self.reflexes = np.zeros(n_envs, np.int64)
-        self.path = np.zeros(n_envs)
+        self._collisions = np.zeros((n_envs, n_uav), np.int64)
+        self._borders = np.zeros((n_envs, n_uav), np.int64)
+        self._reflexes = np.zeros((n_envs, n_uav), np.int64)
+        self._path = np.zeros((n_envs, n_uav))
         self.found_at = np.full(n_envs, np.nan)
+
+    @property
+    def collisions(self) -> np.ndarray:
+        """(E,) UAV crashes so far this episode."""
+        return self._collisions.sum(axis=1)
+
+    @property
+    def borders(self) -> np.ndarray:
+        """(E,) eq. 16 border resets so far."""
+        return self._borders.sum(axis=1)
+
+    @property
+    def reflexes(self) -> np.ndarray:
+        """(E,) eq. 14 reversals so far."""
+        return self._reflexes.sum(axis=1)
+
+    @property
+    def path(self) -> np.ndarray:
+        """(E,) world units flown by the team so far."""
+        return self._path.sum(axis=1)
 
     def reset(self, env_index: np.ndarray) -> None:
         """Zero the sums of the listed worlds."""
         self.returns[env_index] = 0.0
-        self.collisions[env_index] = 0
-        self.borders[env_index] = 0
-        self.reflexes[env_index] = 0
-        self.path[env_index] = 0.0
+        self._collisions[env_index] = 0
+        self._borders[env_index] = 0
+        self._reflexes[env_index] = 0
+        self._path[env_index] = 0.0
         self.found_at[env_index] = np.nan
 
     def record(self, events: StepEvents, reward: np.ndarray, state: WorldState, active_before: np.ndarray) -> None:
         """Add one step (after ``step_world``; ``state.step`` already counts it)."""
         self.returns += reward
-        self.collisions += events.collided.sum(axis=1)
-        self.borders += events.border.sum(axis=1)
-        self.reflexes += events.reflex.sum(axis=1)
-        self.path += (np.linalg.norm(events.displacement, axis=2) * active_before).sum(axis=1)
+        self._collisions += events.collided
+        self._borders += events.border
+        self._reflexes += events.reflex
+        flown = np.sqrt(np.einsum("euk,euk->eu", events.displacement, events.displacement))
+        flown *= active_before
+        self._path += flown
         done_now = events.all_found_now & np.isnan(self.found_at)
-        self.found_at[done_now] = state.step[done_now]
+        if done_now.any():
+            self.found_at[done_now] = state.step[done_now]
 
     def finish(self, env_index: np.ndarray, state: WorldState) -> dict[str, np.ndarray]:
         """Metrics of the episodes ending in ``env_index`` (call before resetting them)."""
@@ -63,11 +86,11 @@ class EpisodeTracker:
             "success": ~np.isnan(found_at) & (np.nan_to_num(found_at, nan=np.inf) <= self.time_limit),
             "steps_to_find_all": found_at.copy(),
             "targets_found": state.target_found[env_index].sum(axis=1),
-            "collisions": self.collisions[env_index].copy(),
-            "border_crossings": self.borders[env_index].copy(),
-            "reflexes": self.reflexes[env_index].copy(),
+            "collisions": self._collisions[env_index].sum(axis=1),
+            "border_crossings": self._borders[env_index].sum(axis=1),
+            "reflexes": self._reflexes[env_index].sum(axis=1),
             "coverage": visited.mean(axis=1),
-            "path_length": self.path[env_index].copy(),
+            "path_length": self._path[env_index].sum(axis=1),
             "return": self.returns[env_index].mean(axis=1),
             "steps": state.step[env_index].astype(np.int64),
         }

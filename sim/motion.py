@@ -50,37 +50,40 @@ def move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: n
 
     pos, vel (E,K,3) world units and units/step; radius, speed, turn_sigma (E,K); motion (E,K)
     int codes; size (3,). waypoints (E,K,2,3) and to_second (E,K) bool are needed for patrols.
-    On return ``vel`` holds the displacement of this step.
+    On return ``vel`` holds the displacement of this step. Random draws (random walks only):
+    (n, 3) standard normals for the n walking objects in (e, k) order.
     """
-    walk = motion == _WALK
-    if walk.any():
+    if not motion.any():
+        return
+    present = np.bincount(motion.reshape(-1), minlength=len(MOTION_CODES))
+    if present[_WALK]:
+        walk = np.nonzero(motion == _WALK)
         vel[walk] = _turn(vel[walk], speed[walk], turn_sigma[walk], rng)
-    free = (motion == _BOUNCE) | walk
-    if free.any():
+    if present[_BOUNCE] or present[_WALK]:
+        free = np.nonzero((motion == _BOUNCE) | (motion == _WALK))
         moved = pos[free] + vel[free]
         new_vel = vel[free]
         _reflect(moved, new_vel, radius[free], size)
         pos[free] = moved
         vel[free] = new_vel
-    patrol = motion == _PATROL
-    if patrol.any():
+    if present[_PATROL]:
         assert waypoints is not None and to_second is not None
-        _patrol(pos, vel, speed, waypoints, to_second, patrol)
+        _patrol(pos, vel, speed, waypoints, to_second, np.nonzero(motion == _PATROL))
 
 
 def _patrol(pos: np.ndarray, vel: np.ndarray, speed: np.ndarray, waypoints: np.ndarray,
-            to_second: np.ndarray, mask: np.ndarray) -> None:
-    """Move patrolling objects toward their current waypoint, turning round on arrival."""
-    here = pos[mask]
-    goal = np.where(to_second[mask][:, None], waypoints[mask][:, 1], waypoints[mask][:, 0])
+            to_second: np.ndarray, index: tuple[np.ndarray, ...]) -> None:
+    """Move the patrolling objects at ``index`` (the (e, k) arrays of ``np.nonzero``) toward
+    their current waypoint, turning round on arrival."""
+    here = pos[index]
+    heading_second = to_second[index]
+    goal = waypoints[(*index, heading_second.astype(np.intp))]
     delta = goal - here
-    dist = np.linalg.norm(delta, axis=1)
-    step = speed[mask]
+    dist = np.sqrt(np.add.reduce(delta * delta, axis=1))
+    step = speed[index]
     arrive = dist <= step
     direction = delta / np.maximum(dist, 1e-12)[:, None]
     new = np.where(arrive[:, None], goal, here + direction * step[:, None])
-    vel[mask] = new - here
-    pos[mask] = new
-    flip = to_second[mask]
-    flip[arrive] = ~flip[arrive]
-    to_second[mask] = flip
+    vel[index] = new - here
+    pos[index] = new
+    to_second[index] = heading_second ^ arrive

@@ -20,7 +20,10 @@ peers              4*M   M nearest peers: relative position / size (3), present 
 =================  ====  ==========================================================
 
 Inputs are batched over B rows (E*U in training, 1 in an agent). The visit grid is given
-per team (G grids) with ``grid_index`` (B,) mapping each row to its team's grid.
+per team (G grids) with ``grid_index`` (B,) mapping each row to its team's grid. A batched env
+may also pass the grid's views that :class:`sim.visits.VisitViews` keeps up to date
+(``visit_code``, ``unvisited_slabs``); without them they are computed from ``visits``, with
+the same result.
 """
 
 from __future__ import annotations
@@ -29,15 +32,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.cache import per_scenario
 from sim.scenario import Scenario
+from sim.visits import unvisited_slabs, visit_code
 
 OBS_LAYOUT_VERSION = 1
 K_OBSTACLES = 3
 M_PEERS = 3
 _PATCH = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
-#: Visit-patch encoding indexed by count + 1: -1 for a wall (count -1), then log1p(n) / log1p(8)
-#: for n = 0..8 visits (saturating at 8).
-_VISIT_LUT = np.concatenate([[-1.0], np.log1p(np.arange(9.0)) / np.log1p(8.0)])
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,8 @@ class ObservationInputs:
     own_pos, own_vel (B,3); obstacle_pos, obstacle_vel (B,N,3), obstacle_radius (B,N),
     obstacle_valid (B,N) bool; peer_pos (B,P,3), peer_valid (B,P) bool; visits (G,gx,gy,gz);
     grid_index (B,) int; found_fraction (B,); step (B,) steps since the start.
+    Optional views of ``visits`` (computed from it when None): visit_code (G,gx+2,gy+2,gz+2)
+    and unvisited_slabs (G,gx+gy+gz), as :mod:`sim.visits` defines them.
     """
 
     own_pos: np.ndarray
@@ -89,118 +93,178 @@ class ObservationInputs:
     grid_index: np.ndarray
     found_fraction: np.ndarray
     step: np.ndarray
+    visit_code: np.ndarray | None = None
+    unvisited_slabs: np.ndarray | None = None
 
 
-def _obstacle_features(scenario: Scenario, inp: ObservationInputs) -> np.ndarray:
-    B = inp.own_pos.shape[0]
-    out = np.zeros((B, K_OBSTACLES, 8))
-    if inp.obstacle_pos.shape[1] == 0:
-        return out.reshape(B, -1)
-    rel = inp.obstacle_pos - inp.own_pos[:, None, :]
-    surface = np.linalg.norm(rel, axis=2) - inp.obstacle_radius
-    key = np.where(inp.obstacle_valid, surface, np.inf)
-    k = min(K_OBSTACLES, key.shape[1])
-    order = np.argsort(key, axis=1, kind="stable")[:, :k]
-    rows = np.arange(B)[:, None]
-    present = np.isfinite(key[rows, order])
-    radar = scenario.uav.radar_range
-    out[:, :k, 0:3] = rel[rows, order] / radar
-    out[:, :k, 3:6] = inp.obstacle_vel[rows, order] / scenario.uav.speed
-    out[:, :k, 6] = np.clip(surface[rows, order] / radar, -1.0, 1.0)
-    out[:, :k, 7] = 1.0
-    out[:, :k] *= present[..., None]
-    return out.reshape(B, -1)
+@dataclass(frozen=True)
+class _Constants:
+    """Per-scenario numbers and tables of the builder (see :func:`_constants`)."""
+
+    dim: int
+    parts: dict[str, slice]
+    pos_scale: np.ndarray  # (3, 1)
+    inv_size: np.ndarray  # (3, 1, 1)
+    inv_speed: float
+    inv_radar: float
+    inv_time_limit: float
+    cell_size: float
+    grid_max: np.ndarray  # (3, 1)
+    cell_strides: tuple[int, int, int]
+    code_size: int
+    padded_cell: np.ndarray
+    patch_offsets: np.ndarray
+    dir_matrix: np.ndarray
+    dir_cols: np.ndarray
 
 
-def _slab_projection(grid_shape: tuple[int, int, int]) -> np.ndarray:
-    """(gx*gy*gz, gx+gy+gz) 0/1 matrix summing a flattened grid into its x, y and z slabs."""
-    gx, gy, gz = grid_shape
-    ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
-    proj = np.zeros((gx * gy * gz, gx + gy + gz), np.float32)
-    rows = np.arange(gx * gy * gz)
-    proj[rows, ix.ravel()] = 1.0
-    proj[rows, gx + iy.ravel()] = 1.0
-    proj[rows, gx + gy + iz.ravel()] = 1.0
-    return proj
-
-
-_PROJECTIONS: dict[tuple[int, int, int], np.ndarray] = {}
-
-
-def _unvisited_per_slab(visits: np.ndarray) -> np.ndarray:
-    """Never-visited cell counts per x, y and z slab: (G, gx + gy + gz), one matrix product."""
-    shape = tuple(visits.shape[1:])
-    proj = _PROJECTIONS.get(shape)  # type: ignore[arg-type]
-    if proj is None:
-        proj = _PROJECTIONS.setdefault(shape, _slab_projection(shape))  # type: ignore[arg-type]
-    unvisited = (visits.reshape(visits.shape[0], -1) == 0).astype(np.float32)
-    return (unvisited @ proj).astype(np.float64)
-
-
-def _padded_visits(visits: np.ndarray) -> np.ndarray:
-    """Visit grids (G, gx+2, gy+2, gz+2) with a one-cell wall of -1 around the space."""
-    padded = np.full((visits.shape[0], *(n + 2 for n in visits.shape[1:])), -1, visits.dtype)
-    padded[:, 1:-1, 1:-1, 1:-1] = visits
-    return padded
-
-
-def _visit_features(scenario: Scenario, inp: ObservationInputs) -> tuple[np.ndarray, np.ndarray]:
-    grid = np.asarray(scenario.space.grid_shape)
-    cell = np.minimum(np.maximum((inp.own_pos / scenario.space.cell_size).astype(np.int64), 0), grid - 1)
-    padded = _padded_visits(inp.visits)
-    pshape = np.asarray(padded.shape[1:])
-    pstrides = np.array([pshape[1] * pshape[2], pshape[2], 1])
-    own_flat = inp.grid_index * int(np.prod(pshape)) + (cell + 1) @ pstrides
-    counts = padded.reshape(-1)[own_flat[:, None] + (_PATCH @ pstrides)[None, :]]
-    patch = _VISIT_LUT[np.minimum(counts, len(_VISIT_LUT) - 2) + 1]
-    per_slab = _unvisited_per_slab(inp.visits)  # (G, gx + gy + gz)
-    direction = np.zeros((inp.own_pos.shape[0], 6))
-    gi = inp.grid_index
+def _direction_tables(grid_shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The unvisited-direction rule as tables: ``dir_matrix`` (S, 2S) float32 maps unvisited
+    slab counts (S = gx+gy+gz) to, per slab index i of each axis, the fraction of never-visited
+    cells beyond i toward + (column 2s) and toward - (column 2s+1), 0 when no cell lies that
+    way; ``dir_cols`` (gx*gy*gz, 6) picks a cell's +x, -x, +y, -y, +z, -z columns."""
+    n_slabs = sum(grid_shape)
+    ncell = int(np.prod(grid_shape))
+    matrix = np.zeros((n_slabs, 2 * n_slabs), np.float32)
     offset = 0
-    for axis in range(3):
-        n_axis = int(grid[axis])
-        cum = np.cumsum(per_slab[:, offset:offset + n_axis], axis=1)
+    for n_axis in grid_shape:
+        slab_cells = ncell // n_axis
+        for i in range(n_axis):
+            n_above, n_below = (n_axis - 1 - i) * slab_cells, i * slab_cells
+            if n_above:
+                matrix[offset + i + 1:offset + n_axis, 2 * (offset + i)] = 1.0 / n_above
+            if n_below:
+                matrix[offset:offset + i, 2 * (offset + i) + 1] = 1.0 / n_below
         offset += n_axis
-        slab_cells = int(np.prod(grid)) // n_axis
-        i = cell[:, axis]
-        below = np.where(i > 0, cum[gi, np.maximum(i - 1, 0)], 0.0)
-        above = cum[gi, -1] - cum[gi, i]
-        n_above = (n_axis - 1 - i) * slab_cells
-        n_below = i * slab_cells
-        direction[:, 2 * axis] = np.where(n_above > 0, above / np.maximum(n_above, 1), 0.0)
-        direction[:, 2 * axis + 1] = np.where(n_below > 0, below / np.maximum(n_below, 1), 0.0)
-    return patch, direction
+    gx, gy, _ = grid_shape
+    ix, iy, iz = np.meshgrid(*(np.arange(n) for n in grid_shape), indexing="ij")
+    slab = np.stack([ix.ravel(), gx + iy.ravel(), gx + gy + iz.ravel()], axis=1)
+    cols = np.repeat(2 * slab, 2, axis=1) + np.array([0, 1, 0, 1, 0, 1])
+    return matrix, cols
 
 
-def _peer_features(scenario: Scenario, inp: ObservationInputs) -> np.ndarray:
-    B = inp.own_pos.shape[0]
-    out = np.zeros((B, M_PEERS, 4))
-    if inp.peer_pos.shape[1] == 0:
-        return out.reshape(B, -1)
-    rel = inp.peer_pos - inp.own_pos[:, None, :]
-    dist = np.where(inp.peer_valid, np.linalg.norm(rel, axis=2), np.inf)
-    m = min(M_PEERS, dist.shape[1])
-    order = np.argsort(dist, axis=1, kind="stable")[:, :m]
-    rows = np.arange(B)[:, None]
-    present = np.isfinite(dist[rows, order])
-    out[:, :m, 0:3] = rel[rows, order] / np.asarray(scenario.space.size)
-    out[:, :m, 3] = 1.0
-    out[:, :m] *= present[..., None]
-    return out.reshape(B, -1)
+@per_scenario
+def _constants(scenario: Scenario) -> _Constants:
+    layout = observation_layout(scenario)
+    size = np.asarray(scenario.space.size, float)
+    grid = tuple(scenario.space.grid_shape)
+    gx, gy, gz = grid
+    padded = np.array([gy + 2, gz + 2])
+    ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
+    dir_matrix, dir_cols = _direction_tables(grid)  # type: ignore[arg-type]
+    return _Constants(
+        dim=layout.dim, parts={name: layout.slice(name) for name in layout.names},
+        pos_scale=(2.0 / size)[:, None], inv_size=(1.0 / size)[:, None, None], inv_speed=1.0 / scenario.uav.speed,
+        inv_radar=1.0 / scenario.uav.radar_range, inv_time_limit=1.0 / scenario.episode.time_limit_steps,
+        cell_size=scenario.space.cell_size, grid_max=(np.asarray(grid, np.intp) - 1)[:, None],
+        cell_strides=(gy * gz, gz, 1), code_size=(gx + 2) * int(padded.prod()),
+        padded_cell=(((ix + 1) * padded[0] + iy + 1) * padded[1] + iz + 1).ravel(),
+        patch_offsets=_PATCH @ np.array([padded[0] * padded[1], padded[1], 1], np.intp),
+        dir_matrix=dir_matrix, dir_cols=dir_cols,
+    )
+
+
+# The features are computed on reverse-axes views (rows last: (3, N, B) for obstacle_pos),
+# contiguous when the env passes world-last inputs, so the loops run over the rows innermost.
+
+def _distances(rel: np.ndarray) -> np.ndarray:
+    """Norms (N, B) of rows-last vectors rel (3, N, B), summed x, y, z in that order."""
+    sq = rel * rel
+    dist = sq[0] + sq[1]
+    dist += sq[2]
+    return np.sqrt(dist, out=dist)
+
+
+def _nearest_first(features: np.ndarray, key: np.ndarray, valid: np.ndarray, k: int, out: np.ndarray) -> None:
+    """Write the ``k`` rows of ``features`` (B,N,F) with the smallest ``key`` (N,B) among the
+    valid (N,B) ones (stable order) into ``out`` (B, k*F); rows past N are 0. Features of
+    invalid rows must already be 0."""
+    B, N, F = features.shape
+    order = np.argsort(np.where(valid, key, np.inf).T, axis=1, kind="stable")
+    m = min(k, N)
+    if m < N:
+        order = order[:, :m]
+    order += np.arange(0, B * N, N)[:, None]
+    out[:, :m * F] = features.reshape(B * N, F).take(order.reshape(-1), axis=0).reshape(B, m * F)
+    if m < k:
+        out[:, m * F:] = 0.0
+
+
+def _obstacle_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, out: np.ndarray) -> None:
+    """K nearest valid obstacles by surface distance: rel pos / radar, vel / speed,
+    clip(surface / radar, -1, 1), present flag, zeros when absent; written into ``out``
+    (B, 8K). own (3, B)."""
+    B, N = inp.obstacle_valid.shape
+    if N == 0:
+        out[:] = 0.0
+        return
+    valid = inp.obstacle_valid.T
+    rel = inp.obstacle_pos.transpose(2, 1, 0) - own[:, None, :]
+    surface = _distances(rel)
+    surface -= inp.obstacle_radius.T
+    feat = np.empty((B, N, 8), np.float32)
+    feat_t = feat.transpose(2, 1, 0)
+    per_radar = valid * c.inv_radar  # the scale, 0 for an absent obstacle
+    np.multiply(rel, per_radar, out=feat_t[0:3])
+    np.multiply(inp.obstacle_vel.transpose(2, 1, 0), valid * c.inv_speed, out=feat_t[3:6])
+    scaled = feat_t[6]
+    np.multiply(surface, per_radar, out=scaled)
+    np.minimum(scaled, 1.0, out=scaled)
+    np.maximum(scaled, -1.0, out=scaled)
+    feat_t[7] = valid
+    _nearest_first(feat, surface, valid, K_OBSTACLES, out)
+
+
+def _peer_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, out: np.ndarray) -> None:
+    """M nearest valid peers: rel pos / size, present flag, zeros when absent; written into
+    ``out`` (B, 4M). own (3, B)."""
+    B, P = inp.peer_valid.shape
+    if P == 0:
+        out[:] = 0.0
+        return
+    valid = inp.peer_valid.T
+    rel = inp.peer_pos.transpose(2, 1, 0) - own[:, None, :]
+    feat = np.empty((B, P, 4), np.float32)
+    feat_t = feat.transpose(2, 1, 0)
+    np.multiply(rel, valid * c.inv_size, out=feat_t[0:3])
+    feat_t[3] = valid
+    _nearest_first(feat, _distances(rel), valid, M_PEERS, out)
+
+
+def _visit_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, patch_out: np.ndarray,
+                    dir_out: np.ndarray) -> None:
+    """The 3x3x3 visit-code patch around each row's cell and the unvisited fraction toward
+    each of the six directions (see :mod:`sim.visits` and :func:`_direction_tables`)."""
+    cell = (own / c.cell_size).astype(np.intp)
+    np.maximum(cell, 0, out=cell)
+    np.minimum(cell, c.grid_max, out=cell)
+    sx, sy, _ = c.cell_strides
+    cell_flat = cell[0] * sx
+    cell_flat += cell[1] * sy
+    cell_flat += cell[2]
+    code = inp.visit_code if inp.visit_code is not None else visit_code(inp.visits)
+    slabs = inp.unvisited_slabs if inp.unvisited_slabs is not None else unvisited_slabs(inp.visits)
+    centre = c.padded_cell.take(cell_flat)
+    centre += inp.grid_index * c.code_size
+    patch_out[...] = code.reshape(-1).take(centre[:, None] + c.patch_offsets)
+    fractions = slabs @ c.dir_matrix
+    cols = c.dir_cols.take(cell_flat, axis=0)
+    cols += (inp.grid_index * fractions.shape[1])[:, None]
+    fractions.reshape(-1).take(cols, out=dir_out)
 
 
 def build_observations(scenario: Scenario, inp: ObservationInputs) -> np.ndarray:
-    """Observation vectors (B, layout.dim) float32 from :class:`ObservationInputs`."""
-    size = np.asarray(scenario.space.size)
-    patch, direction = _visit_features(scenario, inp)
-    parts = [
-        inp.own_pos / size * 2.0 - 1.0,
-        inp.own_vel / scenario.uav.speed,
-        _obstacle_features(scenario, inp),
-        inp.found_fraction[:, None],
-        np.minimum(inp.step / scenario.episode.time_limit_steps, 2.0)[:, None],
-        patch,
-        direction,
-        _peer_features(scenario, inp),
-    ]
-    return np.concatenate(parts, axis=1).astype(np.float32)
+    """Observation vectors (B, layout.dim) float32, C-contiguous, from :class:`ObservationInputs`."""
+    c = _constants(scenario)
+    out = np.empty((inp.own_pos.shape[0], c.dim), np.float32)
+    out_t = out.T
+    parts = c.parts
+    own = inp.own_pos.T
+    np.subtract(own * c.pos_scale, 1.0, out=out_t[parts["own_pos"]])
+    np.multiply(inp.own_vel.T, c.inv_speed, out=out_t[parts["own_vel"]])
+    _obstacle_features(c, inp, own, out[:, parts["obstacles"]])
+    out_t[parts["found_fraction"].start] = inp.found_fraction
+    np.minimum(inp.step * c.inv_time_limit, 2.0, out=out_t[parts["time_fraction"].start])
+    _visit_features(c, inp, own, out[:, parts["visit_patch"]], out[:, parts["unvisited_dir"]])
+    _peer_features(c, inp, own, out[:, parts["peers"]])
+    return out

@@ -46,18 +46,31 @@ def reward_terms(constants: Reward, events: StepEvents, step_index: np.ndarray, 
     step_index (E,) is the 1-based index of the step just taken; active_before (E,U) the UAVs
     that were flying at its start. ``ablate_avoidance`` drops r3 and r4 (the paper's Figure 8).
     """
-    r_f = events.new_targets * constants.r0 + events.all_found_now[:, None] * constants.r1
-    r_s = -np.log(events.visit_count + 1.0)
+    mask = active_before.astype(np.float64)
+    r_f = events.new_targets * constants.r0
+    r_f += events.all_found_now[:, None] * constants.r1
+    r_f *= mask
+    r_s = np.log(events.visit_count + 1.0)
+    np.negative(r_s, out=r_s)
+    r_s *= mask
     r3 = 0.0 if ablate_avoidance else constants.r3
     r4 = 0.0 if ablate_avoidance else constants.r4
-    r_c = events.moved * constants.r2 + events.reflex * r3 + events.collided * r4
+    r_c = events.moved * constants.r2
+    r_c += events.reflex * r3
+    r_c += events.collided * r4
+    r_c *= mask
     r_o = events.border * constants.r5
-    r_T = np.broadcast_to((step_index > time_limit_steps)[:, None] * constants.r6, r_f.shape)
-    mask = active_before.astype(np.float64)
-    return RewardTerms(r_f=r_f * mask, r_s=r_s * mask, r_c=r_c * mask, r_o=r_o * mask, r_T=r_T * mask)
+    r_o *= mask
+    r_T = ((step_index > time_limit_steps) * constants.r6)[:, None] * mask
+    return RewardTerms(r_f=r_f, r_s=r_s, r_c=r_c, r_o=r_o, r_T=r_T)
 
 
 def combine(constants: Reward, terms: RewardTerms) -> np.ndarray:
     """Eq. 19: the weighted sum, (E,U)."""
     d1, d2, d3, d4, d5 = constants.delta
-    return d1 * terms.r_f + d2 * terms.r_s + d3 * terms.r_c + d4 * terms.r_o + d5 * terms.r_T
+    total = d1 * terms.r_f
+    total += d2 * terms.r_s
+    total += d3 * terms.r_c
+    total += d4 * terms.r_o
+    total += d5 * terms.r_T
+    return total

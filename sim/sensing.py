@@ -13,7 +13,7 @@ import numpy as np
 
 from sim.scenario import Scenario
 from sim.state import WorldState
-from sim.world import obstacle_surface_distance
+from sim.world import pair_sq_distances_t
 
 
 @dataclass
@@ -28,19 +28,35 @@ class ObstacleDetections:
 
 
 def sense_obstacles(scenario: Scenario, state: WorldState, rng: np.random.Generator) -> ObstacleDetections:
-    """Radar returns of every UAV for every obstacle, after the world step."""
-    E, U = state.uav_pos.shape[:2]
-    O = state.obstacle_pos.shape[1]
+    """Radar returns of every UAV for every obstacle, after the world step.
+
+    The arrays are views of world-last storage ((3, O, U, E) for positions, see
+    :mod:`sim.state`). Random draws, in this order, with shapes that never depend on the state
+    (so the Generator is consumed the same way whatever the actions): (O,U,E) float32 uniforms
+    when the detection probability is below 1, then float32 standard normals, (2, 3, O, U, E)
+    when both noise sigmas are above 0, else (1, 3, O, U, E) for the one that is (the returns
+    are float64)."""
+    U = state.uav_pos.shape[1]
     sensing = scenario.sensing
-    surface = obstacle_surface_distance(state.uav_pos, state.obstacle_pos, state.obstacle_radius)
-    valid = (surface <= scenario.uav.radar_range) & state.uav_active[..., None]
+    obstacles = state.obstacle_pos.T  # (3,O,E)
+    surface = np.sqrt(pair_sq_distances_t(obstacles, state.uav_pos.T))  # (O,U,E)
+    radius = np.repeat(state.obstacle_radius.T[:, None, :], U, axis=1)  # (O,U,E)
+    surface -= radius
+    valid = surface <= scenario.uav.radar_range
+    valid &= state.uav_active.T[None]
     if sensing.obstacle_detection_prob < 1.0:
-        valid &= rng.random((E, U, O)) < sensing.obstacle_detection_prob
-    position = np.broadcast_to(state.obstacle_pos[:, None], (E, U, O, 3))
-    velocity = np.broadcast_to(state.obstacle_vel[:, None], (E, U, O, 3))
-    if sensing.position_noise_sigma > 0:
-        position = position + rng.standard_normal((E, U, O, 3)) * sensing.position_noise_sigma
-    if sensing.velocity_noise_sigma > 0:
-        velocity = velocity + rng.standard_normal((E, U, O, 3)) * sensing.velocity_noise_sigma
-    radius = np.broadcast_to(state.obstacle_radius[:, None], (E, U, O))
-    return ObstacleDetections(position=position, velocity=velocity, radius=radius, valid=valid)
+        valid &= rng.random(valid.shape, dtype=np.float32) < sensing.obstacle_detection_prob
+    truths = (obstacles, state.obstacle_vel.T)
+    sigmas = (sensing.position_noise_sigma, sensing.velocity_noise_sigma)
+    noisy = [i for i in (0, 1) if sigmas[i] > 0]
+    noise = rng.standard_normal((len(noisy), 3, *valid.shape), dtype=np.float32) if noisy else None
+    seen = []
+    for i in (0, 1):
+        if i in noisy:
+            assert noise is not None
+            draw = noise[noisy.index(i)]
+            draw *= sigmas[i]
+            seen.append(draw + truths[i][:, :, None, :])
+        else:
+            seen.append(np.repeat(truths[i][:, :, None, :], U, axis=2))
+    return ObstacleDetections(position=seen[0].T, velocity=seen[1].T, radius=radius.T, valid=valid.T)

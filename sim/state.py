@@ -28,8 +28,12 @@ class WorldState:
     and obstacle_to_second (E,O) bool (a patrol heading for waypoint 1).
     target_pos/vel (E,T,3), target_found (E,T) bool, target_motion (E,T), target_speed (E,T),
     target_turn_sigma (E,T).
-    visits (E,gx,gy,gz) int32: team visit counts n_p (eq. 11).
+    visits (E,gx,gy,gz) int32: team visit counts n_p (eq. 11), C-contiguous.
     step (E,) int32: steps taken in the current episode.
+
+    Memory layout: :func:`allocate_state` stores every other array world-last (its reverse-axes
+    view ``a.T`` is C-contiguous), so the batched kernels loop over the worlds innermost.
+    Index them as usual; any layout gives the same results, only slower.
     """
 
     uav_pos: np.ndarray
@@ -57,13 +61,25 @@ class WorldState:
         return self.uav_pos.shape[0]
 
     def copy(self) -> WorldState:
-        """A deep copy (arrays copied)."""
-        return WorldState(**{f.name: getattr(self, f.name).copy() for f in fields(self)})
+        """A deep copy (arrays copied, memory layout kept)."""
+        return WorldState(**{f.name: getattr(self, f.name).copy(order="K") for f in fields(self)})
 
     def select(self, env_index: np.ndarray | int) -> WorldState:
         """The worlds at ``env_index`` as a new state (copies), keeping the leading axis."""
         index = np.atleast_1d(env_index)
-        return WorldState(**{f.name: getattr(self, f.name)[index].copy() for f in fields(self)})
+        return WorldState(**{f.name: _same_layout(getattr(self, f.name)[index], f.name) for f in fields(self)})
+
+
+def _world_last(shape: tuple[int, ...], fill: float | bool, dtype: type = np.float64) -> np.ndarray:
+    """An array of ``shape`` whose reverse-axes view is C-contiguous."""
+    return np.full(shape[::-1], fill, dtype).T
+
+
+def _same_layout(array: np.ndarray, name: str) -> np.ndarray:
+    """A copy of ``array`` in the layout :func:`allocate_state` gives the field ``name``."""
+    if name == "visits":
+        return np.ascontiguousarray(array)
+    return np.ascontiguousarray(array.T).T
 
 
 def allocate_state(scenario: Scenario, n_envs: int) -> WorldState:
@@ -72,14 +88,15 @@ def allocate_state(scenario: Scenario, n_envs: int) -> WorldState:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     E, U, O, T = n_envs, scenario.n_uav, scenario.n_obstacles, scenario.n_targets
     gx, gy, gz = scenario.space.grid_shape
+    z = _world_last
     return WorldState(
-        uav_pos=np.zeros((E, U, 3)), uav_vel=np.zeros((E, U, 3)), uav_active=np.ones((E, U), bool),
-        obstacle_pos=np.zeros((E, O, 3)), obstacle_vel=np.zeros((E, O, 3)),
-        obstacle_radius=np.ones((E, O)), obstacle_motion=np.zeros((E, O), np.int8),
-        obstacle_speed=np.zeros((E, O)), obstacle_turn_sigma=np.zeros((E, O)),
-        obstacle_waypoints=np.zeros((E, O, 2, 3)), obstacle_to_second=np.ones((E, O), bool),
-        target_pos=np.zeros((E, T, 3)), target_vel=np.zeros((E, T, 3)),
-        target_found=np.zeros((E, T), bool), target_motion=np.zeros((E, T), np.int8),
-        target_speed=np.zeros((E, T)), target_turn_sigma=np.zeros((E, T)),
+        uav_pos=z((E, U, 3), 0.0), uav_vel=z((E, U, 3), 0.0), uav_active=z((E, U), True, bool),
+        obstacle_pos=z((E, O, 3), 0.0), obstacle_vel=z((E, O, 3), 0.0),
+        obstacle_radius=z((E, O), 1.0), obstacle_motion=z((E, O), 0, np.int8),
+        obstacle_speed=z((E, O), 0.0), obstacle_turn_sigma=z((E, O), 0.0),
+        obstacle_waypoints=z((E, O, 2, 3), 0.0), obstacle_to_second=z((E, O), True, bool),
+        target_pos=z((E, T, 3), 0.0), target_vel=z((E, T, 3), 0.0),
+        target_found=z((E, T), False, bool), target_motion=z((E, T), 0, np.int8),
+        target_speed=z((E, T), 0.0), target_turn_sigma=z((E, T), 0.0),
         visits=np.zeros((E, gx, gy, gz), np.int32), step=np.zeros(E, np.int32),
     )

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.cache import per_scenario
 from sim.motion import move_objects
 from sim.scenario import Scenario
 from sim.state import WorldState
@@ -39,7 +40,8 @@ class StepEvents:
     collided: kappa2 (crashed into an obstacle or another UAV this step); border: reset by eq. 16;
     visit_count: n_p before this step; newly_found (E,U,T): targets this UAV found first;
     new_targets (E,U) int: their number; all_found_now (E,): the team completed the search
-    this step; displacement (E,U,3): what was flown.
+    this step; displacement (E,U,3): what was flown; cell (E,U) int: the flat visit-grid cell
+    (C order over (gx, gy, gz)) each UAV is in after the step (None when not computed).
     """
 
     moved: np.ndarray
@@ -51,6 +53,29 @@ class StepEvents:
     new_targets: np.ndarray
     all_found_now: np.ndarray
     displacement: np.ndarray
+    cell: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class _Constants:
+    size_t: np.ndarray  # (3, 1, 1)
+    grid_max_t: np.ndarray  # (3, 1, 1)
+    cell_strides: tuple[int, int, int]
+    n_cells: int
+    separation_sq: float
+    radar_sq: float
+    not_self: np.ndarray  # (U, U, 1) bool, False on the diagonal
+
+
+@per_scenario
+def _constants(scenario: Scenario) -> _Constants:
+    gx, gy, gz = scenario.space.grid_shape
+    U = scenario.n_uav
+    return _Constants(size_t=np.asarray(scenario.space.size, float)[:, None, None],
+                      grid_max_t=(np.array([gx, gy, gz], np.intp) - 1)[:, None, None],
+                      cell_strides=(gy * gz, gz, 1), n_cells=gx * gy * gz,
+                      separation_sq=scenario.uav.separation ** 2, radar_sq=scenario.uav.radar_range ** 2,
+                      not_self=~np.eye(U, dtype=bool)[:, :, None])
 
 
 def cell_index(pos: np.ndarray, cell_size: float, grid_shape: tuple[int, int, int]) -> np.ndarray:
@@ -59,11 +84,26 @@ def cell_index(pos: np.ndarray, cell_size: float, grid_shape: tuple[int, int, in
     return np.clip(idx, 0, np.asarray(grid_shape) - 1)
 
 
+# Kernels below work on "world-last" arrays: the reverse-axes view ``a.T`` of a state array,
+# e.g. (3, U, E) for uav_pos, whose memory is contiguous for states from ``allocate_state``,
+# so every loop runs over the worlds innermost. Any layout gives the same numbers.
+
+def pair_sq_distances_t(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distances (A, B, E) between points a (3, A, E) and b (3, B, E), world-last,
+    summed x, y, z in that order."""
+    diff = a[:, :, None, :] - b[:, None, :, :]
+    diff *= diff
+    total = diff[0] + diff[1]
+    total += diff[2]
+    return total
+
+
 def obstacle_surface_distance(pos: np.ndarray, obstacle_pos: np.ndarray,
                               obstacle_radius: np.ndarray) -> np.ndarray:
     """Distance from UAVs (E,U,3) to obstacle surfaces (E,O,3)/(E,O): (E,U,O), <= 0 inside."""
-    diff = pos[:, :, None, :] - obstacle_pos[:, None, :, :]
-    return np.sqrt(np.einsum("euok,euok->euo", diff, diff)) - obstacle_radius[:, None, :]
+    surface = np.sqrt(pair_sq_distances_t(pos.T, obstacle_pos.T))
+    surface -= obstacle_radius.T[None]
+    return surface.transpose(2, 0, 1)
 
 
 def _uav_separation_hits(pos: np.ndarray, active: np.ndarray, separation: float) -> np.ndarray:
@@ -71,18 +111,30 @@ def _uav_separation_hits(pos: np.ndarray, active: np.ndarray, separation: float)
     U = pos.shape[1]
     if U < 2 or separation <= 0:
         return np.zeros(active.shape, bool)
-    diff = pos[:, :, None, :] - pos[:, None, :, :]
-    dist2 = np.einsum("euvk,euvk->euv", diff, diff)
-    close = (dist2 <= separation * separation) & active[:, :, None] & active[:, None, :]
-    close[:, np.arange(U), np.arange(U)] = False
-    return close.any(axis=2)
+    pos_t = pos.T
+    not_self = ~np.eye(U, dtype=bool)[:, :, None]
+    return (_separation_t(pair_sq_distances_t(pos_t, pos_t), active.T, separation ** 2, not_self) & active.T).T
+
+
+def _separation_t(dist_sq: np.ndarray, active_t: np.ndarray, separation_sq: float,
+                  not_self: np.ndarray) -> np.ndarray:
+    """(U,E) bool from UAV-UAV squared distances (U,U,E): within separation of another active
+    UAV (the UAV's own activity is applied by the caller)."""
+    close = dist_sq <= separation_sq
+    close &= active_t[None]
+    close &= not_self
+    return np.logical_or.reduce(close, axis=1)
 
 
 def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
                rng: np.random.Generator, reflex_enabled: bool = True) -> StepEvents:
     """Advance all worlds one step in place. ``displacement`` is (E,U,3) world units per step
-    (already limited to the speed by the action set). Returns the step's events."""
-    size = np.asarray(scenario.space.size)
+    (already limited to the speed by the action set). Returns the step's events.
+
+    Random draws: the moving objects' (:func:`sim.motion.move_objects`), then, when the
+    target detection probability is below 1, (U,T,E) float32 uniforms."""
+    c = _constants(scenario)
+    size = c.size_t[:, 0, 0]
     move_objects(state.obstacle_pos, state.obstacle_vel, state.obstacle_radius, state.obstacle_motion,
                  state.obstacle_speed, state.obstacle_turn_sigma, size, rng,
                  state.obstacle_waypoints, state.obstacle_to_second)
@@ -90,54 +142,88 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
         move_objects(state.target_pos, state.target_vel, np.zeros(state.target_speed.shape),
                      state.target_motion, state.target_speed, state.target_turn_sigma, size, rng)
 
-    active = state.uav_active
-    disp = np.where(active[..., None], displacement, 0.0)
-    old = state.uav_pos
+    active = state.uav_active.T  # (U,E)
+    old = state.uav_pos.T  # (3,U,E)
+    obstacles, radius = state.obstacle_pos.T, state.obstacle_radius.T  # (3,O,E), (O,E)
+    n_obstacles = obstacles.shape[1]
+    disp = np.multiply(displacement.T, active, order="C")  # crashed UAVs do not move
     proposed = old + disp
-    if reflex_enabled and state.obstacle_pos.shape[1]:
-        near = obstacle_surface_distance(proposed, state.obstacle_pos, state.obstacle_radius)
-        reflex = (near <= scenario.uav.avoid_distance).any(axis=2) & active & disp.any(axis=2)
-        disp = np.where(reflex[..., None], -disp, disp)
-        proposed = old + disp
+    if reflex_enabled and n_obstacles:
+        near = np.sqrt(pair_sq_distances_t(proposed, obstacles))
+        near -= radius[None]
+        reflex = np.logical_or.reduce(near <= scenario.uav.avoid_distance, axis=1)
+        reflex &= np.logical_or.reduce(disp != 0.0, axis=0)
+        if reflex.any():
+            np.negative(disp, out=disp, where=reflex)
+            proposed = old + disp
     else:
         reflex = np.zeros(active.shape, bool)
-    border = ((proposed < 0.0) | (proposed >= size)).any(axis=2) & active
-    new = np.where(border[..., None], old, proposed)
-    flown = np.where(border[..., None], 0.0, disp)
-    state.uav_pos = new
-    state.uav_vel = flown
-
-    if state.obstacle_pos.shape[1]:
-        inside = (obstacle_surface_distance(new, state.obstacle_pos, state.obstacle_radius) <= 0.0).any(axis=2)
+    outside = proposed < 0.0
+    outside |= proposed >= c.size_t
+    border = np.logical_or.reduce(outside, axis=0)
+    border &= active
+    if border.any():
+        new = np.where(border, old, proposed)
+        disp = np.where(border, 0.0, disp)
     else:
-        inside = np.zeros(active.shape, bool)
-    collided = (inside | _uav_separation_hits(new, active, scenario.uav.separation)) & active
+        new = proposed
+    state.uav_pos = new.T
+    state.uav_vel = disp.T
 
-    cells = cell_index(new, scenario.space.cell_size, scenario.space.grid_shape)
-    env = np.broadcast_to(np.arange(state.n_envs)[:, None], active.shape)
-    visit_count = state.visits[env, cells[..., 0], cells[..., 1], cells[..., 2]]
-    np.add.at(state.visits, (env[active], cells[..., 0][active], cells[..., 1][active],
-                             cells[..., 2][active]), 1)
+    # Squared distances from the new positions to obstacles, targets and UAVs, in one go.
+    targets = state.target_pos.T
+    o_end, t_end = n_obstacles, n_obstacles + targets.shape[1]
+    dist_sq = pair_sq_distances_t(new, np.concatenate((obstacles, targets, new), axis=1))  # (U, O+T+U, E)
+    surface = np.sqrt(dist_sq[:, :o_end])
+    surface -= radius[None]
+    collided = np.logical_or.reduce(surface <= 0.0, axis=1)
+    if new.shape[1] > 1 and c.separation_sq > 0:
+        collided |= _separation_t(dist_sq[:, t_end:], active, c.separation_sq, c.not_self)
+    collided &= active
 
-    newly_found, new_targets, all_found_now = _detect_targets(scenario, state, new, active, rng)
-    state.uav_active = active & ~collided
+    visit_count, cell = _count_visits(scenario, c, state, new, active)
+    newly_found, new_targets, all_found_now = _detect_targets(
+        scenario, state, dist_sq[:, o_end:t_end] <= c.radar_sq, active, rng)
+    state.uav_active = (active & ~collided).T
     state.step += 1
-    return StepEvents(moved=flown.any(axis=2), reflex=reflex, collided=collided, border=border,
-                      visit_count=visit_count, newly_found=newly_found, new_targets=new_targets,
-                      all_found_now=all_found_now, displacement=flown)
+    return StepEvents(moved=np.logical_or.reduce(disp != 0.0, axis=0).T, reflex=reflex.T, collided=collided.T,
+                      border=border.T, visit_count=visit_count.T, newly_found=newly_found.transpose(2, 0, 1),
+                      new_targets=new_targets.T, all_found_now=all_found_now, displacement=disp.T, cell=cell.T)
 
 
-def _detect_targets(scenario: Scenario, state: WorldState, pos: np.ndarray, active: np.ndarray,
+def _count_visits(scenario: Scenario, c: _Constants, state: WorldState, pos: np.ndarray,
+                  active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """n_p of the cells the UAVs are in (read before this step's visits), then add the visits
+    of the active UAVs. pos (3,U,E) in [0, size), active (U,E). Returns (visit_count, flat
+    cell within its grid), both (U,E)."""
+    cell = (pos / scenario.space.cell_size).astype(np.intp)  # floor: positions are >= 0
+    np.minimum(cell, c.grid_max_t, out=cell)
+    sx, sy, _ = c.cell_strides
+    flat_cell = cell[0] * sx
+    flat_cell += cell[1] * sy
+    flat_cell += cell[2]
+    flat = flat_cell + np.arange(0, state.n_envs * c.n_cells, c.n_cells)
+    if not state.visits.flags.c_contiguous:
+        raise ValueError("state.visits must be C-contiguous")
+    visits = state.visits.reshape(-1)
+    visit_count = visits.take(flat)
+    np.add.at(visits, flat, active)
+    return visit_count, flat_cell
+
+
+def _detect_targets(scenario: Scenario, state: WorldState, in_range: np.ndarray, active: np.ndarray,
                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Radar detection of targets; updates ``state.target_found`` in place."""
-    diff = pos[:, :, None, :] - state.target_pos[:, None, :, :]
-    in_range = np.einsum("eutk,eutk->eut", diff, diff) <= scenario.uav.radar_range ** 2
+    """Radar detection of targets in range (U,T,E) by active UAVs (U,E); updates
+    ``state.target_found`` in place. Returns newly_found (U,T,E), their count (U,E) and
+    all_found_now (E,)."""
     prob = scenario.sensing.target_detection_prob
-    detected = in_range & active[..., None]
+    detected = in_range & active[:, None, :]
     if prob < 1.0:
-        detected &= rng.random(detected.shape) < prob
-    newly_found = detected & ~state.target_found[:, None, :]
-    before = state.target_found.all(axis=1)
-    state.target_found |= detected.any(axis=1)
-    all_found_now = state.target_found.all(axis=1) & ~before
-    return newly_found, newly_found.sum(axis=2), all_found_now
+        detected &= rng.random(detected.shape, dtype=np.float32) < prob
+    found = state.target_found.T  # (T,E), written through
+    newly_found = detected & ~found[None]
+    before = found.all(axis=0)
+    found |= np.logical_or.reduce(detected, axis=0)
+    all_found_now = found.all(axis=0)
+    all_found_now &= ~before
+    return newly_found, np.add.reduce(newly_found, axis=1, dtype=np.int64), all_found_now

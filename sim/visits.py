@@ -1,0 +1,104 @@
+"""Views of the team visit grid that the observation reads, computed whole or kept up to date.
+
+The visit grid (G, gx, gy, gz) int counts ``n_p`` is the truth (:class:`sim.state.WorldState`).
+Two views of it feed the observation (:mod:`sim.observation`):
+
+- the *visit code* (G, gx+2, gy+2, gz+2) float32: each cell's count encoded as
+  ``log1p(min(n, 8)) / log1p(8)`` with a one-cell wall of -1 around the space, so the 3x3x3
+  patch around any cell is a plain gather;
+- the *unvisited slabs* (G, gx+gy+gz) float32 (exact counts): the number of never-visited cells in each
+  x slab, then each y slab, then each z slab.
+
+:func:`visit_code` and :func:`unvisited_slabs` compute them from a grid (what a deployed agent
+does once per decision); :class:`VisitViews` keeps them up to date in a batched env from the
+cells entered each step, at a cost independent of the grid size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Code of a visit count n (saturating at 8): log1p(n) / log1p(8).
+VISIT_CODE_LUT = (np.log1p(np.arange(9.0)) / np.log1p(8.0)).astype(np.float32)
+#: Code of a cell outside the space.
+WALL_CODE = -1.0
+
+
+def encode_counts(counts: np.ndarray) -> np.ndarray:
+    """Visit code (float32, same shape) of non-negative visit counts."""
+    return VISIT_CODE_LUT.take(counts, mode="clip")
+
+
+def visit_code(visits: np.ndarray) -> np.ndarray:
+    """Visit code (G, gx+2, gy+2, gz+2) float32 of visit grids (G, gx, gy, gz)."""
+    code = np.full((visits.shape[0], *(n + 2 for n in visits.shape[1:])), WALL_CODE, np.float32)
+    code[:, 1:-1, 1:-1, 1:-1] = encode_counts(visits)
+    return code
+
+
+def slab_matrix(grid_shape: tuple[int, int, int]) -> np.ndarray:
+    """(gx*gy*gz, gx+gy+gz) 0/1 float32 matrix summing a flattened grid into its slabs."""
+    gx, gy, gz = grid_shape
+    ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
+    proj = np.zeros((gx * gy * gz, gx + gy + gz), np.float32)
+    rows = np.arange(gx * gy * gz)
+    proj[rows, ix.ravel()] = 1.0
+    proj[rows, gx + iy.ravel()] = 1.0
+    proj[rows, gx + gy + iz.ravel()] = 1.0
+    return proj
+
+
+def unvisited_slabs(visits: np.ndarray) -> np.ndarray:
+    """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)."""
+    unvisited = (visits.reshape(visits.shape[0], -1) == 0).astype(np.float32)
+    return unvisited @ slab_matrix(tuple(visits.shape[1:]))  # type: ignore[arg-type]
+
+
+class VisitViews:
+    """The visit code and unvisited slabs of E grids, kept up to date incrementally.
+
+    ``code`` (E, gx+2, gy+2, gz+2) float32 and ``slabs`` (E, gx+gy+gz) float32 always equal
+    ``visit_code(visits)`` and ``unvisited_slabs(visits)`` of the grids they follow, provided
+    every change to those grids is reported through :meth:`reset` or :meth:`entered`.
+    """
+
+    def __init__(self, n_envs: int, grid_shape: tuple[int, int, int]) -> None:
+        gx, gy, gz = grid_shape
+        ncell = gx * gy * gz
+        self._empty_code = visit_code(np.zeros((1, gx, gy, gz), np.int32))[0]
+        self._full_slabs = np.concatenate([np.full(gx, gy * gz), np.full(gy, gx * gz),
+                                           np.full(gz, gx * gy)]).astype(np.float32)
+        self.code = np.repeat(self._empty_code[None], n_envs, axis=0)
+        self.slabs = np.repeat(self._full_slabs[None], n_envs, axis=0)
+        # flat cell -> flat index of that cell in the padded code grid, and its x, y, z slabs
+        ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
+        self._padded_cell = (((ix + 1) * (gy + 2) + iy + 1) * (gz + 2) + iz + 1).ravel()
+        self._cell_slabs = np.stack([ix.ravel(), gx + iy.ravel(), gx + gy + iz.ravel()], axis=1)
+        env = np.arange(n_envs)[:, None]
+        self._env_cell = env * ncell
+        self._env_code = env * self._empty_code.size
+        self._env_slab = env[..., None] * (gx + gy + gz)
+        self._claim = np.zeros(n_envs * ncell, np.intp)
+
+    def reset(self, env_index: np.ndarray) -> None:
+        """The grids of ``env_index`` were cleared (every count 0)."""
+        self.code[env_index] = self._empty_code
+        self.slabs[env_index] = self._full_slabs
+
+    def entered(self, visits: np.ndarray, cell: np.ndarray, entering: np.ndarray, first_visit: np.ndarray) -> None:
+        """UAVs entered cells this step; their visits are already counted in ``visits``
+        (E, gx, gy, gz). cell (E,U) flat cell index within its grid (C order); entering (E,U)
+        bool: the UAV added a visit; first_visit (E,U) bool: it entered a cell whose count
+        was 0 before this step."""
+        flat = cell + self._env_cell
+        counts = visits.reshape(-1).take(flat[entering])
+        self.code.reshape(-1).put((self._padded_cell.take(cell) + self._env_code)[entering], encode_counts(counts))
+        if not first_visit.any():
+            return
+        # Several UAVs may enter the same new cell in one step: exactly one of them claims it.
+        ids = np.arange(flat.size).reshape(flat.shape)
+        self._claim.put(flat[first_visit], ids[first_visit])
+        claimed = first_visit & (self._claim.take(flat) == ids)
+        slab = (self._cell_slabs.take(cell, axis=0) + self._env_slab).reshape(-1)
+        removed = np.bincount(slab, weights=np.repeat(claimed.reshape(-1), 3), minlength=self.slabs.size)
+        self.slabs -= removed.reshape(self.slabs.shape)
