@@ -1,29 +1,48 @@
 """Fly a policy on seeded episodes: evaluation figures for the artifact and trajectories for
 the plots. Torch-free: ``act`` is any callable obs (E, U, D) -> actions, for example a
-:class:`policy.runtime.PolicyRuntime`.
-
-Evaluation is unbiased under auto-reset: ``n_envs`` worlds each run a fixed quota of
-episodes (``episodes`` split evenly), so short episodes are not over-counted.
+:class:`policy.runtime.PolicyRuntime`'s ``act``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from policy.episode_stats import EPISODE_KEYS
+from policy.evaluate import evaluate, summarize
+from policy.policy_controller import RuntimeController
 from sim.env import SearchEnv
 from sim.scenario import Scenario
 
 Act = Callable[[np.ndarray], np.ndarray]
-EVAL_KEYS = (*EPISODE_KEYS, "steps_to_find_all", "coverage", "border_crossings", "path_length")
 
 
-def run_episodes(scenario: Scenario, act: Act, episodes: int, seed: int, n_envs: int = 100,
+def evaluate_policy_file(path: str | Path, scenario: Scenario, episodes: int, seed: int,
+                         greedy: bool = True, ablate_avoidance: bool = False) -> dict:
+    """Evaluation figures of a policy file on ``episodes`` seeded episodes.
+
+    Normal runs go through :func:`policy.evaluate.evaluate`, the paired episodes every
+    baseline is measured on (same ``seed`` -> same worlds). A run trained with
+    ``ablate_avoidance`` is measured in the ablated env it was trained in (no reflex), with
+    :func:`run_episodes`, since the paired evaluator builds the standard env.
+    """
+    controller = RuntimeController.from_file(path, scenario, greedy=greedy, seed=seed)
+    mode = {"mode": "greedy" if greedy else "sampled", "seed": seed}
+    if not ablate_avoidance:
+        result = evaluate(scenario, lambda: controller, episodes, seed, policy_name=str(path))
+        return {**mode, "evaluator": "policy.evaluate", **result.summary}
+    per_episode = run_episodes(scenario, lambda obs: controller.runtime.act(obs, greedy, controller._rng),
+                               episodes, seed, ablate_avoidance=True)
+    return {**mode, "evaluator": "policy.rollout (ablated env)", **summarize(per_episode)}
+
+
+def run_episodes(scenario: Scenario, act: Act, episodes: int, seed: int, n_envs: int = 64,
                  ablate_avoidance: bool = False) -> dict[str, np.ndarray]:
-    """Metrics of exactly ``episodes`` episodes, as 1-D arrays (keys EVAL_KEYS)."""
+    """Per-episode metrics (1-D arrays keyed as the env's ``info["episode"]``) of exactly
+    ``episodes`` episodes; each of ``n_envs`` auto-resetting worlds runs a fixed quota, so
+    short episodes are not over-counted."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     n_envs = min(n_envs, episodes)
@@ -41,40 +60,8 @@ def run_episodes(scenario: Scenario, act: Act, episodes: int, seed: int, n_envs:
         idx = ep["env_index"]
         keep = done_count[idx] < quota[idx]
         done_count[idx] += 1
-        parts.append({k: np.asarray(ep[k])[keep] for k in EVAL_KEYS})
-    return {k: np.concatenate([p[k] for p in parts]).astype(np.float64) for k in EVAL_KEYS}
-
-
-def evaluation_figures(metrics: dict[str, np.ndarray]) -> dict[str, float]:
-    """Success rate with a Wilson 95% interval, steps to find all (mean, p95 over successes),
-    collisions per episode, the fraction of episodes with any collision, coverage, targets."""
-    n = len(metrics["success"])
-    wins = float(np.sum(metrics["success"]))
-    low, high = wilson_interval(wins, n)
-    found_all = metrics["steps_to_find_all"][np.isfinite(metrics["steps_to_find_all"])]
-    return {
-        "episodes": n,
-        "success_rate": wins / n,
-        "success_ci95": [low, high],
-        "mean_steps_to_find_all": float(found_all.mean()) if found_all.size else float("nan"),
-        "p95_steps_to_find_all": float(np.percentile(found_all, 95)) if found_all.size else float("nan"),
-        "collisions_per_episode": float(metrics["collisions"].mean()),
-        "episodes_with_collision": float(np.mean(metrics["collisions"] > 0)),
-        "targets_found": float(metrics["targets_found"].mean()),
-        "coverage": float(metrics["coverage"].mean()),
-        "mean_return": float(metrics["return"].mean()),
-    }
-
-
-def wilson_interval(successes: float, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+        parts.append({k: np.asarray(v)[keep] for k, v in ep.items()})
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 @dataclass

@@ -44,7 +44,12 @@ from sim.scenario import Scenario
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO hyper-parameters; ``gamma`` None takes the scenario's (Table 1: 0.99)."""
+    """PPO hyper-parameters; ``gamma`` None takes the scenario's (Table 1: 0.99).
+
+    anneal_uav_steps: when set, the learning rate falls linearly to 5% of ``lr`` and the
+    entropy coefficient from ``ent_coef`` to ``ent_coef_final`` (default ``ent_coef``) over
+    that many UAV-steps, then stays there.
+    """
 
     n_envs: int = 64
     n_steps: int = 64
@@ -55,6 +60,8 @@ class PPOConfig:
     lam: float = 0.95
     clip: float = 0.2
     ent_coef: float = 0.01
+    ent_coef_final: float | None = None
+    anneal_uav_steps: int | None = None
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (64, 64)
@@ -95,6 +102,7 @@ class PPOTrainer:
         self.ret_rms = RunningMeanStd(1)
         self.running_return = np.zeros((self.env.n_envs, self.env.n_uav))
         self.obs = self.env.reset()
+        self.uav_steps = 0
 
     # ------------------------------------------------------------------ bookkeeping
     def identity(self) -> dict:
@@ -106,7 +114,7 @@ class PPOTrainer:
             "optimizer": self.optimizer.state_dict(), "rng": numpy_state(self.rng),
             "torch_gen": self.torch_gen.get_state(), "obs_rms": self.obs_rms.state_dict(),
             "ret_rms": self.ret_rms.state_dict(), "running_return": torch.from_numpy(self.running_return.copy()),
-            "obs": torch.from_numpy(self.obs.copy()),
+            "obs": torch.from_numpy(self.obs.copy()), "uav_steps": self.uav_steps,
         }
 
     def load_state_dict(self, state: dict, env: SearchEnv) -> None:
@@ -119,6 +127,7 @@ class PPOTrainer:
         self.ret_rms.load_state_dict(state["ret_rms"])
         self.running_return = state["running_return"].numpy().copy()
         self.obs = state["obs"].numpy().copy()
+        self.uav_steps = int(state["uav_steps"])
         self.env = env
 
     def export(self) -> ExportedPolicy:
@@ -189,7 +198,16 @@ class PPOTrainer:
         return buf, episodes
 
     # ------------------------------------------------------------------ update
-    def _minibatch_loss(self, mb: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+    def _schedule(self) -> tuple[float, float]:
+        """(learning rate, entropy coefficient) for the coming update."""
+        cfg = self.config
+        if cfg.anneal_uav_steps is None:
+            return cfg.lr, cfg.ent_coef
+        frac = min(1.0, self.uav_steps / cfg.anneal_uav_steps)
+        final_ent = cfg.ent_coef if cfg.ent_coef_final is None else cfg.ent_coef_final
+        return cfg.lr * (1.0 - 0.95 * frac), cfg.ent_coef + (final_ent - cfg.ent_coef) * frac
+
+    def _minibatch_loss(self, mb: dict[str, torch.Tensor], ent_coef: float) -> tuple[torch.Tensor, dict[str, float]]:
         cfg = self.config
         mask = mb["mask"]
         adv = mb["advantages"]
@@ -200,7 +218,7 @@ class PPOTrainer:
         pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, mask)
         vl = value_loss(self.critic(mb["obs"]), mb["returns"], mask)
         ent = entropy_bonus(dist.entropy(), mask)
-        loss = pg + cfg.vf_coef * vl - cfg.ent_coef * ent
+        loss = pg + cfg.vf_coef * vl - ent_coef * ent
         with torch.no_grad():
             kl = ((mb["logp"] - log_prob)[mask]).mean().item() if mask.any() else 0.0
         return loss, {"policy_loss": pg.item(), "value_loss": vl.item(), "entropy": ent.item(),
@@ -215,11 +233,14 @@ class PPOTrainer:
         n_rows = flat["obs"].shape[0]
         size = max(1, n_rows // cfg.minibatches)
         logs: dict[str, list[float]] = {}
+        lr, ent_coef = self._schedule()
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
         for _ in range(cfg.epochs):
             order = torch.randperm(n_rows, generator=self.torch_gen).to(self.device)
             for start in range(0, n_rows - size + 1, size):
                 idx = order[start:start + size]
-                loss, info = self._minibatch_loss({k: v[idx] for k, v in flat.items()})
+                loss, info = self._minibatch_loss({k: v[idx] for k, v in flat.items()}, ent_coef)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_([*self.policy.parameters(), *self.critic.parameters()],
@@ -234,4 +255,5 @@ class PPOTrainer:
         buf, episodes = self._rollout()
         losses = self._update(buf)
         uav_steps = self.config.n_steps * self.env.n_envs * self.env.n_uav
+        self.uav_steps += uav_steps
         return IterationResult(episodes=concat_episodes(episodes), uav_steps=uav_steps, losses=losses)

@@ -28,8 +28,7 @@ from policy.atomic import atomic_write
 from policy.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from policy.episode_stats import BlockAverager, summarize
 from policy.metrics_log import BLOCK_FIELDS, METRICS_FIELDS, CsvLog
-from policy.rollout import evaluation_figures, run_episodes
-from policy.runtime import PolicyRuntime
+from policy.rollout import evaluate_policy_file
 from sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -202,11 +201,9 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
     evaluation: dict = {}
     if setup.eval_episodes > 0:
         t0 = clock()
-        runtime = PolicyRuntime.from_file(path, scenario=setup.scenario)
-        metrics = run_episodes(setup.scenario, runtime.act, setup.eval_episodes, setup.eval_seed,
-                               ablate_avoidance=bool(trainer.config.ablate_avoidance))
-        evaluation = {"mode": "greedy", "seed": setup.eval_seed, **evaluation_figures(metrics),
-                      "wall_s": round(clock() - t0, 2)}
+        evaluation = evaluate_policy_file(path, setup.scenario, setup.eval_episodes, setup.eval_seed,
+                                          ablate_avoidance=bool(trainer.config.ablate_avoidance))
+        evaluation["wall_s"] = round(clock() - t0, 2)
         save_artifact(path, **common, evaluation=evaluation)
     summary = {"stopped_because": stopped, "training": training, "evaluation": evaluation,
                "policy": str(path)}

@@ -22,6 +22,7 @@ COMMAND_MODULES: dict[str, str] = {
     "sitl": "sitl_bridge.commands.sitl",
     "keygen": "sitl_bridge.commands.keygen",
     "train": "sitl_bridge.commands.train",
+    "plot": "sitl_bridge.commands.plot",
     "agent": "sitl_bridge.commands.agent",
 }
 

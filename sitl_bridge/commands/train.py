@@ -68,6 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper.add_argument("--epochs", type=int, help="ppo: passes over each rollout (4)")
     hyper.add_argument("--minibatches", type=int, help="ppo: minibatches per pass (4)")
     hyper.add_argument("--ent-coef", type=float, help="ppo: entropy bonus coefficient (0.01)")
+    hyper.add_argument("--ent-coef-final", type=float, help="ppo: entropy coefficient at the end of --anneal")
+    hyper.add_argument("--anneal", type=int, metavar="UAV_STEPS",
+                       help="ppo: anneal lr (to 5%%) and entropy coefficient over this many UAV-steps")
     hyper.add_argument("--central-critic", action="store_true", help="ppo: critic sees every UAV's observation")
     hyper.add_argument("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper.add_argument("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
@@ -91,7 +94,8 @@ def _config(args: argparse.Namespace):
         cls = PaperConfig
     else:
         extra = {"n_steps": args.n_steps, "epochs": args.epochs, "minibatches": args.minibatches,
-                 "ent_coef": args.ent_coef, "central_critic": args.central_critic or None}
+                 "ent_coef": args.ent_coef, "ent_coef_final": args.ent_coef_final,
+                 "anneal_uav_steps": args.anneal, "central_critic": args.central_critic or None}
         cls = PPOConfig
     given = {k: v for k, v in {**common, **extra}.items() if v is not None}
     return cls(**given)

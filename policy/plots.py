@@ -1,0 +1,107 @@
+"""Figures like the paper's, as PNG files (matplotlib, Agg backend).
+
+* Figure 5a/5b: average return and targets found per 100 episodes (``blocks.csv``);
+* Figure 6: the training loss per iteration (``metrics.csv``);
+* Figure 7: 3D trajectories of the UAVs, obstacles (spheres where they are at that step)
+  and targets (hollow until found) at chosen time steps of one episode;
+* Figure 8: the same for a policy trained with ``--ablate-avoidance`` (no r3/r4 rewards, no
+  reflex), flown in that ablated world, crashes marked with a red X.
+
+Every function takes plain data (CSV rows, :class:`policy.rollout.Trajectory`) and a path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from policy.metrics_log import column
+from policy.rollout import Trajectory
+
+UAV_COLOURS = plt.get_cmap("tab10").colors
+
+
+def plot_curve(x: np.ndarray, y: np.ndarray, path: Path, title: str, xlabel: str, ylabel: str) -> Path:
+    """One line plot (NaN points skipped)."""
+    ok = np.isfinite(x) & np.isfinite(y)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(x[ok], y[ok], lw=1.4)
+    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_learning_curves(blocks: list[dict], metrics: list[dict], out_dir: Path, label: str) -> list[Path]:
+    """Figures 5a, 5b and 6 from a run's CSV rows."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    if blocks:
+        episodes = column(blocks, "episodes")
+        paths.append(plot_curve(episodes, column(blocks, "mean_return"), out_dir / "fig5a_reward.png",
+                                f"Average return per 100 episodes ({label})", "episodes", "mean return"))
+        paths.append(plot_curve(episodes, column(blocks, "targets_found"), out_dir / "fig5b_targets.png",
+                                f"Targets found per 100 episodes ({label})", "episodes", "targets found"))
+    if metrics:
+        paths.append(plot_curve(column(metrics, "episodes"), column(metrics, "loss"), out_dir / "fig6_loss.png",
+                                f"Training loss ({label})", "episodes", "loss"))
+    return paths
+
+
+def _sphere(ax, centre: np.ndarray, radius: float, colour: str) -> None:
+    u, v = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
+    ax.plot_wireframe(centre[0] + radius * np.cos(u) * np.sin(v), centre[1] + radius * np.sin(u) * np.sin(v),
+                      centre[2] + radius * np.cos(v), color=colour, lw=0.4, alpha=0.6)
+
+
+def _draw_step(ax, traj: Trajectory, step: int, size: Sequence[float]) -> None:
+    for u in range(traj.uav_pos.shape[1]):
+        path = traj.uav_pos[: step + 1, u]
+        colour = UAV_COLOURS[u % len(UAV_COLOURS)]
+        ax.plot(path[:, 0], path[:, 1], path[:, 2], color=colour, lw=1.2)
+        ax.scatter(*path[-1], color=colour, s=18, marker="^")
+        crashed = np.flatnonzero(traj.collided[: step + 1, u])
+        if crashed.size:
+            ax.scatter(*traj.uav_pos[crashed[0], u], color="red", s=80, marker="x", linewidths=2)
+    for o in range(traj.obstacle_pos.shape[1]):
+        _sphere(ax, traj.obstacle_pos[step, o], float(traj.obstacle_radius[o]), "grey")
+    found = traj.target_found[step]
+    targets = traj.target_pos[step]
+    ax.scatter(targets[found, 0], targets[found, 1], targets[found, 2], color="green", s=40, marker="*")
+    ax.scatter(targets[~found, 0], targets[~found, 1], targets[~found, 2], facecolors="none",
+               edgecolors="green", s=40, marker="o")
+    ax.set(xlim=(0, size[0]), ylim=(0, size[1]), zlim=(0, size[2]), xlabel="x (east)", ylabel="y (north)",
+           zlabel="z (up)", title=f"step {step}")
+    ax.set_box_aspect((size[0], size[1], max(size[2], 0.25 * max(size[:2]))))
+
+
+def plot_trajectories(traj: Trajectory, steps: Sequence[int], size: Sequence[float], path: Path,
+                      title: str) -> Path:
+    """One 3D panel per chosen step (clipped to the episode's length)."""
+    last = traj.uav_pos.shape[0] - 1
+    steps = sorted({min(max(0, int(s)), last) for s in steps})
+    fig = plt.figure(figsize=(4.2 * len(steps), 4.4))
+    for i, step in enumerate(steps):
+        ax = fig.add_subplot(1, len(steps), i + 1, projection="3d")
+        _draw_step(ax, traj, step, size)
+    ep = traj.episode
+    fig.suptitle(f"{title}: found {int(ep['targets_found'])} targets, {int(ep['collisions'])} collisions, "
+                 f"{int(ep['steps'])} steps")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def default_steps(traj: Trajectory, panels: int = 5) -> list[int]:
+    """Evenly spaced steps from the start to the episode's end (the paper's Figure 7a-e)."""
+    last = traj.uav_pos.shape[0] - 1
+    return sorted({round(last * i / (panels - 1)) for i in range(panels)})
