@@ -163,7 +163,8 @@ class Steering:
         return cand, np.full((E, U), 7), np.full((E, U), 8), np.full((E, U), 9)
 
     def _hazards(self, env: SearchEnv) -> tuple[np.ndarray, np.ndarray]:
-        """Hazard centres (E,U,H,3) and keep-out radii (E,U,H) (inf-free; unknown -> -inf radius)."""
+        """Hazard centres (E,U,H,3) and keep-out radii (E,U,H), H = obstacles then peers; an
+        unknown obstacle, an inactive peer or the UAV itself gets radius -inf (never in the way)."""
         st = env.state
         E, U = st.uav_pos.shape[:2]
         obs = sensed_obstacles(env)
@@ -208,20 +209,11 @@ class Steering:
         score = np.where(perpendicular, score, np.where(backing, score - 10.0, -np.inf))
         return np.argmax(score, axis=2)
 
-    def choose(self, env: SearchEnv, desired: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
-        """Actions (E,U) int64 (or (E,U,3) float for continuous) realising ``desired`` (E,U,3) safely.
-
-        ``fallback`` (E,U,3), optional: a move taken instead of a blocked ``desired`` move without
-        starting a detour (a sweep's plain forward move when a cross-track correction is blocked).
-        """
-        st = env.state
-        pos = st.uav_pos
-        fallback = np.zeros_like(desired) if fallback is None else fallback
-        cand, preferred, fallback_idx, _ = self._candidates(desired, fallback, st.uav_vel)
-        centres, keep = self._hazards(env)
-        clear, worst = self._clearance(pos, cand, centres, keep)
-        safe = clear > 0.0
-        unit = _unit(cand)
+    def _enter_or_leave(self, pos: np.ndarray, unit: np.ndarray, safe: np.ndarray,
+                        worst: np.ndarray, centres: np.ndarray, preferred: np.ndarray,
+                        fallback_idx: np.ndarray) -> np.ndarray:
+        """Update the detour state for this step (module docstring); returns (E,U) bool, the UAVs
+        that take their fallback move instead of a blocked desired move."""
         safe_p = _take(safe, preferred)
         p_unit = _take(unit, preferred)
         still = np.linalg.norm(p_unit, axis=-1) < 0.5
@@ -239,6 +231,23 @@ class Steering:
         if enter.any():
             self.side = np.where(enter, self._side_step(pos, unit, safe, centres), self.side)
         self.in_detour |= enter
+        return use_fallback
+
+    def choose(self, env: SearchEnv, desired: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+        """Actions (E,U) int64 (or (E,U,3) float for continuous) realising ``desired`` (E,U,3) safely.
+
+        ``fallback`` (E,U,3), optional: a move taken instead of a blocked ``desired`` move without
+        starting a detour (a sweep's plain forward move when a cross-track correction is blocked).
+        """
+        st = env.state
+        pos = st.uav_pos
+        fallback = np.zeros_like(desired) if fallback is None else fallback
+        cand, preferred, fallback_idx, _ = self._candidates(desired, fallback, st.uav_vel)
+        centres, keep = self._hazards(env)
+        clear, worst = self._clearance(pos, cand, centres, keep)
+        safe = clear > 0.0
+        unit = _unit(cand)
+        use_fallback = self._enter_or_leave(pos, unit, safe, worst, centres, preferred, fallback_idx)
         if not self.discrete:  # the blocked-direction candidate changed with ``blocked``
             cand, preferred, fallback_idx, _ = self._candidates(desired, fallback, st.uav_vel)
             clear, _ = self._clearance(pos, cand, centres, keep)
