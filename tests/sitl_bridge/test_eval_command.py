@@ -75,3 +75,41 @@ def test_bad_input_exits_2_with_one_clear_line(capsys, extra: list[str], message
 def test_unknown_scenario_is_an_error(capsys) -> None:
     assert main(["eval", "--scenario", "nowhere", "--policy", "random", "--episodes", "1"]) == 2
     assert "nowhere" in capsys.readouterr().err
+
+
+def _tiny_policy(path, scenario_name: str = "paper"):
+    """A small random-weight discrete policy file for the paper scenario (paper5, 4 UAVs)."""
+    import numpy as np
+
+    from policy.artifact import save_artifact
+    from policy.spec import NetworkSpec
+    from sim.actions import action_set_for
+    from sim.observation import OBS_LAYOUT_VERSION, observation_layout
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(scenario_name)
+    dim = observation_layout(scenario).dim
+    spec = NetworkSpec(obs_dim=dim, n_agents=scenario.n_uav, n_actions=5, hidden=(8,))
+    rng = np.random.default_rng(0)
+    weights = {k: rng.standard_normal(shape) * 0.1 for k, shape in spec.array_shapes().items()}
+    return save_artifact(path, spec=spec, weights=weights, obs_mean=np.zeros(dim), obs_std=np.ones(dim),
+                         obs_clip=5.0, layout_version=OBS_LAYOUT_VERSION, obs_names=None,
+                         action_set=action_set_for("paper5"), scenario_name=scenario.name,
+                         scenario_sha256=scenario.sha256, training={})
+
+
+def test_a_trained_policy_file_runs_beside_a_baseline(tmp_path, capsys) -> None:
+    pytest.importorskip("policy.policy_controller", reason="trained-policy adapter not installed")
+    path = str(_tiny_policy(tmp_path / "tiny.npz"))
+    args = ["eval", "--scenario", "paper", "--episodes", "4", "--seed", "0", "--n-envs", "4", "--json"]
+    sampled = []
+    for mode in ("greedy", "sampled", "sampled"):
+        assert main([*args, "--policy", path, "--policy", "lawnmower", "--mode", mode]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert list(out["policies"]) == [path, "lawnmower"] and out["mode"] == mode
+        assert out["policies"]["lawnmower"]["success_rate"] == 1.0
+        sampled.append(out["policies"][path])
+    assert sampled[1] == sampled[2]  # sampled mode is seeded too
+    # the scenario check: paper-random flies axis6+hover, the file acts with paper5
+    assert main(["eval", "--scenario", "paper-random", "--policy", path, "--episodes", "1"]) == 2
+    assert "action set 'paper5'" in capsys.readouterr().err
