@@ -126,3 +126,17 @@ def test_csv_has_one_row_per_episode_per_policy(tmp_path) -> None:
     assert [float(r["path_length"]) for r in lawn] == pytest.approx(results[1].per_episode["path_length"].tolist())
     failed = [r for r in rows[:5] if r["success"] == "0"]
     assert failed and all(r["steps_to_find_all"] == "" for r in failed)  # NaN -> empty cell
+
+
+def test_baselines_and_evaluation_do_not_import_torch() -> None:
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "from sitl_bridge.cli import main\n"
+            "assert main(['eval', '--scenario', 'paper', '--episodes', '2', '--n-envs', '2', '--json']) == 0\n"
+            "import policy.controllers, policy.evaluate, policy.baselines\n"
+            "assert 'torch' not in sys.modules, 'torch was imported'\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert '"success_rate"' in done.stdout
