@@ -51,7 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=64, help="number of vehicles (default 64)")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured wall seconds (default 10)")
     parser.add_argument("--warmup", type=float, default=2.0, help="wall seconds before measuring (default 2)")
-    parser.add_argument("--scenario", default="paper", help="scenario the vehicles live in (default paper)")
+    parser.add_argument("--scenario", default="large",
+                        help="scenario the vehicles live in (default large: room for 250 start spots)")
     parser.add_argument("--rate-hz", type=float, default=100.0, help="server ticks per second (default 100)")
     parser.add_argument("--tlog", action="store_true", help="write a tlog per vehicle (to a temporary folder)")
     parser.add_argument("--sweep", action="store_true",
