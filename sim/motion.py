@@ -68,22 +68,34 @@ def move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: n
         vel[free] = new_vel
     if present[_PATROL]:
         assert waypoints is not None and to_second is not None
-        _patrol(pos, vel, speed, waypoints, to_second, np.nonzero(motion == _PATROL))
+        _patrol(pos.T, vel.T, speed.T, waypoints.T, to_second.T, (motion == _PATROL).T)
+
+
+def _rows_or_mask(mask: np.ndarray) -> np.ndarray:
+    """Selector over (K,E): the object rows k when ``mask`` covers whole rows (a fixed layout
+    gives every world the same motions), else the mask itself."""
+    rows = np.flatnonzero(np.logical_or.reduce(mask, axis=1))
+    return rows if mask[rows].all() else mask
 
 
 def _patrol(pos: np.ndarray, vel: np.ndarray, speed: np.ndarray, waypoints: np.ndarray,
-            to_second: np.ndarray, index: tuple[np.ndarray, ...]) -> None:
-    """Move the patrolling objects at ``index`` (the (e, k) arrays of ``np.nonzero``) toward
-    their current waypoint, turning round on arrival."""
-    here = pos[index]
-    heading_second = to_second[index]
-    goal = waypoints[(*index, heading_second.astype(np.intp))]
+            to_second: np.ndarray, mask: np.ndarray) -> None:
+    """Move the patrolling objects ``mask`` (K,E) toward their current waypoint, turning round
+    on arrival. Arrays are reverse-axes views: pos, vel (3,K,E), speed, to_second (K,E),
+    waypoints (3,2,K,E); written in place."""
+    sel = _rows_or_mask(mask)
+    here = pos[:, sel]
+    heading_second = to_second[sel]
+    goal = np.where(heading_second, waypoints[:, 1][:, sel], waypoints[:, 0][:, sel])
     delta = goal - here
-    dist = np.sqrt(np.add.reduce(delta * delta, axis=1))
-    step = speed[index]
+    sq = delta * delta
+    dist = sq[0] + sq[1]
+    dist += sq[2]
+    np.sqrt(dist, out=dist)
+    step = speed[sel]
     arrive = dist <= step
-    direction = delta / np.maximum(dist, 1e-12)[:, None]
-    new = np.where(arrive[:, None], goal, here + direction * step[:, None])
-    vel[index] = new - here
-    pos[index] = new
-    to_second[index] = heading_second ^ arrive
+    direction = delta / np.maximum(dist, 1e-12)
+    new = np.where(arrive, goal, here + direction * step)
+    vel[:, sel] = new - here
+    pos[:, sel] = new
+    to_second[sel] = heading_second ^ arrive

@@ -33,9 +33,9 @@ def sense_obstacles(scenario: Scenario, state: WorldState, rng: np.random.Genera
     The arrays are views of world-last storage ((3, O, U, E) for positions, see
     :mod:`sim.state`). Random draws, in this order, with shapes that never depend on the state
     (so the Generator is consumed the same way whatever the actions): (O,U,E) float32 uniforms
-    when the detection probability is below 1, then float32 standard normals, (2, 3, O, U, E)
-    when both noise sigmas are above 0, else (1, 3, O, U, E) for the one that is (the returns
-    are float64)."""
+    when the detection probability is below 1, then the standard normals of
+    :func:`standard_normal_f32`, (2, 3, O, U, E) when both noise sigmas are above 0, else
+    (1, 3, O, U, E) for the one that is (the returns are float64)."""
     U = state.uav_pos.shape[1]
     sensing = scenario.sensing
     obstacles = state.obstacle_pos.T  # (3,O,E)
@@ -49,7 +49,7 @@ def sense_obstacles(scenario: Scenario, state: WorldState, rng: np.random.Genera
     truths = (obstacles, state.obstacle_vel.T)
     sigmas = (sensing.position_noise_sigma, sensing.velocity_noise_sigma)
     noisy = [i for i in (0, 1) if sigmas[i] > 0]
-    noise = rng.standard_normal((len(noisy), 3, *valid.shape), dtype=np.float32) if noisy else None
+    noise = standard_normal_f32(rng, (len(noisy), 3, *valid.shape)) if noisy else None
     seen = []
     for i in (0, 1):
         if i in noisy:
@@ -60,3 +60,23 @@ def sense_obstacles(scenario: Scenario, state: WorldState, rng: np.random.Genera
         else:
             seen.append(np.repeat(truths[i][:, :, None, :], U, axis=2))
     return ObstacleDetections(position=seen[0].T, velocity=seen[1].T, radius=radius.T, valid=valid.T)
+
+
+def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """N(0, 1) float32 samples of ``shape`` by the Box-Muller transform of float32 uniforms
+    (one (2, ceil(n/2)) uniform draw for n samples): about twice as fast as
+    ``rng.standard_normal(dtype=np.float32)`` on large batches. Tails reach about 5.8 sigma
+    (24-bit uniforms)."""
+    n = int(np.prod(shape))
+    half = (n + 1) // 2
+    u = rng.random((2, half), dtype=np.float32)
+    radius = np.log1p(-u[0])  # u in [0, 1): 1 - u in (0, 1]
+    radius *= -2.0
+    np.sqrt(radius, out=radius)
+    angle = u[1]
+    angle *= np.float32(2.0 * np.pi)
+    out = np.empty((2, half), np.float32)
+    np.cos(angle, out=out[0])
+    np.sin(angle, out=out[1])
+    out *= radius
+    return out.reshape(-1)[:n].reshape(shape)

@@ -207,7 +207,7 @@ def _count_visits(scenario: Scenario, c: _Constants, state: WorldState, pos: np.
         raise ValueError("state.visits must be C-contiguous")
     visits = state.visits.reshape(-1)
     visit_count = visits.take(flat)
-    np.add.at(visits, flat, active)
+    np.add.at(visits, flat.reshape(-1), active.reshape(-1).astype(visits.dtype))  # int values: the fast path
     return visit_count, flat_cell
 
 

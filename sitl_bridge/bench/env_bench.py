@@ -7,8 +7,9 @@ next observations. Actions are drawn before timing from a pool that is cycled.
 Per number of worlds E: warm up, then ``repeats`` timed repeats; each repeat runs a whole
 number of ``max_steps`` episode lengths (at least one), so the auto-resets of every world
 fall into each repeat in proportion. Reported per E: the median over repeats of UAV-steps per
-second (E * n_uav * steps / seconds) and of the time of one batched step. The single-env
-figure is the median step time with E = 1.
+second (E * n_uav * steps / seconds) and of the time of one batched step, in wall-clock time;
+the same from this process's CPU time (``cpu_*`` keys) tells what a step costs when other
+processes share the cores. The single-env figure is the median wall-clock step time with E = 1.
 
 BLAS threads matter little (the env does no large matrix products) but are reported; pin
 them with ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` for one-core figures.
@@ -87,6 +88,9 @@ def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeat
         "single_env_step_us": per_count[1]["step_us"],
         "repeats": repeats,
         "seconds_per_count": seconds,
+        "cpu_uav_steps_per_s": {str(E): per_count[E]["cpu_uav_steps_per_s"] for E in counts if E in n_envs_list},
+        "cpu_step_us": {str(E): per_count[E]["cpu_step_us"] for E in counts if E in n_envs_list},
+        "single_env_cpu_step_us": per_count[1]["cpu_step_us"],
         "steps_timed": {str(E): per_count[E]["steps"] for E in counts},
         "machine": machine_info(),
     }
@@ -101,13 +105,16 @@ def _time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: in
     env.reset()
     pool = _action_pool(env, np.random.default_rng(seed + 1))
     episode = scenario.episode.max_steps
-    warm_s = _run_steps(env, pool, episode)  # one episode length of warm-up (resets included)
+    warm_s, _ = _run_steps(env, pool, episode)  # one episode length of warm-up (resets included)
     per_repeat_s = seconds / repeats
     episodes_per_repeat = max(1, round(per_repeat_s / max(warm_s, 1e-9)))
     steps = episodes_per_repeat * episode
     times = [_run_steps(env, pool, steps) for _ in range(repeats)]
-    step_s = statistics.median(times) / steps
-    return {"step_us": step_s * 1e6, "uav_steps_per_s": n_envs * env.n_uav / step_s, "steps": steps}
+    step_s = statistics.median(wall for wall, _ in times) / steps
+    cpu_s = statistics.median(cpu for _, cpu in times) / steps
+    uav = n_envs * env.n_uav
+    return {"step_us": step_s * 1e6, "uav_steps_per_s": uav / step_s, "cpu_step_us": cpu_s * 1e6,
+            "cpu_uav_steps_per_s": uav / max(cpu_s, 1e-12), "steps": steps}
 
 
 def _action_pool(env: Any, rng: Any) -> list[Any]:
@@ -119,13 +126,14 @@ def _action_pool(env: Any, rng: Any) -> list[Any]:
     return [rng.uniform(-speed, speed, size=(*shape, 3)) for _ in range(_ACTION_POOL)]
 
 
-def _run_steps(env: Any, pool: list[Any], steps: int) -> float:
+def _run_steps(env: Any, pool: list[Any], steps: int) -> tuple[float, float]:
+    """(wall-clock, process CPU) seconds of ``steps`` steps."""
     step = env.step
     n = len(pool)
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     for i in range(steps):
         step(pool[i % n])
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - start_cpu
 
 
 def machine_info() -> dict[str, Any]:
@@ -192,8 +200,9 @@ def format_table(result: dict[str, Any]) -> str:
     lines = [f"scenario {result['scenario']} ({result['n_uav']} UAVs, {result['action_set']}); "
              f"{m['cpu_model']}, {m['usable_cores']} usable cores, numpy {m['numpy']}, "
              f"BLAS threads {m['blas_threads']}",
-             f"{'n_envs':>8s} {'step_us':>12s} {'uav_steps_per_s':>16s}"]
+             f"{'n_envs':>8s} {'step_us':>12s} {'uav_steps_per_s':>16s} {'cpu_step_us':>12s} {'per_cpu_s':>12s}"]
     for key, rate in result["uav_steps_per_s"].items():
-        lines.append(f"{key:>8s} {result['step_us'][key]:12.1f} {rate:16,.0f}")
+        lines.append(f"{key:>8s} {result['step_us'][key]:12.1f} {rate:16,.0f} {result['cpu_step_us'][key]:12.1f} "
+                     f"{result['cpu_uav_steps_per_s'][key]:12,.0f}")
     lines.append(f"single env: {result['single_env_step_us']:.1f} us/step (median of {result['repeats']})")
     return "\n".join(lines)

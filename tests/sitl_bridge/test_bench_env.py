@@ -19,6 +19,7 @@ def test_bench_env_json_has_the_figures_and_the_machine(capsys: pytest.CaptureFi
     assert sorted(rates) == ["2", "3"], "one figure per requested number of envs, keyed by its string"
     assert all(isinstance(v, float) and v > 0 for v in rates.values())
     assert isinstance(result["single_env_step_us"], float) and result["single_env_step_us"] > 0
+    assert sorted(result["cpu_uav_steps_per_s"]) == ["2", "3"] and result["single_env_cpu_step_us"] >= 0
     # Every repeat covers whole episodes, so auto-resets are timed.
     assert all(steps % 150 == 0 and steps >= 150 for steps in result["steps_timed"].values())
     machine = result["machine"]
