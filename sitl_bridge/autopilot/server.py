@@ -8,7 +8,10 @@ real time. A tick: the fleet steps, then each vehicle sends the telemetry that i
 Ports (PX4 SITL): vehicle i binds ``bind_base_port + i`` (0: any free port) and sends to
 ``target_host:base_port + i`` (or ``target_ports[i]``) until a client talks to it; with ``gcs`` set, a second link
 per vehicle binds ``gcs_bind_base_port + i`` and sends to the ground station address.
-Simulated time maps to Unix time as ``unix_at_start + sim_seconds`` (tlogs, SYSTEM_TIME).
+Simulated time maps to Unix time as ``unix_at_start + sim_seconds`` (tlogs, SYSTEM_TIME, radar
+stamps). With ``clock_epoch_unix_s`` set (the swarm launcher gives the same epoch to every
+agent), ``unix_at_start = epoch + (unix_now - epoch) * speed``, so a stamp reads
+``epoch + (unix - epoch) * speed`` in every process: the swarm clock at ``speed``.
 """
 
 from __future__ import annotations
@@ -44,6 +47,14 @@ log = logging.getLogger(__name__)
 MAX_LAG_S = 0.25
 
 
+def swarm_time_at(unix_s: float, speed: float, epoch_unix_s: float | None) -> float:
+    """The swarm clock at Unix time ``unix_s``: Unix time itself without an epoch, else
+    ``epoch + (unix_s - epoch) * speed``."""
+    if epoch_unix_s is None:
+        return unix_s
+    return epoch_unix_s + (unix_s - epoch_unix_s) * speed
+
+
 @dataclass(frozen=True)
 class ServerConfig:
     """Where the vehicles listen and send, how fast time runs, where tlogs go."""
@@ -60,6 +71,7 @@ class ServerConfig:
     gcs_bind_base_port: int = 18570
     tlog_dir: Path | None = None
     stats_interval_s: float = 10.0
+    clock_epoch_unix_s: float | None = None
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.speed <= 100.0:
@@ -126,7 +138,7 @@ class SitlServer:
         self.fleet = Fleet(config.fleet, world)
         self.sim_time_s = 0.0
         self.dt_s = 1.0 / config.rate_hz
-        self.unix_start_s = self.clock.unix()
+        self.unix_start_s = swarm_time_at(self.clock.unix(), config.speed, config.clock_epoch_unix_s)
         self.ticks = 0
         self.lag_resets = 0
         self._stop = threading.Event()

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--gcs", default=None, help="also send to a ground station, e.g. udp:127.0.0.1:14550")
     parser.add_argument("--tlog-dir", type=Path, default=None, help="write vehicle<sysid>.tlog files here")
+    parser.add_argument("--clock-epoch", type=float, default=None,
+                        help="Unix time the swarm clock starts from; with --speed X stamps read "
+                        "epoch + (now - epoch) * X, as agents given the same epoch expect")
     parser.add_argument("--seed", type=int, default=0, help="seed of the world's randomness (default 0)")
     parser.add_argument("--base-port", type=int, default=14540, help="vehicle i sends to BASE_PORT+i (14540)")
     parser.add_argument("--target-host", default="127.0.0.1", help="where vehicles send first (127.0.0.1)")
@@ -120,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
         target_host=args.target_host, base_port=args.base_port,
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
-        tlog_dir=args.tlog_dir,
+        tlog_dir=args.tlog_dir, clock_epoch_unix_s=args.clock_epoch,
     )
     feed, publisher = _open_feed(args, world, radar_rng)
     try:
