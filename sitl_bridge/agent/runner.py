@@ -14,11 +14,15 @@ Lifecycle (:meth:`AgentRunner.run`):
    bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
 
 A lost autopilot link stops commanding until the link is back; then OFFBOARD is re-entered.
+Both link backends keep re-sending the last setpoint, so a watchdog thread replaces it with a
+zero velocity (hover) when the decision loop has not produced one for ``stall_wall_s``.
 """
 
 from __future__ import annotations
 
 import logging
+import resource
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -57,6 +61,7 @@ class AgentOptions:
     max_mission_s: float | None = None
     connect_timeout_s: float = 30.0
     linger_s: float = 1.0
+    stall_wall_s: float = 1.5
 
 
 @dataclass
@@ -72,14 +77,17 @@ class AgentSummary:
     link_losses: int = 0
     safety_counts: dict[str, int] = field(default_factory=dict)
     latency_ms: list[float] = field(default_factory=list)
+    watchdog_stops: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         lat = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
         return {"uav": self.uav, "outcome": self.outcome, "steps": self.steps,
                 "targets_found": self.targets_found, "mission_complete": self.mission_complete,
                 "took_off": self.took_off, "link_losses": self.link_losses,
-                "safety_counts": self.safety_counts,
-                "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99))}
+                "safety_counts": self.safety_counts, "watchdog_stops": self.watchdog_stops,
+                "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                "torch_imported": "torch" in sys.modules}
 
 
 class AgentRunner:
@@ -109,18 +117,35 @@ class AgentRunner:
         self._radar_range_m = scenario.uav.radar_range * self._mpu
         self._default_radius_m = 0.5 * self._mpu
         self._commanding = False
+        self._last_command_wall_s = time.monotonic()
 
     # ----------------------------------------------------------------- lifecycle
     def run(self) -> AgentSummary:
         """Fly the mission; returns the summary (also logged). Never raises on Ctrl-C."""
+        watchdog = threading.Thread(target=self._watchdog, name=f"agent{self.options.uav}-watchdog", daemon=True)
         try:
             self._start()
+            watchdog.start()
             self._loop()
         except KeyboardInterrupt:
             self.summary.outcome = "interrupted"
         finally:
+            self.stop_event.set()
             self._finish()
         return self.summary
+
+    def _watchdog(self) -> None:
+        """Hover when the decision loop stalls (the links re-send the last setpoint forever)."""
+        while not self.stop_event.wait(0.1):
+            stalled = time.monotonic() - self._last_command_wall_s > self.options.stall_wall_s
+            if stalled and self._commanding and self.link.link_alive():
+                try:
+                    self.link.set_velocity_ned(0.0, 0.0, 0.0)
+                except LinkError as exc:
+                    log.warning("watchdog could not stop the vehicle: %s", exc)
+                self.summary.watchdog_stops += 1
+                self._last_command_wall_s = time.monotonic()
+                self._log_link("decision loop stalled: hovering")
 
     def start_altitude_m(self) -> float:
         """Take-off altitude above home: the scenario start height of this UAV, metres."""
@@ -146,8 +171,12 @@ class AgentRunner:
         next_wall = time.monotonic()
         limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s
         while not self.stop_event.is_set():
-            if self._tick():
-                return
+            try:
+                if self._tick():
+                    return
+            except LinkError as exc:
+                log.warning("autopilot link error: %s", exc)
+                self._log_link(f"link error: {exc}")
             if self.clock.now() - self.start_s > limit_s:
                 self.summary.outcome = "time limit"
                 log.warning("mission time limit of %.0f s reached", limit_s)
@@ -200,6 +229,7 @@ class AgentRunner:
         decision = self.maker.decide(inputs)
         if not complete and self._commanding:
             self.link.set_velocity_ned(*decision.safe_vel_ned_m_s.tolist())
+            self._last_command_wall_s = time.monotonic()
         latency_ms = (time.perf_counter() - t0) * 1e3
         self.summary.latency_ms.append(latency_ms)
         for rule in decision.safety_fired:
