@@ -46,22 +46,21 @@ def reward_terms(constants: Reward, events: StepEvents, step_index: np.ndarray, 
     step_index (E,) is the 1-based index of the step just taken; active_before (E,U) the UAVs
     that were flying at its start. ``ablate_avoidance`` drops r3 and r4 (the paper's Figure 8).
     """
-    mask = active_before.astype(np.float64)
     r_f = events.new_targets * constants.r0
     r_f += events.all_found_now[:, None] * constants.r1
-    r_f *= mask
     r_s = np.log(events.visit_count + 1.0)
     np.negative(r_s, out=r_s)
-    r_s *= mask
     r3 = 0.0 if ablate_avoidance else constants.r3
     r4 = 0.0 if ablate_avoidance else constants.r4
     r_c = events.moved * constants.r2
     r_c += events.reflex * r3
     r_c += events.collided * r4
-    r_c *= mask
     r_o = events.border * constants.r5
-    r_o *= mask
-    r_T = ((step_index > time_limit_steps) * constants.r6)[:, None] * mask
+    r_T = ((step_index > time_limit_steps) * constants.r6)[:, None] * np.ones(r_f.shape)
+    if not active_before.all():  # crashed UAVs earn nothing
+        mask = active_before.astype(np.float64)
+        for term in (r_f, r_s, r_c, r_o, r_T):
+            np.multiply(term, mask, out=term)
     return RewardTerms(r_f=r_f, r_s=r_s, r_c=r_c, r_o=r_o, r_T=r_T)
 
 

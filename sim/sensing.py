@@ -15,6 +15,9 @@ from sim.scenario import Scenario
 from sim.state import WorldState
 from sim.world import pair_sq_distances_t
 
+#: Sample count from which :func:`standard_normal_f32` uses Box-Muller.
+BOX_MULLER_MIN = 4096
+
 
 @dataclass
 class ObstacleDetections:
@@ -63,11 +66,13 @@ def sense_obstacles(scenario: Scenario, state: WorldState, rng: np.random.Genera
 
 
 def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
-    """N(0, 1) float32 samples of ``shape`` by the Box-Muller transform of float32 uniforms
-    (one (2, ceil(n/2)) uniform draw for n samples): about twice as fast as
-    ``rng.standard_normal(dtype=np.float32)`` on large batches. Tails reach about 5.8 sigma
-    (24-bit uniforms)."""
+    """N(0, 1) float32 samples of ``shape``. Small batches (n < :data:`BOX_MULLER_MIN`) come
+    from ``rng.standard_normal`` (one call is cheapest there); larger ones from the Box-Muller
+    transform of one (2, ceil(n/2)) float32 uniform draw, about twice as fast there (tails
+    reach about 5.8 sigma with 24-bit uniforms)."""
     n = int(np.prod(shape))
+    if n < BOX_MULLER_MIN:
+        return rng.standard_normal(shape, dtype=np.float32)
     half = (n + 1) // 2
     u = rng.random((2, half), dtype=np.float32)
     radius = np.log1p(-u[0])  # u in [0, 1): 1 - u in (0, 1]

@@ -122,3 +122,34 @@ def test_the_generator_is_consumed_the_same_way_whatever_the_actions(name: str) 
     assert not np.array_equal(a.state.uav_pos, b.state.uav_pos)
     assert a.rng.bit_generator.state == b.rng.bit_generator.state
     assert np.array_equal(a.state.obstacle_pos, b.state.obstacle_pos)
+
+
+def test_patrols_that_differ_between_worlds_move_only_where_set() -> None:
+    scenario = scenario_with("paper", obstacles=[
+        {"position": [6.0, 4.0, 2.0], "radius": 0.5, "motion": "patrol", "speed": 0.1,
+         "waypoints": [[4.0, 4.0, 2.0], [9.0, 4.0, 2.0]]}])
+    every, some = SearchEnv(scenario, n_envs=3, seed=0), SearchEnv(scenario, n_envs=3, seed=0)
+    every.reset()
+    some.reset()
+    some.state.obstacle_motion[1, 0] = 0  # world 1: static (whole-row selection no longer applies)
+    hover = np.zeros((3, 4, 3))
+    for _ in range(3):
+        step_world(scenario, every.state, hover, np.random.default_rng(0))
+        step_world(scenario, some.state, hover, np.random.default_rng(0))
+    assert np.allclose(every.state.obstacle_pos[:, 0], [[6.3, 4.0, 2.0]] * 3)
+    assert np.array_equal(some.state.obstacle_pos[[0, 2], 0], every.state.obstacle_pos[[0, 2], 0])
+    assert np.array_equal(some.state.obstacle_pos[1, 0], [6.0, 4.0, 2.0])
+
+
+@pytest.mark.parametrize("n", [1000, 50_001])  # below and above the Box-Muller threshold
+def test_float32_standard_normals_have_the_right_moments(n: int) -> None:
+    from sim.sensing import standard_normal_f32
+
+    raw = standard_normal_f32(np.random.default_rng(5), (n,))
+    assert raw.dtype == np.float32 and raw.shape == (n,)
+    x = raw.astype(np.float64)
+    tol = 5 / np.sqrt(n)
+    assert abs(x.mean()) < tol and abs(x.std() - 1) < tol
+    assert abs(np.mean(np.abs(x) < 1) - 0.6827) < tol and abs(np.mean(x ** 4) - 3) < 20 * tol
+    again = standard_normal_f32(np.random.default_rng(5), (n,))
+    assert np.array_equal(again, raw)
