@@ -86,7 +86,7 @@ class SearchEnv:
         assert events.cell is not None
         first_visit = events.visit_count == 0
         first_visit &= active_before
-        self._visit_views.entered(st.visits, events.cell, active_before, first_visit)
+        self._visit_views.entered(st.visits, events.cell, first_visit)
         terms = reward_terms(scenario.reward, events, st.step, scenario.episode.time_limit_steps,
                              active_before, self.ablate_avoidance)
         reward = combine(scenario.reward, terms)

@@ -85,14 +85,15 @@ class VisitViews:
         self.code[env_index] = self._empty_code
         self.slabs[env_index] = self._full_slabs
 
-    def entered(self, visits: np.ndarray, cell: np.ndarray, entering: np.ndarray, first_visit: np.ndarray) -> None:
-        """UAVs entered cells this step; their visits are already counted in ``visits``
-        (E, gx, gy, gz). cell (E,U) flat cell index within its grid (C order); entering (E,U)
-        bool: the UAV added a visit; first_visit (E,U) bool: it entered a cell whose count
-        was 0 before this step."""
+    def entered(self, visits: np.ndarray, cell: np.ndarray, first_visit: np.ndarray) -> None:
+        """The UAVs' visits of this step are counted in ``visits`` (E, gx, gy, gz). cell (E,U)
+        flat cell index within its grid (C order) of every UAV, flying or not; first_visit
+        (E,U) bool: the UAV entered a cell whose count was 0 before this step."""
         flat = cell + self._env_cell
-        counts = visits.reshape(-1).take(flat[entering])
-        self.code.reshape(-1).put((self._padded_cell.take(cell) + self._env_code)[entering], encode_counts(counts))
+        # Re-encoding every UAV's cell is exact for the crashed ones too (their cells' counts
+        # are read as they are) and cheaper than selecting the flying ones.
+        self.code.reshape(-1).put(self._padded_cell.take(cell) + self._env_code,
+                                  encode_counts(visits.reshape(-1).take(flat)))
         if not first_visit.any():
             return
         # Several UAVs may enter the same new cell in one step: exactly one of them claims it.

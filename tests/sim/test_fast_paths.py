@@ -42,7 +42,7 @@ def test_several_uavs_entering_one_new_cell_count_it_once() -> None:
     visits.reshape(2, -1)[0, 5] = 3
     visits.reshape(2, -1)[1, 7] = 2
     visits.reshape(2, -1)[1, 9] = 1
-    views.entered(visits, cell, np.ones((2, 3), bool), np.ones((2, 3), bool))
+    views.entered(visits, cell, np.ones((2, 3), bool))
     assert np.array_equal(views.slabs, unvisited_slabs(visits))
     assert np.array_equal(views.code, visit_code(visits))
 
