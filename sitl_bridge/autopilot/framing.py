@@ -9,7 +9,9 @@ Reject kinds (keys of :class:`RejectCounters`):
 ``garbage_bytes`` (bytes outside any frame), ``truncated`` (frame runs past the datagram),
 ``bad_length`` (length field impossible for the message), ``bad_crc``, ``unknown_msgid``,
 ``bad_flags`` (unknown incompat flags), ``malformed`` (anything else pymavlink refuses).
-The autopilot adds ``invalid_value`` (NaN, infinite or out-of-range fields) and
+With a :class:`~sitl_bridge.links.signing_session.SigningSession` (MAVLink 2 signing), also
+``unsigned``, ``bad_signature``, ``replay`` and ``stale_timestamp``. The autopilot adds
+``invalid_value`` (NaN, infinite or out-of-range fields) and
 ``handler_error``.
 """
 
@@ -17,8 +19,12 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
+
+if TYPE_CHECKING:
+    from sitl_bridge.links.signing_session import SigningSession
 
 log = logging.getLogger(__name__)
 
@@ -47,11 +53,15 @@ def _classify(error: str) -> str:
 
 
 class FrameDecoder:
-    """Decodes datagrams into pymavlink messages; one per link (it keeps no stream state)."""
+    """Decodes datagrams into pymavlink messages; one per link (it keeps no stream state
+    other than the signing session's, which it may share with other decoders)."""
 
-    def __init__(self) -> None:
+    def __init__(self, signing: SigningSession | None = None) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
+        self.signing = signing
+        if signing is not None:
+            signing.attach(self._mav)
         self.rejects = RejectCounters()
         self.frames_ok = 0
 
@@ -102,7 +112,8 @@ class FrameDecoder:
         try:
             msg = self._mav.decode(bytearray(frame))
         except mavlink.MAVError as exc:
-            rejects[_classify(str(exc))] += 1
+            reason = self.signing.take_refusal() if self.signing is not None else None
+            rejects[reason or _classify(str(exc))] += 1
             return None
         except Exception:  # pymavlink raising something unexpected on hostile input
             log.debug("pymavlink decode failed", exc_info=True)

@@ -9,7 +9,11 @@ Ports (PX4 SITL): vehicle i binds ``bind_base_port + i`` (0: any free port) and 
 ``target_host:base_port + i`` (or ``target_ports[i]``) until a client talks to it; with ``gcs`` set, a second link
 per vehicle binds ``gcs_bind_base_port + i`` and sends to the ground station address.
 Simulated time maps to Unix time as ``unix_at_start + sim_seconds`` (tlogs, SYSTEM_TIME, radar
-stamps). With ``clock_epoch_unix_s`` set (the swarm launcher gives the same epoch to every
+stamps). With ``signing_key`` (MAVLink 2 signing, :mod:`sitl_bridge.links.signing_session`)
+every vehicle signs what it sends and refuses unsigned (except radio status and the like),
+wrongly signed and replayed frames, counted by reason in :meth:`SitlServer.rejects`; its
+timestamps are persisted in ``signing_state_path`` so a restart cannot reopen replays.
+With ``clock_epoch_unix_s`` set (the swarm launcher gives the same epoch to every
 agent), ``unix_at_start = epoch + (unix_now - epoch) * speed``, so a stamp reads
 ``epoch + (unix - epoch) * speed`` in every process: the swarm clock at ``speed``.
 """
@@ -21,7 +25,7 @@ import logging
 import selectors
 import threading
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -37,6 +41,7 @@ from sitl_bridge.autopilot.handler import VehicleHandler
 from sitl_bridge.autopilot.link import MAX_DATAGRAM_BYTES, UdpLink
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.autopilot.tlog import TlogWriter
+from sitl_bridge.links.signing_session import SigningSession, TimestampStore
 
 if TYPE_CHECKING:
     from sitl_bridge.autopilot.radar import WorldPublisher
@@ -72,6 +77,8 @@ class ServerConfig:
     tlog_dir: Path | None = None
     stats_interval_s: float = 10.0
     clock_epoch_unix_s: float | None = None
+    signing_key: bytes | None = field(default=None, repr=False)
+    signing_state_path: Path | None = None
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.speed <= 100.0:
@@ -86,7 +93,8 @@ class ServerConfig:
 class VehicleIO:
     """Sockets, codec, schedule and tlog of one vehicle."""
 
-    def __init__(self, index: int, fleet: Fleet, config: ServerConfig) -> None:
+    def __init__(self, index: int, fleet: Fleet, config: ServerConfig,
+                 signing: SigningSession | None = None) -> None:
         ap = fleet.autopilots[index]
         self.index, self.ap = index, ap
         heartbeat_s = min(1.0, config.speed)  # one heartbeat per wall second at least
@@ -94,6 +102,9 @@ class VehicleIO:
         self.builder = MessageBuilder(ap, index, fleet.origin)
         self.handler = VehicleHandler(ap, self.schedule, self.builder, fleet.origin)
         self.encoder = mavlink.MAVLink(None, srcSystem=ap.config.sysid, srcComponent=ap.config.compid)
+        self.signing = signing
+        if signing is not None:
+            signing.attach(self.encoder)
         self.links: list[UdpLink] = []
         self.decoders: dict[int, FrameDecoder] = {}
         self.tlog: TlogWriter | None = None
@@ -112,7 +123,7 @@ class VehicleIO:
     def _add_link(self, kind: str, bind: tuple[str, int], remote: tuple[str, int]) -> None:
         link = UdpLink(f"vehicle{self.ap.config.sysid}-{kind}", bind, remote)
         self.links.append(link)
-        self.decoders[link.fileno()] = FrameDecoder()
+        self.decoders[link.fileno()] = FrameDecoder(self.signing)
 
     def rejects(self) -> RejectCounters:
         total = RejectCounters(self.handler.rejects)
@@ -144,9 +155,10 @@ class SitlServer:
         self._stop = threading.Event()
         self._selector = selectors.DefaultSelector()
         self.vehicles: list[VehicleIO] = []
+        self.signing_store = None if config.signing_key is None else TimestampStore(config.signing_state_path)
         try:
             for i in range(self.fleet.n):
-                vio = VehicleIO(i, self.fleet, config)
+                vio = VehicleIO(i, self.fleet, config, self._signing_session())
                 self.vehicles.append(vio)
                 for link in vio.links:
                     self._selector.register(link.sock, selectors.EVENT_READ, (vio, link))
@@ -155,6 +167,12 @@ class SitlServer:
             raise
         self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin)
         self.wall_start_s: float | None = None
+
+    def _signing_session(self) -> SigningSession | None:
+        """One vehicle's signing (its own streams; the persisted mark is shared)."""
+        if self.config.signing_key is None or self.signing_store is None:
+            return None
+        return SigningSession(self.config.signing_key, self.signing_store, link_id=0, clock=self.clock.unix)
 
     # ------------------------------------------------------------------ time
 
@@ -170,11 +188,17 @@ class SitlServer:
         if not messages:
             return
         enc, tlog, stamp, sent = vio.encoder, vio.tlog, self.unix_us(), vio.sent_by_msgid
+        signing = vio.signing
+        if signing is not None:
+            signing.before_send(len(messages))
         chunk = bytearray()
         for msg in messages:
             if type(msg) is tuple:
                 cls, payload = msg
-                frame = frame_v2(cls, payload, enc.seq, enc.srcSystem, enc.srcComponent)
+                if signing is None:
+                    frame = frame_v2(cls, payload, enc.seq, enc.srcSystem, enc.srcComponent)
+                else:  # pymavlink frames and signs the ready payload
+                    frame = mavlink.MAVLink_message(cls.id, cls.msgname)._pack(enc, cls.crc_extra, payload)
                 sent[cls.id] += 1
             else:
                 frame = msg.pack(enc)

@@ -17,7 +17,14 @@ client listens with udpin://0.0.0.0:14540+i (MAVSDK) or udpin:0.0.0.0:14540+i (p
 examples:
   swarmsearch sitl --scenario paper
   swarmsearch sitl --scenario large --vehicles 8 --speed 2 --tlog-dir runs/tlogs
-  swarmsearch sitl --scenario paper --gcs udp:127.0.0.1:14550"""
+  swarmsearch sitl --scenario paper --gcs udp:127.0.0.1:14550
+  swarmsearch sitl --scenario paper --signing-key swarm.key   # MAVLink 2 signing (swarmsearch keygen)
+
+With --signing-key the vehicles sign everything they send and refuse unsigned commands and
+setpoints (only RADIO_STATUS, RADIO, ADSB_VEHICLE and COLLISION may come unsigned, as on
+PX4/ArduPilot), wrongly signed frames and replays; refusals are counted in the statistics.
+The last signing timestamp is kept in --signing-state (default KEY.sitl.state) so a restart
+cannot reopen replays. MAVSDK cannot sign: use the pymavlink agent backend with the same key."""
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-multicast-scouting", action="store_true", help="turn zenoh multicast scouting off")
     parser.add_argument("--no-obstacles", action="store_true",
                         help="fly without the scenario's obstacles (no obstacle collisions, no radar)")
+    parser.add_argument("--signing-key", type=Path, default=None,
+                        help="MAVLink 2 signing key file (from swarmsearch keygen): sign and require signatures")
+    parser.add_argument("--signing-state", type=Path, default=None,
+                        help="signing timestamp state file (default: KEY.sitl.state next to the key)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--stats-json", type=Path, default=None, help="write run statistics here on exit")
 
@@ -103,6 +114,18 @@ def _open_feed(args: argparse.Namespace, world, rng):  # type: ignore[no-untyped
     return feed, WorldPublisher(feed, world, rng, radar_hz=radar_hz, world_hz=args.world_hz)
 
 
+def _signing(args: argparse.Namespace) -> tuple[bytes | None, Path | None]:
+    """The signing key and state path of --signing-key / --signing-state (errors name the file)."""
+    if args.signing_key is None:
+        if args.signing_state is not None:
+            raise ValueError("--signing-state needs --signing-key")
+        return None, None
+    from sitl_bridge.links.signing import read_key_file
+    from sitl_bridge.links.signing_session import default_state_path
+
+    return read_key_file(args.signing_key), args.signing_state or default_state_path(args.signing_key, "sitl")
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -118,12 +141,14 @@ def run(args: argparse.Namespace) -> int:
 
         world = ScenarioWorld(scenario, world_rng)
     n = args.vehicles if args.vehicles is not None else scenario.n_uav
+    signing_key, signing_state = _signing(args)
     config = ServerConfig(
         fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain),
         speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
         target_host=args.target_host, base_port=args.base_port,
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
         tlog_dir=args.tlog_dir, clock_epoch_unix_s=args.clock_epoch,
+        signing_key=signing_key, signing_state_path=signing_state,
     )
     feed, publisher = _open_feed(args, world, radar_rng)
     try:
@@ -137,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     local = server.addresses()
     print(f"swarmsearch sitl: {n} vehicles of scenario '{scenario.name}' at speed {args.speed:g}; "  # noqa: T201
           f"vehicle 1 (sysid 1) on udp {local[0][0]}:{local[0][1]} -> "
-          f"{args.target_host}:{args.base_port}", flush=True)
+          f"{args.target_host}:{args.base_port}{' (MAVLink 2 signed)' if signing_key else ''}", flush=True)
     wall0, cpu0 = time.monotonic(), time.process_time()
     try:
         server.serve(args.duration)

@@ -7,6 +7,7 @@ import time
 
 from sitl_bridge.links.base import AutopilotLink, Clock, LinkConfigError
 from sitl_bridge.links.signing import SigningKeyError, read_key_file
+from sitl_bridge.links.signing_session import default_state_path
 from sitl_bridge.links.urls import LinkUrlError, parse_link_url
 
 BACKENDS = ("mavsdk", "pymavlink")
@@ -15,13 +16,15 @@ DEFAULT_BACKEND = "mavsdk"
 
 def make_link(backend: str, url: str, *, system_id: int | None = None,
               signing_key_file: str | os.PathLike[str] | None = None, accept_unsigned: bool = False,
-              clock: Clock = time.monotonic) -> AutopilotLink:
+              clock: Clock = time.monotonic, signing_state_file: str | os.PathLike[str] | None = None) -> AutopilotLink:
     """A link that is not connected yet; all configuration errors are raised here, as
     :class:`LinkConfigError` naming the backend, URL or key file.
 
     ``signing_key_file`` (a :mod:`~sitl_bridge.links.signing` key file) makes every outgoing
     frame signed; only the pymavlink backend can do that. ``accept_unsigned`` lets a signing
     link accept unsigned frames from the vehicle (for autopilots that verify but do not sign).
+    The signing timestamp persists in ``signing_state_file`` (default: next to the key file,
+    named after the URL, so agents sharing a key keep separate states).
     """
     if backend not in BACKENDS:
         raise LinkConfigError(f"unknown autopilot link backend {backend!r} (choose from {', '.join(BACKENDS)})")
@@ -37,15 +40,17 @@ def make_link(backend: str, url: str, *, system_id: int | None = None,
         from sitl_bridge.links.mavsdk_link import MavsdkLink
 
         return MavsdkLink(url, system_id=system_id, clock=clock)
-    key = None
+    key, state = None, None
     if signing_key_file is not None:
         try:
             key = read_key_file(signing_key_file)
         except SigningKeyError as exc:
             raise LinkConfigError(str(exc)) from None
+        state = signing_state_file or default_state_path(signing_key_file, f"link-{url}")
     from sitl_bridge.links.pymavlink_link import PymavlinkLink
 
-    return PymavlinkLink(url, system_id=system_id, signing_key=key, accept_unsigned=accept_unsigned, clock=clock)
+    return PymavlinkLink(url, system_id=system_id, signing_key=key, accept_unsigned=accept_unsigned, clock=clock,
+                         signing_state_path=None if state is None else str(state))
 
 
 def open_link(backend: str, url: str, *, connect_timeout_s: float = 30.0, system_id: int | None = None,

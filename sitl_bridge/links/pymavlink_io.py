@@ -11,7 +11,13 @@ pymavlink traps handled here (see ``shared/MAVLINK.md``):
   each UDP datagram on its own and drops what is left of it.
 
 Malformed input never stops the reader: it is dropped and counted in :attr:`MavlinkIO.rejects`
-(``bad_data``, ``bad_signature``, ``truncated``, ``handler_error``).
+(``bad_data``, ``truncated``, ``handler_error``; with signing also ``unsigned``,
+``bad_signature``, ``replay`` and ``stale_timestamp``).
+
+Signing goes through pymavlink's ``setup_signing`` and a
+:class:`~sitl_bridge.links.signing_session.SigningSession`, which keeps the outgoing timestamp
+at least the wall clock and persists it in ``signing_state_path`` (if given) before use, so a
+restarted agent never reuses a timestamp and refuses frames replayed from before the restart.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from collections.abc import Callable
 from typing import Any
 
 from sitl_bridge.links.base import LinkConfigError, LinkError
+from sitl_bridge.links.signing_session import SigningSession, SigningStateError, TimestampStore
 from sitl_bridge.links.urls import LinkUrl
 
 log = logging.getLogger(__name__)
@@ -60,7 +67,8 @@ class MavlinkIO:
     """One ``mavutil`` connection with a reader thread that hands each message to ``handler``."""
 
     def __init__(self, url: LinkUrl, handler: MessageHandler, *, signing_key: bytes | None = None,
-                 accept_unsigned: bool = False, signing_link_id: int | None = None) -> None:
+                 accept_unsigned: bool = False, signing_link_id: int | None = None,
+                 signing_state_path: str | os.PathLike[str] | None = None) -> None:
         self.url = url
         self.rejects: Counter[str] = Counter()
         self.received = 0
@@ -69,10 +77,18 @@ class MavlinkIO:
         self._stop = threading.Event()
         self._mavutil = load_mavutil()
         self.mavlink = self._mavutil.mavlink
+        self.session: SigningSession | None = None
+        if signing_key is not None:
+            try:
+                store = TimestampStore(signing_state_path)
+            except SigningStateError as exc:
+                raise LinkConfigError(str(exc)) from None
+            self.session = SigningSession(signing_key, store, link_id=signing_link_id, accept_unsigned=accept_unsigned,
+                                          allow_unsigned_msgids=UNSIGNED_ALLOWED_MSGIDS, refusals=self.rejects)
         self.conn = self._open()
         self.signing = signing_key is not None
-        if signing_key is not None:
-            self._setup_signing(signing_key, accept_unsigned, signing_link_id)
+        if self.session is not None:
+            self._setup_signing(self.session, signing_link_id)
         self._thread = threading.Thread(target=self._read_loop, name=f"pymavlink-reader-{url}", daemon=True)
 
     def _open(self) -> Any:
@@ -96,12 +112,16 @@ class MavlinkIO:
         conn.mav.robust_parsing = True
         return conn
 
-    def _setup_signing(self, key: bytes, accept_unsigned: bool, link_id: int | None) -> None:
-        def allow_unsigned(_mav: Any, msgid: int) -> bool:
-            return accept_unsigned or msgid in UNSIGNED_ALLOWED_MSGIDS
-
-        self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=allow_unsigned,
+    def _setup_signing(self, session: SigningSession, link_id: int | None) -> None:
+        """pymavlink's ``setup_signing`` (link id: ours, or mavutil's next one), then the
+        session takes over the allow list, the timestamp floor and the refusal counts."""
+        self.conn.setup_signing(session.key, sign_outgoing=True, initial_timestamp=session.initial_timestamp(),
                                 link_id=link_id)
+        try:
+            session.attach(self.conn.mav)
+        except SigningStateError as exc:
+            self.conn.close()
+            raise LinkConfigError(str(exc)) from None
 
     def start(self) -> None:
         self._thread.start()
@@ -111,7 +131,12 @@ class MavlinkIO:
         with self._send_lock:
             if self._stop.is_set():
                 return
-            self.conn.mav.send(build(self.conn.mav))
+            if self.session is None:
+                self.conn.mav.send(build(self.conn.mav))
+                return
+            with self.session.lock:
+                self.session.before_send()
+                self.conn.mav.send(build(self.conn.mav))
 
     # --- reading ----------------------------------------------------------------------
     def _read_loop(self) -> None:
@@ -180,7 +205,11 @@ class MavlinkIO:
     def _dispatch(self, msg: Any) -> None:
         if msg.get_type() == "BAD_DATA":
             reason = str(getattr(msg, "reason", ""))
-            self.rejects["bad_signature" if "signature" in reason.lower() else "bad_data"] += 1
+            if "signature" not in reason.lower():
+                self.rejects["bad_data"] += 1
+            elif self.session is None:
+                self.rejects["bad_signature"] += 1
+            # else: the signing session counted it by reason (unsigned, bad_signature, replay, ...)
             return
         self.received += 1
         try:

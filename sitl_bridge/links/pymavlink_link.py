@@ -10,7 +10,9 @@ Offboard velocity is SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED, type_mask 2
 3527 holding heading), re-sent by a streaming thread at 20 Hz.
 
 Signing: with ``signing_key`` every outgoing frame is signed; incoming unsigned frames are
-refused (and counted) except radio status, unless ``accept_unsigned`` is set.
+refused (and counted) except radio status, unless ``accept_unsigned`` is set; so are wrongly
+signed and replayed ones. ``signing_state_path`` persists the signing timestamp (see
+:mod:`~sitl_bridge.links.signing_session`); without it a restart relies on the clock alone.
 """
 
 from __future__ import annotations
@@ -63,11 +65,13 @@ class PymavlinkLink(AutopilotLink):
     backend = "pymavlink"
 
     def __init__(self, url: str, *, system_id: int | None = None, signing_key: bytes | None = None,
-                 accept_unsigned: bool = False, clock: Clock = time.monotonic) -> None:
+                 accept_unsigned: bool = False, clock: Clock = time.monotonic,
+                 signing_state_path: str | None = None) -> None:
         self.url = parse_link_url(url)
         self._expected_sysid = system_id
         self._signing_key = signing_key
         self._accept_unsigned = accept_unsigned
+        self._signing_state_path = signing_state_path
         self._store = TelemetryStore(clock)
         self._monitor = LinkMonitor(self._store, f"pymavlink-{self.url.port or self.url.device}")
         self._io: MavlinkIO | None = None
@@ -88,7 +92,7 @@ class PymavlinkLink(AutopilotLink):
     # --- connection -------------------------------------------------------------------
     def connect(self, timeout_s: float = 30.0) -> None:
         self._io = MavlinkIO(self.url, self._on_message, signing_key=self._signing_key,
-                             accept_unsigned=self._accept_unsigned)
+                             accept_unsigned=self._accept_unsigned, signing_state_path=self._signing_state_path)
         self._io.start()
         try:
             source = "" if self._expected_sysid is None else f" from system id {self._expected_sysid}"
@@ -106,8 +110,11 @@ class PymavlinkLink(AutopilotLink):
     def _heard_text(self) -> str:
         if self._io is None or not self._io.rejects:
             return ""
-        hint = "; is the vehicle signing with the same key?" if self._io.rejects["bad_signature"] else ""
-        return f" (frames dropped: {dict(self._io.rejects)}{hint})"
+        rejects = self._io.rejects
+        refused = sum(rejects[k] for k in ("unsigned", "bad_signature", "replay", "stale_timestamp"))
+        hint = (f"; {refused} failed the signature check (unsigned, bad_signature, replay or stale_timestamp): "
+                "is the vehicle signing with the same key?") if refused else ""
+        return f" (frames dropped: {dict(rejects)}{hint})"
 
     def _request_streams(self) -> None:
         commands = self._require_commands()
