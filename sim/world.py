@@ -126,6 +126,17 @@ def _separation_t(dist_sq: np.ndarray, active_t: np.ndarray, separation_sq: floa
     return np.logical_or.reduce(close, axis=1)
 
 
+def move_world_objects(size: np.ndarray, state: WorldState, rng: np.random.Generator) -> None:
+    """Step 1 of :func:`step_world`: obstacles, then (if any move) targets, one step, in place.
+    ``size`` (3,) is the space in world units. The autopilot server's world uses this too."""
+    move_objects(state.obstacle_pos, state.obstacle_vel, state.obstacle_radius, state.obstacle_motion,
+                 state.obstacle_speed, state.obstacle_turn_sigma, size, rng,
+                 state.obstacle_waypoints, state.obstacle_to_second)
+    if state.target_motion.any():
+        move_objects(state.target_pos, state.target_vel, np.zeros(state.target_speed.shape),
+                     state.target_motion, state.target_speed, state.target_turn_sigma, size, rng)
+
+
 def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
                rng: np.random.Generator, reflex_enabled: bool = True) -> StepEvents:
     """Advance all worlds one step in place. ``displacement`` is (E,U,3) world units per step
@@ -134,13 +145,7 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     Random draws: the moving objects' (:func:`sim.motion.move_objects`), then, when the
     target detection probability is below 1, (U,T,E) float32 uniforms."""
     c = _constants(scenario)
-    size = c.size_t[:, 0, 0]
-    move_objects(state.obstacle_pos, state.obstacle_vel, state.obstacle_radius, state.obstacle_motion,
-                 state.obstacle_speed, state.obstacle_turn_sigma, size, rng,
-                 state.obstacle_waypoints, state.obstacle_to_second)
-    if state.target_motion.any():
-        move_objects(state.target_pos, state.target_vel, np.zeros(state.target_speed.shape),
-                     state.target_motion, state.target_speed, state.target_turn_sigma, size, rng)
+    move_world_objects(c.size_t[:, 0, 0], state, rng)
 
     active = state.uav_active.T  # (U,E)
     old = state.uav_pos.T  # (3,U,E)

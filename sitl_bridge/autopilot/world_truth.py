@@ -1,7 +1,7 @@
 """The scenario's moving world (obstacles and targets) in continuous time, for the server.
 
 The simulator moves obstacles and targets once per scenario step (``step_s`` seconds) with
-:func:`sim.motion.move_objects`, as :func:`sim.world.step_world` does; the server ticks far
+:func:`sim.world.move_world_objects`, the first step of :func:`sim.world.step_world`; the server ticks far
 more often, so positions in between are interpolated linearly from the step before to the
 step after (exact at step boundaries; each step's motion is straight). The layout comes from
 :func:`sim.layout.reset_worlds` with the seeded Generator (random layouts are drawn once).
@@ -18,9 +18,9 @@ import numpy as np
 
 from sim.geo import world_to_ned_m
 from sim.layout import reset_worlds
-from sim.motion import move_objects
 from sim.scenario import Scenario
 from sim.state import WorldState, allocate_state
+from sim.world import move_world_objects
 
 
 class ScenarioWorld:
@@ -48,12 +48,7 @@ class ScenarioWorld:
         return self.state.target_pos.shape[1]
 
     def _move_one_step(self) -> None:
-        s = self.state
-        move_objects(s.obstacle_pos, s.obstacle_vel, s.obstacle_radius, s.obstacle_motion, s.obstacle_speed,
-                     s.obstacle_turn_sigma, self._size, self.rng, s.obstacle_waypoints, s.obstacle_to_second)
-        if s.target_motion.any():
-            move_objects(s.target_pos, s.target_vel, np.zeros(s.target_speed.shape), s.target_motion,
-                         s.target_speed, s.target_turn_sigma, self._size, self.rng)
+        move_world_objects(self._size, self.state, self.rng)
 
     def advance(self, dt_s: float) -> None:
         """Move the world on by ``dt_s`` seconds."""
