@@ -24,6 +24,9 @@ COMMAND_MODULES: dict[str, str] = {
     "train": "sitl_bridge.commands.train",
     "plot": "sitl_bridge.commands.plot",
     "agent": "sitl_bridge.commands.agent",
+    "swarm": "sitl_bridge.commands.swarm",
+    "view": "sitl_bridge.commands.view",
+    "router": "sitl_bridge.commands.router",
 }
 
 log = logging.getLogger("swarmsearch")
@@ -38,15 +41,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more logging (-v info, -vv debug)")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    add_module_subcommands(parser, COMMAND_MODULES, dest="command", metavar="COMMAND", default_key="_module")
+    return parser
+
+
+def add_module_subcommands(parser: argparse.ArgumentParser, modules: dict[str, str], *, dest: str,
+                           metavar: str, default_key: str) -> None:
+    """One required subcommand per module path: each module gives ``HELP``, optional
+    ``DESCRIPTION`` and ``add_arguments(parser)``; the chosen module lands in ``default_key``."""
+    sub = parser.add_subparsers(dest=dest, metavar=metavar)
     sub.required = True
-    for name, module_path in COMMAND_MODULES.items():
+    for name, module_path in modules.items():
         module = importlib.import_module(module_path)
         cmd = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
                              formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(cmd)
-        cmd.set_defaults(_module=module)
-    return parser
+        cmd.set_defaults(**{default_key: module})
 
 
 def configure_logging(verbosity: int) -> None:

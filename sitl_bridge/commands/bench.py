@@ -9,7 +9,6 @@ imports inside ``run``, exactly like a top-level command. Adding one is one line
 from __future__ import annotations
 
 import argparse
-import importlib
 
 HELP = "measure performance figures (env step throughput, ...)"
 DESCRIPTION = """Measure the performance figures the project reports.
@@ -26,14 +25,9 @@ BENCHMARKS: dict[str, str] = {
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="benchmark", metavar="BENCHMARK")
-    sub.required = True
-    for name, module_path in BENCHMARKS.items():
-        module = importlib.import_module(module_path)
-        cmd = sub.add_parser(name, help=module.HELP, description=getattr(module, "DESCRIPTION", module.HELP),
-                             formatter_class=argparse.RawDescriptionHelpFormatter)
-        module.add_arguments(cmd)
-        cmd.set_defaults(_benchmark=module)
+    from sitl_bridge.cli import add_module_subcommands
+
+    add_module_subcommands(parser, BENCHMARKS, dest="benchmark", metavar="BENCHMARK", default_key="_benchmark")
 
 
 def run(args: argparse.Namespace) -> int:
