@@ -54,6 +54,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
     parser.add_argument("--log", default=None, help="JSON-lines event log file (default: none)")
+    hil = parser.add_argument_group("real vehicles (hardware in the loop)")
+    hil.add_argument("--arm", action="store_true",
+                     help="confirm that the agent may arm and fly a real vehicle (required unless the URL is a "
+                     "local simulator's: UDP on loopback or udpin://0.0.0.0)")
+    hil.add_argument("--real-vehicle", action="store_true",
+                     help="treat the vehicle as real whatever the URL (launch_scripts/hil_agent.sh sets it)")
+    hil.add_argument("--geofence-m", type=float, default=None, metavar="R",
+                     help="keep within R metres of home (north/east) and R metres up, inside the scenario box")
+    hil.add_argument("--max-home-offset-m", type=float, default=None, metavar="D",
+                     help="refuse to start when the vehicle's GPS fix or local position is more than D metres from "
+                     "the scenario's start of this UAV (default 15)")
 
 
 def _install_sigterm() -> None:
@@ -67,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     from policy.runtime import PolicyRuntime
     from sim.actions import action_set_for
     from sim.scenario import load_scenario
+    from sitl_bridge.agent import hil
     from sitl_bridge.agent.clock import SwarmClock
     from sitl_bridge.agent.eventlog import EventLog
     from sitl_bridge.agent.runner import AgentOptions, AgentRunner
@@ -80,7 +92,17 @@ def run(args: argparse.Namespace) -> int:
     policy = PolicyRuntime.from_file(args.policy or scenario.name, scenario=scenario,
                                      action_set=action_set_for(scenario.uav.action_set))
     url = args.connect or f"udpin://0.0.0.0:{14540 + args.uav}"
+    hil.check_arm_consent(url, arm=args.arm, dry_run=args.dry_run, force_real=args.real_vehicle)
     link = make_link(args.backend, url, system_id=args.uav + 1, signing_key_file=args.signing_key)
+    checked = hil.HomeCheckedLink(link, scenario, args.uav,
+                                  args.max_home_offset_m if args.max_home_offset_m is not None
+                                  else hil.DEFAULT_MAX_HOME_OFFSET_M)
+    fence = None
+    if args.geofence_m is not None:
+        from sitl_bridge.agent.decision import safety_config_for
+
+        fence = hil.fenced_safety_config(safety_config_for(scenario, args.max_speed), scenario, args.uav,
+                                         args.geofence_m)
     clock = SwarmClock(speed=args.speed, epoch_unix_s=args.clock_epoch)
     config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
                           multicast_scouting=False if args.no_multicast else None, lease_s=1.0)
@@ -90,7 +112,10 @@ def run(args: argparse.Namespace) -> int:
     _install_sigterm()
     try:
         with SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now) as bus:
-            summary = AgentRunner(scenario, policy, link, bus, options, clock, events).run()
+            runner = AgentRunner(scenario, policy, checked, bus, options, clock, events)  # type: ignore[arg-type]
+            if fence is not None:
+                runner.maker.safety = fence
+            summary = runner.run()
     finally:
         link.close()
         events.close()

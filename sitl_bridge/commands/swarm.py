@@ -1,0 +1,69 @@
+"""``swarmsearch swarm``: fly a whole simulated swarm (server + one agent per UAV) and report."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+HELP = "fly a simulated swarm end to end: autopilot server, one agent per UAV, report and pictures"
+DESCRIPTION = """Fly a whole simulated swarm from one command: starts `swarmsearch sitl` (all vehicles in one
+process) and one `swarmsearch agent` per UAV, each its own process group, on free ports (or
+PX4's 14540+i with --px4-ports), with one swarm id and one clock epoch, and shows live
+progress on stderr. At the end (every agent done, --timeout-s, Ctrl-C) it stops everything
+and writes to --out: report.json (from the simulator's ground truth), world.jsonl (the
+recorded world truth), trajectories_3d.png and trajectories_top.png, stats.json (the
+server's), tlogs/vehicle<sysid>.tlog, agent<i>.jsonl (the agents' logs) and *.out (their
+output). A crashed agent is reported and the others fly on. Exit code 0 on mission success
+(every target found, no collision, every agent ended normally), 1 otherwise.
+
+examples:
+  swarmsearch swarm --scenario paper --speed 4
+  swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
+  swarmsearch swarm --scenario large --speed 1 --out runs/large8"""
+
+log = logging.getLogger(__name__)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
+    parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
+    parser.add_argument("--policy", default=None, help="shipped policy name or .npz path (default: the scenario's)")
+    parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
+    parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
+                        help="the agents' MAVLink client (default mavsdk)")
+    parser.add_argument("--timeout-s", type=float, default=None,
+                        help="stop after this many wall seconds (default: the mission limit / speed + 90)")
+    parser.add_argument("--px4-ports", action="store_true",
+                        help="use PX4 SITL's ports (vehicles bind 14580+i and send to 14540+i) instead of free ones")
+    parser.add_argument("--on-complete", choices=("hold", "land", "rtl"), default="hold",
+                        help="what the UAVs do once every target is found (default hold)")
+    parser.add_argument("--world-hz", type=float, default=10.0,
+                        help="world-truth messages per simulated second, the report's resolution (default 10)")
+    parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
+
+    out = args.out or Path("runs") / f"swarm-{Path(args.scenario).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy, speed=args.speed,
+                         out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
+                         px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
+                         plots=not args.no_plots, agent_verbose=max(1, args.verbose))
+    report = run_swarm(config)
+    found, total = report["targets_found"], report["targets_total"]
+    t_all = report["time_to_find_all_s"]
+    verdict = "SUCCESS" if report["success"] else "FAILED"
+    print(f"swarmsearch swarm: {verdict}: {found}/{total} targets found"  # noqa: T201
+          f"{f' in {t_all:.1f} s simulated' if t_all is not None else ''}, {report['collisions']} collisions, "
+          f"agents failed {report['agents_failed'] or 'none'} ({report['run']['stop_reason']})")
+    print(f"  report:   {out / 'report.json'}", file=sys.stdout)  # noqa: T201
+    for picture in report["pictures"]:
+        print(f"  picture:  {picture}")  # noqa: T201
+    print(f"  logs:     {out}/agent<i>.jsonl, {out}/tlogs/, {out}/world.jsonl")  # noqa: T201
+    return 0 if report["success"] else 1

@@ -1,0 +1,295 @@
+"""Fly a whole simulated swarm from one process: server, agents, live progress, report.
+
+:func:`run_swarm` starts ``swarmsearch sitl`` (one process, all vehicles) and one
+``swarmsearch agent`` per UAV as child processes (:mod:`.processes`), all sharing one swarm
+id, one clock epoch and one zenoh hub: the launcher's own watcher session listens on a free
+loopback TCP port and every child connects to it with multicast scouting off, so concurrent
+runs on one machine never meet; zenoh's gossip then links the children to each other
+directly (peer to peer), so the hub carries no agent-to-agent traffic and may go first.
+
+End of a run: when every agent has exited (each leaves once the team has found every
+target, or at its mission time limit), on ``timeout_s``, on Ctrl-C / SIGTERM, or when the
+server dies. A crashed agent (a non-zero exit the launcher did not ask for, e.g. SIGKILL) is
+reported and the others fly on: the swarm is built to lose a member (its liveliness token
+lapses and its peers carry on), and the report then says ``success: false`` with the UAV
+listed in ``agents_failed``. Agents are stopped first (SIGINT: they hold and leave the bus),
+then the server (SIGINT: it writes its statistics); anything left gets SIGTERM, then SIGKILL
+to its process group.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import signal
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sim.scenario import Scenario, load_scenario
+from sitl_bridge.agent.eventlog import read_events
+from sitl_bridge.bus_config import BusError, zenoh_config
+from sitl_bridge.messages import WorldMessage
+from sitl_bridge.swarm import report as rep
+from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
+from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
+from sitl_bridge.swarm.processes import Child, ProcessGroupSet, python_module_argv
+from sitl_bridge.swarm.progress import ProgressDisplay
+from sitl_bridge.swarm.tlogs import read_tlog
+from sitl_bridge.swarm.watch import SwarmWatcher
+
+log = logging.getLogger(__name__)
+
+PX4_BASE_PORT, PX4_BIND_BASE_PORT = 14540, 14580
+#: Wall seconds allowed on top of the mission itself: process start-up, connect, take-off.
+STARTUP_ALLOWANCE_S = 90.0
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """One swarm run. Times in wall seconds unless named sim."""
+
+    scenario: str = "paper"
+    vehicles: int | None = None
+    policy: str | None = None
+    speed: float = 1.0
+    out_dir: Path = Path("runs/swarm")
+    seed: int = 0
+    backend: str = "mavsdk"
+    timeout_s: float | None = None
+    px4_ports: bool = False
+    on_complete: str = "hold"
+    world_hz: float = 10.0
+    agent_verbose: int = 1
+    progress_tty: bool | None = None
+    plots: bool = True
+    stop_grace_s: float = 5.0
+
+
+@dataclass
+class _RunState:
+    children: ProcessGroupSet
+    server: Child
+    agents: list[Child]
+    stop_reason: str = ""
+    crashed: list[int] = field(default_factory=list)
+    all_found_wall_s: float | None = None
+
+
+class _WorldRecorder:
+    """Appends each world message as one JSON line (called on zenoh's threads)."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self._lock = threading.Lock()
+
+    def __call__(self, msg: WorldMessage) -> None:
+        line = json.dumps(msg.to_json(), separators=(",", ":")) + "\n"
+        with self._lock:
+            if not self._file.closed:
+                self._file.write(line)
+
+    def close(self) -> None:
+        with self._lock:
+            self._file.close()
+
+
+def default_timeout_s(scenario: Scenario, speed: float) -> float:
+    """The agents' mission limit (episode.max_steps steps) in wall seconds plus start-up."""
+    return scenario.episode.max_steps * scenario.space.step_s / speed + STARTUP_ALLOWANCE_S
+
+
+def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
+    """Resolve and load the policy once here, so a wrong one fails before anything starts."""
+    from policy.runtime import PolicyRuntime
+    from sim.actions import action_set_for
+
+    name = config.policy or scenario.name
+    runtime = PolicyRuntime.from_file(name, scenario=scenario, action_set=action_set_for(scenario.uav.action_set))
+    del runtime
+    from policy.artifact import resolve_policy_path
+
+    return str(resolve_policy_path(name))
+
+
+def _open_hub(swarm_id: str, recorder: _WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
+    last: Exception | None = None
+    for _ in range(attempts):
+        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        conf = zenoh_config(listen=[endpoint], multicast_scouting=False)
+        try:
+            return SwarmWatcher(swarm_id, config=conf, on_world=recorder).open(), endpoint
+        except BusError as exc:  # the port was taken in between: try another
+            last = exc
+    raise BusError(f"cannot open the swarm's zenoh hub: {last}")
+
+
+def _zenoh_args(hub: str, server: bool) -> list[str]:
+    scouting = "--no-multicast-scouting" if server else "--no-multicast"
+    return ["--zenoh-connect", hub, "--zenoh-listen", "tcp/127.0.0.1:0", scouting]
+
+
+def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epoch: float, hub: str,
+                 out: Path) -> list[str]:
+    bind = PX4_BIND_BASE_PORT if config.px4_ports else 0
+    return python_module_argv([
+        "sitl", "--scenario", config.scenario, "--vehicles", str(n), "--speed", str(config.speed),
+        "--base-port", str(base_port), "--bind-base-port", str(bind), "--gcs-bind-base-port", "0",
+        "--swarm-id", swarm_id, "--clock-epoch", repr(epoch), "--tlog-dir", str(out / "tlogs"),
+        "--stats-json", str(out / "stats.json"), "--seed", str(config.seed), "--world-hz", str(config.world_hz),
+        *_zenoh_args(hub, server=True)], verbose=1)
+
+
+def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swarm_id: str, epoch: float,
+                hub: str, out: Path) -> list[str]:
+    host = "0.0.0.0" if config.px4_ports else "127.0.0.1"
+    return python_module_argv([
+        "agent", "--uav", str(uav), "--scenario", config.scenario, "--policy", policy_path,
+        "--connect", f"udpin://{host}:{port}", "--backend", config.backend, "--swarm-id", swarm_id,
+        "--speed", str(config.speed), "--clock-epoch", repr(epoch), "--on-complete", config.on_complete,
+        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False)], verbose=config.agent_verbose)
+
+
+class _StopFlag:
+    """Ctrl-C / SIGTERM set a flag the supervision loop reads (handlers restored on exit)."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal_name = ""
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopFlag:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        self.signal_name = signal.Signals(signum).name
+        self.event.set()
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _supervise(state: _RunState, watcher: SwarmWatcher, progress: ProgressDisplay, stop: _StopFlag,
+               timeout_s: float, n: int) -> None:
+    """Watch the children until the run ends (see the module docstring)."""
+    start = time.monotonic()
+    reported: set[int] = set()
+    while True:
+        elapsed = time.monotonic() - start
+        running = [a for a in state.agents if a.poll() is None]
+        snap = watcher.snapshot()
+        if state.all_found_wall_s is None and snap.world and snap.world.targets and all(
+                t.found for t in snap.world.targets):
+            state.all_found_wall_s = elapsed
+        progress.update(snap, elapsed, len(running))
+        for uav, agent in enumerate(state.agents):
+            if uav not in reported and agent.poll() not in (None, 0):
+                reported.add(uav)
+                state.crashed.append(uav)
+                log.warning("agent %d ended abnormally (%s; output in %s); the other agents fly on",
+                            uav, agent.describe_exit(), agent.output_path)
+        if not running:
+            state.stop_reason = "all agents finished"
+        elif state.server.poll() is not None:
+            state.stop_reason = f"the server ended ({state.server.describe_exit()}; see {state.server.output_path})"
+        elif stop.event.is_set():
+            state.stop_reason = f"interrupted ({stop.signal_name})"
+        elif elapsed > timeout_s:
+            state.stop_reason = f"timeout after {timeout_s:.0f} s"
+        if state.stop_reason:
+            progress.update(snap, elapsed, len(running), force=True)
+            progress.finish()
+            return
+        stop.event.wait(0.2)
+
+
+def _agent_results(state: _RunState, out: Path) -> tuple[list[rep.AgentResult], list[list[dict]]]:
+    results, logs = [], []
+    for uav, agent in enumerate(state.agents):
+        path = out / f"agent{uav}.jsonl"
+        records = read_events(path) if path.exists() else []
+        summary = next((r for r in reversed(records) if r.get("kind") == "summary"), None)
+        results.append(rep.AgentResult(uav, agent.describe_exit(), agent.poll(), summary,
+                                       stopped_by_launcher=agent.stop_requested))
+        logs.append(records)
+    return results, logs
+
+
+def _write_outputs(config: SwarmConfig, scenario: Scenario, n: int, out: Path, state: _RunState,
+                   run_info: dict[str, Any]) -> dict[str, Any]:
+    messages, refused = rep.read_world_log(out / "world.jsonl")
+    stats_path = out / "stats.json"
+    stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    tlogs = [read_tlog(out / "tlogs" / f"vehicle{i + 1}.tlog", i + 1) for i in range(n)
+             if (out / "tlogs" / f"vehicle{i + 1}.tlog").exists()]
+    agents, agent_logs = _agent_results(state, out)
+    report = rep.build_report(scenario_name=scenario.name, n_vehicles=n, messages=messages, world_refused=refused,
+                              stats=stats, tlogs=tlogs, agents=agents, agent_logs=agent_logs, run=run_info)
+    pictures: list[str] = []
+    if config.plots and not plots_available():
+        log.warning("matplotlib is not installed: skipping the trajectory pictures "
+                    "(pip install 'swarmsearch[plot]' to get them)")
+    elif config.plots and messages:
+        mpu = scenario.space.meters_per_unit
+        sx, sy, sz = scenario.space.size
+        title = f"{scenario.name}: {report['targets_found']}/{report['targets_total']} targets, {n} UAVs"
+        pictures = [str(p) for p in save_trajectory_plots(messages, n, (sx * mpu, sy * mpu, sz * mpu), out, title)]
+    report["pictures"] = pictures
+    rep.write_report(out / "report.json", report)
+    return report
+
+
+def run_swarm(config: SwarmConfig) -> dict[str, Any]:
+    """Fly the swarm (see the module docstring) and return the report (also in out_dir)."""
+    scenario = load_scenario(config.scenario)
+    n = config.vehicles if config.vehicles is not None else scenario.n_uav
+    if not 1 <= n <= scenario.n_uav:
+        raise ValueError(f"--vehicles {n}: the agent flies the scenario's own UAVs only, and scenario "
+                         f"'{scenario.name}' has {scenario.n_uav} (use 1..{scenario.n_uav})")
+    policy_path = _check_policy(config, scenario)
+    out = Path(config.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("report.json", "stats.json", "world.jsonl", *(f"agent{i}.jsonl" for i in range(n))):
+        with contextlib.suppress(FileNotFoundError):
+            (out / stale).unlink()
+    swarm_id = f"swarm-{uuid.uuid4().hex[:12]}"
+    base_port = PX4_BASE_PORT if config.px4_ports else free_udp_block(n, "127.0.0.1")
+    timeout_s = config.timeout_s if config.timeout_s is not None else default_timeout_s(scenario, config.speed)
+    recorder = _WorldRecorder(out / "world.jsonl")
+    wall0 = time.monotonic()
+    watcher, hub = _open_hub(swarm_id, recorder)
+    epoch = time.time()
+    run_info: dict[str, Any] = {"swarm_id": swarm_id, "clock_epoch_unix_s": epoch, "speed": config.speed,
+                                "seed": config.seed, "policy": policy_path, "backend": config.backend,
+                                "base_port": base_port, "zenoh_hub": hub, "timeout_s": timeout_s,
+                                "out_dir": str(out)}
+    log.info("swarm %s: %d UAVs of '%s' at speed %g; zenoh hub %s", swarm_id, n, scenario.name, config.speed, hub)
+    print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
+          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub}", flush=True)
+    try:
+        with ProcessGroupSet() as children, _StopFlag() as stop:
+            server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
+                                    out / "sitl.out")
+            agents = [children.start(f"agent{i}", _agent_argv(config, i, policy_path, base_port + i, swarm_id,
+                                                              epoch, hub, out), out / f"agent{i}.out")
+                      for i in range(n)]
+            state = _RunState(children, server, agents)
+            _supervise(state, watcher, ProgressDisplay(n, tty=config.progress_tty), stop, timeout_s, n)
+            log.info("stopping: %s", state.stop_reason)
+            children.stop([a for a in agents if a.poll() is None], grace_s=config.stop_grace_s)
+            children.stop([server], grace_s=config.stop_grace_s)
+    finally:
+        watcher.close()
+        recorder.close()
+    run_info.update(stop_reason=state.stop_reason, wall_s_total=time.monotonic() - wall0,
+                    wall_s_to_all_found=state.all_found_wall_s,
+                    pids={c.name: c.pid for c in state.children.children})
+    return _write_outputs(config, scenario, n, out, state, run_info)
