@@ -45,6 +45,7 @@ class TlogSummary:
     setpoints_received: dict[str, int] = field(default_factory=dict)
     set_mode_received: int = 0
     frames: int = 0
+    frames_received: int = 0
 
     def failsafes(self) -> list[StatusText]:
         return [t for t in self.texts if FAILSAFE_RE.match(t.text)]
@@ -97,6 +98,7 @@ def read_tlog(path: str | Path, sysid: int) -> TlogSummary:
     decoder.robust_parsing = True
     for t_s, src, msgid, frame in iter_frames(Path(path).read_bytes()):
         summary.frames += 1
+        summary.frames_received += src != sysid
         kind = _INTERESTING.get(msgid)
         if kind is None:
             continue
