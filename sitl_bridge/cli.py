@@ -27,6 +27,7 @@ COMMAND_MODULES: dict[str, str] = {
     "swarm": "sitl_bridge.commands.swarm",
     "view": "sitl_bridge.commands.view",
     "router": "sitl_bridge.commands.router",
+    "fuzz": "sitl_bridge.commands.fuzz",
 }
 
 log = logging.getLogger("swarmsearch")

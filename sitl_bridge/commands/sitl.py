@@ -80,6 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-untyped-def]
+    from collections import Counter
+
     from sitl_bridge.autopilot import telemetry as tm
 
     position_counts = [vio.sent_by_msgid[tm.GLOBAL_POSITION_INT] for vio in server.vehicles]
@@ -97,6 +99,9 @@ def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-unty
         "radar_published": server.publisher.radar_published if server.publisher else 0,
         "world_published": server.publisher.world_published if server.publisher else 0,
         "rejected_input": dict(server.rejects()),
+        "datagrams_received": sum(link.datagrams_received for vio in server.vehicles for link in vio.links),
+        "frames_decoded": sum(d.frames_ok for vio in server.vehicles for d in vio.decoders.values()),
+        "ignored_input": dict(sum((Counter(vio.handler.ignored) for vio in server.vehicles), Counter())),
     }
 
 

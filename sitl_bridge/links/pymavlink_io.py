@@ -11,7 +11,7 @@ pymavlink traps handled here (see ``shared/MAVLINK.md``):
   each UDP datagram on its own and drops what is left of it.
 
 Malformed input never stops the reader: it is dropped and counted in :attr:`MavlinkIO.rejects`
-(``bad_data``, ``truncated``, ``handler_error``; with signing also ``unsigned``,
+(``bad_data``, ``truncated``, ``unknown_msgid``, ``handler_error``; with signing also ``unsigned``,
 ``bad_signature``, ``replay`` and ``stale_timestamp``).
 
 Signing goes through pymavlink's ``setup_signing`` and a
@@ -72,6 +72,7 @@ class MavlinkIO:
         self.url = url
         self.rejects: Counter[str] = Counter()
         self.received = 0
+        self.received_types: Counter[str] = Counter()  # accepted messages by type
         self._handler = handler
         self._send_lock = threading.Lock()
         self._stop = threading.Event()
@@ -211,7 +212,11 @@ class MavlinkIO:
                 self.rejects["bad_signature"] += 1
             # else: the signing session counted it by reason (unsigned, bad_signature, replay, ...)
             return
+        if msg.get_type().startswith("UNKNOWN_"):  # pymavlink's MAVLink_unknown: a msgid not in the dialect
+            self.rejects["unknown_msgid"] += 1
+            return
         self.received += 1
+        self.received_types[msg.get_type()] += 1
         try:
             self._handler(msg)
         except Exception:

@@ -225,8 +225,10 @@ class PymavlinkLink(AutopilotLink):
         self._store.update(landed_state=LANDED_STATES[state] if 0 <= state < len(LANDED_STATES) else "UNKNOWN")
 
     def _on_sys_status(self, msg: Any) -> None:
-        if msg.onboard_control_sensors_present & PREARM_CHECK:
-            self._prearm_ok = bool(msg.onboard_control_sensors_health & PREARM_CHECK)
+        # The latest SYS_STATUS decides: one that does not report pre-arm checks clears an
+        # earlier failure (else a single forged SYS_STATUS would block arming for good).
+        present = msg.onboard_control_sensors_present & PREARM_CHECK
+        self._prearm_ok = not present or bool(msg.onboard_control_sensors_health & PREARM_CHECK)
 
     def _on_statustext(self, msg: Any) -> None:
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
