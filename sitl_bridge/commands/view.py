@@ -32,6 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--once", action="store_true", help="print one frame once the world truth arrives, then exit")
     parser.add_argument("--wait-s", type=float, default=15.0,
                         help="with --once: give up (exit 1) after this many seconds without world truth")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also append every world-truth message to this JSON-lines file (as swarm's world.jsonl)")
+    parser.add_argument("--quiet", action="store_true", help="draw nothing (with --record: only record)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     parser.add_argument("--refresh-s", type=float, default=0.5, help="seconds between frames (default 0.5)")
     parser.add_argument("--width", type=int, default=60, help="map width in characters (default 60)")
     parser.add_argument("--height", type=int, default=30, help="map height in characters (default 30)")
@@ -53,31 +57,44 @@ def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
 def run(args: argparse.Namespace) -> int:
     from sitl_bridge.bus_config import zenoh_config
     from sitl_bridge.swarm.asciimap import render_frame
-    from sitl_bridge.swarm.watch import SwarmWatcher
+    from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
 
     if args.width < 10 or args.height < 5:
         raise ValueError(f"--width/--height must be at least 10 x 5, got {args.width} x {args.height}")
     space = _space_m(args.scenario)
     config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
                           multicast_scouting=False if args.no_multicast else None)
-    with SwarmWatcher(args.swarm_id, config=config) as watcher:
-        if args.once:
-            deadline = time.monotonic() + args.wait_s
-            while watcher.snapshot().world is None:
-                if time.monotonic() > deadline:
-                    print(f"swarmsearch view: no world truth on swarmsearch/{args.swarm_id}/world within "  # noqa: T201
-                          f"{args.wait_s:g} s (is the simulator running with --swarm-id {args.swarm_id}, and "
-                          "can this machine reach its zenoh endpoint?)", file=sys.stderr)
-                    return 1
-                time.sleep(0.05)
-            time.sleep(min(1.0, args.refresh_s * 2))  # let team messages arrive too
-            print(render_frame(watcher.snapshot(), args.swarm_id, space, args.width, args.height))  # noqa: T201
-            return 0
-        try:
-            while True:
+    recorder = WorldRecorder(args.record, append=True) if args.record is not None else None
+    try:
+        with SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
+            return _show(args, watcher, space, render_frame)
+    finally:
+        if recorder is not None:
+            recorder.close()
+
+
+def _show(args: argparse.Namespace, watcher, space, render_frame) -> int:  # type: ignore[no-untyped-def]
+    """--once: one frame; else a frame every --refresh-s until Ctrl-C or --duration."""
+    if args.once:
+        deadline = time.monotonic() + args.wait_s
+        while watcher.snapshot().world is None:
+            if time.monotonic() > deadline:
+                print(f"swarmsearch view: no world truth on swarmsearch/{args.swarm_id}/world within "  # noqa: T201
+                      f"{args.wait_s:g} s (is the simulator running with --swarm-id {args.swarm_id}, and "
+                      "can this machine reach its zenoh endpoint?)", file=sys.stderr)
+                return 1
+            time.sleep(0.05)
+        time.sleep(min(1.0, args.refresh_s * 2))  # let team messages arrive too
+        print(render_frame(watcher.snapshot(), args.swarm_id, space, args.width, args.height))  # noqa: T201
+        return 0
+    end = time.monotonic() + args.duration if args.duration is not None else None
+    try:
+        while end is None or time.monotonic() < end:
+            if not args.quiet:
                 frame = render_frame(watcher.snapshot(), args.swarm_id, space, args.width, args.height)
                 sys.stdout.write("\x1b[H\x1b[2J" + frame + "\n")
                 sys.stdout.flush()
-                time.sleep(args.refresh_s)
-        except KeyboardInterrupt:
-            return 0
+            time.sleep(args.refresh_s)
+    except KeyboardInterrupt:
+        pass
+    return 0

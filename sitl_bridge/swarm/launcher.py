@@ -33,14 +33,13 @@ from typing import Any
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.bus_config import BusError, zenoh_config
-from sitl_bridge.messages import WorldMessage
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
 from sitl_bridge.swarm.processes import Child, ProcessGroupSet, python_module_argv
 from sitl_bridge.swarm.progress import ProgressDisplay
 from sitl_bridge.swarm.tlogs import read_tlog
-from sitl_bridge.swarm.watch import SwarmWatcher
+from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
 
 log = logging.getLogger(__name__)
 
@@ -80,24 +79,6 @@ class _RunState:
     all_found_wall_s: float | None = None
 
 
-class _WorldRecorder:
-    """Appends each world message as one JSON line (called on zenoh's threads)."""
-
-    def __init__(self, path: Path) -> None:
-        self._file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
-        self._lock = threading.Lock()
-
-    def __call__(self, msg: WorldMessage) -> None:
-        line = json.dumps(msg.to_json(), separators=(",", ":")) + "\n"
-        with self._lock:
-            if not self._file.closed:
-                self._file.write(line)
-
-    def close(self) -> None:
-        with self._lock:
-            self._file.close()
-
-
 def default_timeout_s(scenario: Scenario, speed: float) -> float:
     """The agents' mission limit (episode.max_steps steps) in wall seconds plus start-up."""
     return scenario.episode.max_steps * scenario.space.step_s / speed + STARTUP_ALLOWANCE_S
@@ -116,7 +97,7 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     return str(resolve_policy_path(name))
 
 
-def _open_hub(swarm_id: str, recorder: _WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
+def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
     last: Exception | None = None
     for _ in range(attempts):
         endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -263,7 +244,7 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     swarm_id = f"swarm-{uuid.uuid4().hex[:12]}"
     base_port = PX4_BASE_PORT if config.px4_ports else free_udp_block(n, "127.0.0.1")
     timeout_s = config.timeout_s if config.timeout_s is not None else default_timeout_s(scenario, config.speed)
-    recorder = _WorldRecorder(out / "world.jsonl")
+    recorder = WorldRecorder(out / "world.jsonl")
     wall0 = time.monotonic()
     watcher, hub = _open_hub(swarm_id, recorder)
     epoch = time.time()

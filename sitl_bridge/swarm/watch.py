@@ -10,11 +10,13 @@ publishes and declares no liveliness token, so agents do not count it as a peer.
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from sitl_bridge.bus_config import BusError, first_line
@@ -134,3 +136,21 @@ class SwarmWatcher:
         with self._lock:
             self._team[msg.uav] = msg
             self._teams += 1
+
+
+class WorldRecorder:
+    """Appends each world message as one JSON line (called on zenoh's threads)."""
+
+    def __init__(self, path: Path, append: bool = False) -> None:
+        self._file = open(path, "a" if append else "w", encoding="utf-8", buffering=1)  # noqa: SIM115 - closed in close()
+        self._lock = threading.Lock()
+
+    def __call__(self, msg: WorldMessage) -> None:
+        line = json.dumps(msg.to_json(), separators=(",", ":")) + "\n"
+        with self._lock:
+            if not self._file.closed:
+                self._file.write(line)
+
+    def close(self) -> None:
+        with self._lock:
+            self._file.close()
