@@ -13,6 +13,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO
 
+DEFAULT_MODE = 0o644
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
@@ -21,6 +23,8 @@ def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        # mkstemp makes 0600 files; keep the mode of the file replaced, else rw-r--r--
+        os.fchmod(fd, target.stat().st_mode & 0o777 if target.exists() else DEFAULT_MODE)
         with os.fdopen(fd, "wb") as handle:
             yield handle
             handle.flush()

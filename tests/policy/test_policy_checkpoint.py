@@ -81,3 +81,11 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
         atomic_write(target, broken)
     assert target.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.pt"]
+
+
+def test_atomic_write_makes_readable_files_and_keeps_modes(tmp_path):
+    fresh = atomic_write(tmp_path / "a.npz", lambda h: h.write(b"x"))
+    assert fresh.stat().st_mode & 0o777 == 0o644
+    fresh.chmod(0o600)
+    atomic_write(fresh, lambda h: h.write(b"y"))
+    assert fresh.stat().st_mode & 0o777 == 0o600 and fresh.read_bytes() == b"y"

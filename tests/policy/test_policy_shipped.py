@@ -1,0 +1,34 @@
+"""The policies shipped in policy/artifacts load, pass every check against their scenario,
+and fly it: a short seeded greedy evaluation succeeds without collision."""
+
+import numpy as np
+import pytest
+
+from policy.artifact import load_artifact, resolve_policy_path, shipped_policy_names
+from policy.evaluate import evaluate
+from policy.policy_controller import RuntimeController
+from sim.actions import action_set_for
+from sim.env import SearchEnv
+from sim.scenario import load_scenario
+
+REQUIRED = ("paper", "paper-random")
+
+
+def test_required_policies_are_shipped():
+    assert set(REQUIRED) <= set(shipped_policy_names())
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_shipped_policy_loads_strictly_and_acts(name):
+    scenario = load_scenario(name)
+    art = load_artifact(resolve_policy_path(name), scenario=scenario, strict_scenario=True,
+                        action_set=action_set_for(scenario.uav.action_set))
+    assert art.header["training"]["seed"] is not None and art.header["training"]["command"].startswith("swarmsearch")
+    assert art.evaluation["episodes"] == 1000
+    controller = RuntimeController.from_file(name, scenario)
+    env = SearchEnv(scenario, n_envs=3, seed=0)
+    actions = controller.act(env, env.reset())
+    assert actions.shape == (3, scenario.n_uav) and actions.dtype == np.int64
+    result = evaluate(scenario, lambda: controller, episodes=20, seed=0)
+    assert result.summary["success_rate"] >= 0.9
+    assert result.summary["collisions_per_episode"] == 0.0
