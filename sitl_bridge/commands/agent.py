@@ -50,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--on-complete", choices=("hold", "land", "rtl"), default="hold",
                         help="what to do once the team found every target (default hold)")
     parser.add_argument("--max-speed", type=float, default=None, help="speed limit in m/s (default: the scenario's)")
+    parser.add_argument("--max-mission-s", type=float, default=None,
+                        help="give up (and hold) after this many swarm seconds of search "
+                        "(default: the scenario's max_steps * step_s)")
     parser.add_argument("--sampled", action="store_true", help="sample actions instead of the greedy choice")
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
@@ -108,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
                           multicast_scouting=False if args.no_multicast else None, lease_s=1.0)
     events = EventLog(Path(args.log) if args.log else None)
     options = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete,
-                           dry_run=args.dry_run, greedy=not args.sampled, max_speed_m_s=args.max_speed)
+                           dry_run=args.dry_run, greedy=not args.sampled, max_speed_m_s=args.max_speed,
+                           max_mission_s=args.max_mission_s)
     _install_sigterm()
     try:
         with SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now) as bus:
