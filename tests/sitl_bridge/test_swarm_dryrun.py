@@ -13,23 +13,36 @@ import pytest
 
 from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.swarm.tlogs import read_tlog
-from tests.sitl_bridge.swarm_harness import decisions_logged, kill_tree, paper_policy, start, swarm_cli, wait_for
+from tests.sitl_bridge.swarm_harness import (
+    REPO,
+    decisions_logged,
+    kill_tree,
+    paper_policy,
+    start,
+    swarm_cli,
+    wait_for,
+)
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(180)]
 
 
-@pytest.mark.parametrize("backend", ["mavsdk", "pymavlink"])
-def test_dry_run_sends_no_arming_and_no_setpoints(tmp_path: Path, backend: str) -> None:
+HIL_AGENT = str(REPO / "launch_scripts" / "hil_agent.sh")
+
+
+@pytest.mark.parametrize(("launcher", "backend"), [("cli", "mavsdk"), ("cli", "pymavlink"), ("hil_agent.sh", "mavsdk")])
+def test_dry_run_sends_no_arming_and_no_setpoints(tmp_path: Path, launcher: str, backend: str) -> None:
+    """The CLI with --dry-run, and hil_agent.sh without --arm (its safe default)."""
     policy = paper_policy(tmp_path.parent)
     port = free_udp_block(1, "127.0.0.1")
     server = start(swarm_cli("sitl", "--scenario", "paper", "--vehicles", "1", "--speed", "4", "--base-port",
                              str(port), "--bind-base-port", "0", "--gcs-bind-base-port", "0", "--tlog-dir",
                              str(tmp_path), "--stats-json", str(tmp_path / "stats.json")), tmp_path / "sitl.out")
     log = tmp_path / "agent0.jsonl"
-    agent = start(swarm_cli("agent", "--uav", "0", "--scenario", "paper", "--policy", policy, "--dry-run",
-                            "--backend", backend, "--connect", f"udpin://127.0.0.1:{port}", "--speed", "4",
-                            "--no-multicast", "--zenoh-listen", "tcp/127.0.0.1:0", "--log", str(log)),
-                  tmp_path / "agent.out")
+    options = ["--uav", "0", "--scenario", "paper", "--policy", policy, "--backend", backend,
+               "--connect", f"udpin://127.0.0.1:{port}", "--speed", "4", "--no-multicast",
+               "--zenoh-listen", "tcp/127.0.0.1:0", "--log", str(log)]
+    argv = swarm_cli("agent", "--dry-run", *options) if launcher == "cli" else ["bash", HIL_AGENT, *options]
+    agent = start(argv, tmp_path / "agent.out")
     try:
         wait_for(lambda: decisions_logged(log) >= 10, 90, "ten dry-run decisions")
         agent.send_signal(signal.SIGINT)
