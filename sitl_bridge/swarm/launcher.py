@@ -85,16 +85,15 @@ def default_timeout_s(scenario: Scenario, speed: float) -> float:
 
 
 def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
-    """Resolve and load the policy once here, so a wrong one fails before anything starts."""
+    """Resolve and load the policy here, so a wrong one fails before anything starts;
+    returns its path (the agents load the same file)."""
+    from policy.artifact import resolve_policy_path
     from policy.runtime import PolicyRuntime
     from sim.actions import action_set_for
 
-    name = config.policy or scenario.name
-    runtime = PolicyRuntime.from_file(name, scenario=scenario, action_set=action_set_for(scenario.uav.action_set))
-    del runtime
-    from policy.artifact import resolve_policy_path
-
-    return str(resolve_policy_path(name))
+    path = resolve_policy_path(config.policy or scenario.name)
+    PolicyRuntime.from_file(path, scenario=scenario, action_set=action_set_for(scenario.uav.action_set))
+    return str(path)
 
 
 def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
