@@ -148,6 +148,7 @@ class _progress_bar:  # noqa: N801 - used as a context manager like open()
         self.bar = tqdm(total=total, unit=" " + self.unit.replace("_", "-"), disable=disabled,
                         dynamic_ncols=True, unit_scale=True, file=sys.stderr)
         self.last = 0
+        self.figures = {"return": "-", "found": "-", "success": "-"}
 
     def __enter__(self):
         return self.update
@@ -159,6 +160,8 @@ class _progress_bar:  # noqa: N801 - used as a context manager like open()
         value = row[self.unit]
         self.bar.update(value - self.last)
         self.last = value
-        self.bar.set_postfix({"ep": row["episodes"], "return": f"{row['mean_return']:.1f}",
-                              "found": f"{row['targets_found']:.2f}", "success": f"{row['success_rate']:.3f}",
+        if row["mean_return"] == row["mean_return"]:  # not NaN: this iteration finished episodes
+            self.figures = {"return": f"{row['mean_return']:.1f}", "found": f"{row['targets_found']:.2f}",
+                            "success": f"{row['success_rate']:.3f}"}
+        self.bar.set_postfix({"ep": row["episodes"], **self.figures,
                               "uav-steps/s": f"{row['uav_steps_per_s']:.0f}"}, refresh=False)
