@@ -17,7 +17,7 @@ start, within 1/world_hz) to the first in which every target is found, None if n
 ``min_separation_m``: the smallest distance between two airborne vehicles (more than
 ``AIRBORNE_M`` above home) over the recorded world messages. ``path_length_m[i]``: the sum of
 the distances vehicle i moved between consecutive world messages. ``success``: every target
-found, no collision and every agent ended normally.
+found, no collision and every agent ended normally (:attr:`AgentResult.ended_normally`).
 """
 
 from __future__ import annotations
@@ -50,7 +50,9 @@ class AgentResult:
 
     @property
     def ended_normally(self) -> bool:
-        return self.exit_code == 0 and self.summary is not None
+        """It wrote its summary and exited 0 (mission complete or interrupted) or 1 (its
+        mission time limit); a kill, a crash or a refusal to start (exit 2) is abnormal."""
+        return self.exit_code in (0, 1) and self.summary is not None
 
     def as_dict(self) -> dict[str, Any]:
         s = self.summary or {}

@@ -17,6 +17,7 @@ from sim.scenario import load_scenario
 from sitl_bridge.swarm.tlogs import read_tlog
 from tests.sitl_bridge.swarm_harness import (
     alive,
+    decisions_logged,
     descendants,
     kill_tree,
     paper_policy,
@@ -43,7 +44,8 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
         first = wait_for(lambda: (out / "launcher.out").read_text().strip(), 30, "the launcher's first line")
         swarm_id = re.search(r"swarm id (\S+);", first).group(1)
         hub = re.search(r"--zenoh-connect (\S+)", first).group(1)
-        wait_for((out / "run" / "agent0.jsonl").exists, 60, "agent 0's log")
+        wait_for(lambda: all(decisions_logged(out / "run" / f"agent{i}.jsonl") >= 2 for i in range(4)), 90,
+                 "every agent's first decisions (each has published team messages by then)")
         view = subprocess.run(swarm_cli("view", "--swarm-id", swarm_id, "--zenoh-connect", hub, "--no-multicast",
                                         "--once", "--scenario", "paper"),
                               check=False, capture_output=True, text=True, timeout=60)

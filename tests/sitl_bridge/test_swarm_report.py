@@ -46,7 +46,7 @@ def test_path_length_and_separation_closed_forms() -> None:
 def _agents(codes: list[int | None]) -> list[AgentResult]:
     return [AgentResult(i, f"exit code {c}", c, {"outcome": "complete", "steps": 9, "targets_found": 2,
                                                  "latency_ms_p50": 1.0 + i, "latency_ms_p99": 3.0 * (i + 1)}
-                        if c == 0 else None) for i, c in enumerate(codes)]
+                        if c in (0, 1) else None) for i, c in enumerate(codes)]
 
 
 def test_report_success_needs_targets_no_collision_and_healthy_agents() -> None:
@@ -62,6 +62,10 @@ def test_report_success_needs_targets_no_collision_and_healthy_agents() -> None:
     assert crashed["success"] is False and crashed["mission_complete"] is False
     lost = build_report(stats={"crashes": 0}, agents=_agents([0, -9]), **common)
     assert lost["success"] is False and lost["mission_complete"] is True and lost["agents_failed"] == [1]
+    timed_out = build_report(stats={"crashes": 0}, agents=_agents([0, 1]), **common)
+    assert timed_out["agents_failed"] == [] and timed_out["success"] is True  # a time limit is no crash
+    refused = build_report(stats={"crashes": 0}, agents=_agents([0, 2]), **common)
+    assert refused["agents_failed"] == [1] and refused["success"] is False
     partial = build_report(stats={"crashes": 0}, agents=_agents([0, 0]), **{**common, "messages": MESSAGES[:3]})
     assert partial["targets_found"] == 1 and partial["time_to_find_all_s"] is None and not partial["success"]
     json.dumps(ok, allow_nan=False)

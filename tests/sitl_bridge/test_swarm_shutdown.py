@@ -45,7 +45,9 @@ def _fly_until(tmp_path: Path, policy: str, action) -> tuple[int, dict, list[psu
                  tmp_path / "launcher.out")
     seen: dict[int, psutil.Process] = {}
     try:
-        wait_for(lambda: decisions_logged(out / "agent1.jsonl") >= 5, 90, "agent 1's first decisions")
+        wait_for(lambda: decisions_logged(out / "agent1.jsonl") >= 5
+                 and all(decisions_logged(out / f"agent{i}.jsonl") >= 2 for i in range(4)), 90,
+                 "every agent's first decisions")
         for p in descendants(proc.pid):
             seen.setdefault(p.pid, p)
         action(proc.pid)
