@@ -34,11 +34,15 @@ class SwarmClock:
         """Current swarm time, seconds."""
         return self._anchor_stamp_s + (self._monotonic() - self._anchor_mono_s) * self.speed
 
-    def observe(self, stamp_s: float) -> None:
-        """A fresh message stamped ``stamp_s`` just arrived: follow its clock if ours is off."""
-        if abs(stamp_s - self.now()) > self.resync_s:
-            self._anchor_stamp_s = stamp_s
-            self._anchor_mono_s = self._monotonic()
+    def observe(self, stamp_s: float, heard_s: float | None = None) -> None:
+        """A message stamped ``stamp_s`` arrived at ``heard_s`` (our clock then; default now):
+        follow its clock if ours was off by more than ``resync_s`` at that moment. Comparing
+        with the time it was heard, not the time it is read, keeps a message that waited in a
+        queue from pulling the clock back."""
+        reference = self.now() if heard_s is None else heard_s
+        error = stamp_s - reference
+        if abs(error) > self.resync_s:
+            self._anchor_stamp_s += error
             self.resyncs += 1
 
     def wall_seconds(self, swarm_seconds: float) -> float:
