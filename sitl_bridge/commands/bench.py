@@ -21,6 +21,7 @@ examples:
 BENCHMARKS: dict[str, str] = {
     "env": "sitl_bridge.bench.env_bench",
     "sitl": "sitl_bridge.bench.sitl_bench",
+    "agent": "sitl_bridge.bench.agent_bench",
 }
 
 

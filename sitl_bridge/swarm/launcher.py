@@ -23,6 +23,7 @@ import contextlib
 import json
 import logging
 import signal
+import sys
 import threading
 import time
 import uuid
@@ -67,6 +68,7 @@ class SwarmConfig:
     progress_tty: bool | None = None
     plots: bool = True
     stop_grace_s: float = 5.0
+    agent_extra_args: tuple[str, ...] = ()
 
 
 @dataclass
@@ -131,7 +133,8 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         "agent", "--uav", str(uav), "--scenario", config.scenario, "--policy", policy_path,
         "--connect", f"udpin://{host}:{port}", "--backend", config.backend, "--swarm-id", swarm_id,
         "--speed", str(config.speed), "--clock-epoch", repr(epoch), "--on-complete", config.on_complete,
-        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False)], verbose=config.agent_verbose)
+        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False), *config.agent_extra_args],
+        verbose=config.agent_verbose)
 
 
 class _StopFlag:
@@ -253,7 +256,7 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
                                 "out_dir": str(out)}
     log.info("swarm %s: %d UAVs of '%s' at speed %g; zenoh hub %s", swarm_id, n, scenario.name, config.speed, hub)
     print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
-          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub}", flush=True)
+          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub}", file=sys.stderr, flush=True)
     try:
         with ProcessGroupSet() as children, _StopFlag() as stop:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
