@@ -13,7 +13,12 @@ Lifecycle (:meth:`AgentRunner.run`):
 4. when the team has found all targets: hold (or land / return to launch) and say so on the
    bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
 
-A lost autopilot link stops commanding until the link is back; then OFFBOARD is re-entered.
+A lost autopilot link stops commanding until the link is back and has stayed up for
+``relink_settle_wall_s`` (so the telemetry read is the vehicle's present state, not the last
+before the loss). Then a vehicle still in the air is put back into OFFBOARD; one found
+disarmed on the ground (an autopilot that restarted: a fresh vehicle, not the one that was
+flying) is armed and taken off again exactly as at start (never in ``--dry-run``), counted in
+the summary's ``relaunches``, then put into OFFBOARD.
 Both link backends keep re-sending the last setpoint, so a watchdog thread replaces it with a
 zero velocity (hover) when the decision loop has not produced one for ``stall_wall_s``.
 """
@@ -62,6 +67,7 @@ class AgentOptions:
     connect_timeout_s: float = 30.0
     linger_s: float = 1.0
     stall_wall_s: float = 1.5
+    relink_settle_wall_s: float = 1.0
 
 
 @dataclass
@@ -78,6 +84,7 @@ class AgentSummary:
     safety_counts: dict[str, int] = field(default_factory=dict)
     latency_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
+    relaunches: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         lat = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
@@ -85,6 +92,7 @@ class AgentSummary:
                 "targets_found": self.targets_found, "mission_complete": self.mission_complete,
                 "took_off": self.took_off, "link_losses": self.link_losses,
                 "safety_counts": self.safety_counts, "watchdog_stops": self.watchdog_stops,
+                "relaunches": self.relaunches,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 "torch_imported": "torch" in sys.modules}
@@ -118,6 +126,7 @@ class AgentRunner:
         self._default_radius_m = 0.5 * self._mpu
         self._commanding = False
         self._last_command_wall_s = time.monotonic()
+        self._link_back_wall_s: float | None = None
 
     # ----------------------------------------------------------------- lifecycle
     def run(self) -> AgentSummary:
@@ -254,17 +263,37 @@ class AgentRunner:
 
     def _link_ok(self, telemetry: VehicleTelemetry) -> bool:
         if telemetry.link_alive:
-            if not self._commanding and not self.options.dry_run and self.summary.outcome == "link lost":
-                self._log_link("link back: re-entering offboard")
-                self.link.start_offboard((0.0, 0.0, 0.0))
-                self._commanding = True
-                self.summary.outcome = "searching"
-            return True
+            return self._relink() if self.summary.outcome == "link lost" else True
+        self._link_back_wall_s = None
         if self.summary.outcome != "link lost":
             self.summary.link_losses += 1
             self.summary.outcome = "link lost"
             self._commanding = False
             self._log_link("link lost: not commanding")
+        return False
+
+    def _relink(self) -> bool:
+        """The link is back after a loss: resume once it has stayed up ``relink_settle_wall_s``
+        (see the module docstring). Always False: while settling nothing is commanded, and the
+        step that resumes (which may have taken off) decides nothing on its telemetry read
+        before; the next step does. A LinkError (e.g. arming refused) leaves the agent in
+        "link lost", so the next step tries again."""
+        now = time.monotonic()
+        if self._link_back_wall_s is None:
+            self._link_back_wall_s = now
+            self._log_link("link back: waiting for fresh telemetry")
+        if now - self._link_back_wall_s < self.options.relink_settle_wall_s:
+            return False
+        if not self.options.dry_run:
+            self.link.wait_healthy(self.options.connect_timeout_s)
+            if ensure_airborne(self.link, self.start_altitude_m()):
+                self.summary.relaunches += 1
+                self._log_link("link back: vehicle was disarmed on the ground (autopilot restarted): took off again")
+            self._log_link("link back: re-entering offboard")
+            self.link.start_offboard((0.0, 0.0, 0.0))
+            self._commanding = True
+        self.summary.outcome = "searching"
+        self._link_back_wall_s = None
         return False
 
     def _ingest_bus(self, now: float, telemetry: VehicleTelemetry) -> None:
@@ -273,8 +302,8 @@ class AgentRunner:
             self.events.write("bus", now, peer=event.uav, alive=event.alive)
         for msg, heard in self.bus.poll_team():
             self.team.merge(msg, heard)
-        for radar, _heard in self.bus.poll_radar():
-            self.clock.observe(radar.stamp_s)
+        for radar, heard in self.bus.poll_radar():
+            self.clock.observe(radar.stamp_s, heard)
             report = self.tracker.ingest(radar, sensor_pos_m=telemetry.position_ned_m,
                                          sensor_range_m=self._radar_range_m)
             for det in radar.detections:
