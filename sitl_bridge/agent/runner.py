@@ -42,7 +42,7 @@ from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, sa
 from sitl_bridge.agent.eventlog import EventLog
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate
 from sitl_bridge.bus import SwarmBus
-from sitl_bridge.links.base import AutopilotLink, LinkError, VehicleTelemetry
+from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
 from sitl_bridge.links.flight import ensure_airborne
 from sitl_bridge.team import TeamKnowledge
 from sitl_bridge.tracking import ObstacleTracker
@@ -170,10 +170,24 @@ class AgentRunner:
             log.warning("dry run: not arming, not taking off, not sending setpoints")
         else:
             self.summary.took_off = ensure_airborne(self.link, self.start_altitude_m())
-            self.link.start_offboard((0.0, 0.0, 0.0))
+            self._enter_offboard()
             self._commanding = True
         self.summary.outcome = "searching"
         self.start_s = self.clock.now()
+
+    def _enter_offboard(self, attempts: int = 4, retry_wall_s: float = 0.5) -> None:
+        """Stream a zero velocity and switch to OFFBOARD, retried on a refusal: a vehicle refuses
+        OFFBOARD until setpoints reach it, and on a lossy or reordering link the mode command
+        can overtake the first ones (the link keeps streaming them in between)."""
+        for attempt in range(1, attempts + 1):
+            try:
+                self.link.start_offboard((0.0, 0.0, 0.0))
+                return
+            except CommandRejectedError as exc:
+                if attempt == attempts:
+                    raise
+                log.warning("OFFBOARD refused (%s); retrying in %.1f s (%d/%d)", exc, retry_wall_s, attempt, attempts)
+                self.stop_event.wait(retry_wall_s)
 
     def _loop(self) -> None:
         step_s = self.scenario.space.step_s
@@ -290,7 +304,7 @@ class AgentRunner:
                 self.summary.relaunches += 1
                 self._log_link("link back: vehicle was disarmed on the ground (autopilot restarted): took off again")
             self._log_link("link back: re-entering offboard")
-            self.link.start_offboard((0.0, 0.0, 0.0))
+            self._enter_offboard()
             self._commanding = True
         self.summary.outcome = "searching"
         self._link_back_wall_s = None
