@@ -88,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     from sitl_bridge.bus import SwarmBus
     from sitl_bridge.bus_config import zenoh_config
     from sitl_bridge.links.factory import make_link
+    from sitl_bridge.wire import DEFAULT_LIMITS, MessageLimits
 
     scenario = load_scenario(args.scenario)
     if not 0 <= args.uav < scenario.n_uav:
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
 
         fence = hil.fenced_safety_config(safety_config_for(scenario, args.max_speed), scenario, args.uav,
                                          args.geofence_m)
-    clock = SwarmClock(speed=args.speed, epoch_unix_s=args.clock_epoch)
+    clock = SwarmClock(speed=args.speed, epoch_unix_s=args.clock_epoch, resync_s=0.25 * max(args.speed, 1.0))
     config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
                           multicast_scouting=False if args.no_multicast else None, lease_s=1.0)
     events = EventLog(Path(args.log) if args.log else None)
@@ -115,7 +116,12 @@ def run(args: argparse.Namespace) -> int:
                            max_mission_s=args.max_mission_s)
     _install_sigterm()
     try:
-        with SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now) as bus:
+        # only the scenario's UAV indices and visit cells are team members' (others: dropped, "invalid")
+        # freshness windows are wall-clock tolerances: in swarm seconds they grow with --speed
+        limits = MessageLimits(max_uav=scenario.n_uav, grid_shape=scenario.space.grid_shape,
+                               max_age_s=DEFAULT_LIMITS.max_age_s * max(args.speed, 1.0),
+                               max_future_s=DEFAULT_LIMITS.max_future_s * max(args.speed, 1.0))
+        with SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now, limits=limits) as bus:
             runner = AgentRunner(scenario, policy, checked, bus, options, clock, events)  # type: ignore[arg-type]
             if fence is not None:
                 runner.maker.safety = fence

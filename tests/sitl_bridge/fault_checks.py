@@ -57,7 +57,8 @@ def assert_team_knowledge_right(swarm: FaultSwarm, tolerance_m: float = 5.0) -> 
     """Every UAV's last team message names exactly the true targets (each within
     ``tolerance_m`` of one, one report per target)."""
     truth = true_targets_ned_m(swarm)
-    team = swarm.watcher.snapshot().team
+    # the watcher (a viewer) keeps any UAV index it hears; the members are what counts here
+    team = {uav: msg for uav, msg in swarm.watcher.snapshot().team.items() if uav < swarm.n}
     assert sorted(team) == list(range(swarm.n)), f"team messages from {sorted(team)}"
     for uav, msg in team.items():
         reported = np.array([t.pos_ned_m for t in msg.targets_found]).reshape(-1, 3)
