@@ -258,6 +258,16 @@ class SitlServer:
 
     # ------------------------------------------------------------------ simulation
 
+    def swarm_stamp_s(self) -> float:
+        """The stamp for radar and world truth now. With a clock epoch it is the shared swarm
+        clock read from this process's wall clock (what every agent given the epoch computes),
+        so a server that falls behind real time (lag resets) cannot drag the agents' clocks
+        apart; the positions then lag the stamp by the server's lag, which its statistics
+        report. Without an epoch: ``unix_at_start + sim_seconds``."""
+        if self.config.clock_epoch_unix_s is None:
+            return self.unix_start_s + self.sim_time_s
+        return swarm_time_at(self.clock.unix(), self.config.speed, self.config.clock_epoch_unix_s)
+
     def tick(self) -> None:
         """One simulation step, then the telemetry that is due."""
         self.fleet.step(self.sim_time_s, self.dt_s)
@@ -265,7 +275,7 @@ class SitlServer:
         self.ticks += 1
         now = self.sim_time_s
         if self.publisher is not None:
-            self.publisher.on_tick(now, self.unix_start_s + now, self.fleet)
+            self.publisher.on_tick(now, self.swarm_stamp_s(), self.fleet)
         snap = self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin, now)
         unix_us = self.unix_us()
         battery = self.fleet.battery_pct.tolist()
