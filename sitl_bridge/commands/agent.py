@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     from sitl_bridge.agent.eventlog import EventLog
     from sitl_bridge.agent.runner import AgentOptions, AgentRunner
     from sitl_bridge.bus import SwarmBus
-    from sitl_bridge.bus_config import zenoh_config
+    from sitl_bridge.bus_config import BusError, zenoh_config
     from sitl_bridge.links.factory import make_link
     from sitl_bridge.wire import DEFAULT_LIMITS, MessageLimits
 
@@ -121,7 +121,13 @@ def run(args: argparse.Namespace) -> int:
         limits = MessageLimits(max_uav=scenario.n_uav, grid_shape=scenario.space.grid_shape,
                                max_age_s=DEFAULT_LIMITS.max_age_s * max(args.speed, 1.0),
                                max_future_s=DEFAULT_LIMITS.max_future_s * max(args.speed, 1.0))
-        with SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now, limits=limits) as bus:
+        bus = SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now, limits=limits)
+        try:
+            bus.open()
+        except BusError as exc:  # name what was asked for: zenoh's own text may not
+            raise BusError(f"{exc} (zenoh config file {args.zenoh_config!r}, listen {args.zenoh_listen}, "
+                           f"connect {args.zenoh_connect})") from None
+        with bus:
             runner = AgentRunner(scenario, policy, checked, bus, options, clock, events)  # type: ignore[arg-type]
             if fence is not None:
                 runner.maker.safety = fence
