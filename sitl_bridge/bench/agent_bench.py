@@ -19,8 +19,10 @@ Three parts, each a real run (no mocks):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -116,7 +118,8 @@ def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from sitl_bridge.bench.tracking_bench import tracking_bench
 
-    with tempfile.TemporaryDirectory(prefix="bench-agent-") as tmp:
+    # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
+    with tempfile.TemporaryDirectory(prefix="bench-agent-") as tmp, contextlib.redirect_stdout(sys.stderr):
         out = args.out or Path(tmp)
         result: dict[str, Any] = {"scenario": args.scenario, "stream_seconds_requested": args.seconds}
         result.update(_stream_run(args, out / "stream"))
