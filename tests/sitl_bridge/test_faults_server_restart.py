@@ -7,7 +7,8 @@ server's vehicles are fresh: on the ground and disarmed. Once the link has been 
 ``relink_settle_wall_s``, each agent arms and takes off again exactly as at start (the new
 server's tlogs hold its ARM and TAKEOFF commands; the summary counts one relaunch), re-enters
 OFFBOARD and the team completes the mission: every target found (in world truth, over both
-server runs) and every UAV's team knowledge names the true targets. No process is left.
+server runs) and every UAV's team knowledge names the true targets. The killed server's tlogs
+parse to the end (at most the last record torn). No process is left.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import pytest
 from sitl_bridge.faults.observe import TlogTail
 from sitl_bridge.faults.swarm import FaultSwarm, FaultSwarmConfig
 from sitl_bridge.swarm.report import read_world_log
+from sitl_bridge.swarm.tlogs import iter_frames, read_tlog
 from tests.sitl_bridge.fault_checks import (
     assert_no_orphans,
     assert_team_knowledge_right,
@@ -86,6 +88,11 @@ def test_server_restart_agents_stop_then_relaunch_and_complete(tmp_path: Path) -
             assert ARM in commands and TAKEOFF in commands, commands
             assert any(e.kind == "mode" and e.value == ("OFFBOARD", True) for e in tail.events)
             assert any(e.kind == "setpoint" for e in tail.events)
+        for uav in range(swarm.n):  # nothing lost: the killed server's tlogs parse to the end
+            data = swarm.tlog_path(0, uav).read_bytes()
+            parsed = sum(8 + len(frame) for *_, frame in iter_frames(data))
+            assert len(data) - parsed < 8 + 280, (uav, len(data), parsed)  # at most one torn record
+            assert read_tlog(swarm.tlog_path(0, uav), uav + 1).commands_received.get(ARM) >= 1
         messages, refused = read_world_log(swarm.out / "world.jsonl")
         assert refused == 0 and len({m.stamp_s for m in messages}) > 100
         assert targets_ever_found(swarm) == set(range(len(swarm.scenario.targets)))
