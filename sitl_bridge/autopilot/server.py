@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_bridge.autopilot import telemetry as tm
 from sitl_bridge.autopilot.clock import Clock, SystemClock
 from sitl_bridge.autopilot.encoders import HOT_CLASSES, MessageBuilder, TelemetrySnapshot
 from sitl_bridge.autopilot.fastframe import frame_v2
@@ -221,10 +220,11 @@ class SitlServer:
         out = list(handler.outbox)
         handler.outbox.clear()
         state = (int(vio.ap.state.mode), vio.ap.state.armed)
-        if state != vio.announced and not any(getattr(m, "id", None) == tm.HEARTBEAT for m in out):
+        # isinstance, not the msg's ``id``: STATUSTEXT has a field called ``id`` (0)
+        if state != vio.announced and not any(isinstance(m, mavlink.MAVLink_heartbeat_message) for m in out):
             out.append(vio.builder.heartbeat(self._snapshot, self.sim_time_s))
         for msg in out:
-            if getattr(msg, "id", None) == tm.HEARTBEAT:
+            if isinstance(msg, mavlink.MAVLink_heartbeat_message):
                 vio.announced = state
         if handler.deferred_requests:
             for msgid in handler.deferred_requests:
