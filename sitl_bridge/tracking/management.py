@@ -19,8 +19,8 @@ def initiate(track_id: int, det: RadarDetection, stamp_s: float, config: Tracker
         vel_sigma = det.vel_sigma_m_s
     elif vel is not None:
         vel = None  # a velocity without a stated noise is not trusted
-    kf = new_filter(np.asarray(det.pos_ned_m, dtype=float), det.pos_sigma_m, vel, vel_sigma)
-    track = Track(track_id=track_id, kf=kf, stamp_s=stamp_s, created_s=stamp_s,
+    estimator = new_filter(np.asarray(det.pos_ned_m, dtype=float), det.pos_sigma_m, vel, vel_sigma, config)
+    track = Track(track_id=track_id, filter=estimator, stamp_s=stamp_s, created_s=stamp_s,
                   radius_m=config.default_radius_m, window=config.confirm_window,
                   hits_window=deque([True]))
     track.observe_radius(det.radius_m)
@@ -45,7 +45,7 @@ def should_delete(track: Track, config: TrackerConfig) -> str | None:
         return "unconfirmed"
     if track.status == CONFIRMED and track.consecutive_misses >= config.delete_misses:
         return "misses"
-    if float(np.max(np.diag(track.kf.P)[0:3])) > config.max_pos_sigma_m**2:
+    if float(np.max(np.diag(track.filter.P)[0:3])) > config.max_pos_sigma_m**2:
         return "uncertain"
     return None
 

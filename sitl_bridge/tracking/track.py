@@ -1,7 +1,9 @@
-"""One track: a filterpy KalmanFilter plus its bookkeeping, and the predict / update steps.
+"""One track: its state estimator (:mod:`.filters`: a filterpy KalmanFilter or IMM) plus its
+bookkeeping, and the predict / update steps.
 
 Timestamps are data: a track holds the time its state refers to (``stamp_s``), and
-:func:`predict` moves it to a given time, rebuilding F and Q from the delta.
+:func:`predict` moves it to a given time, rebuilding F, Q (and the IMM's switching matrix)
+from the delta.
 """
 
 from __future__ import annotations
@@ -10,16 +12,11 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
+from filterpy.kalman import IMMEstimator, KalmanFilter
 
-from sitl_bridge.tracking.models import (
-    DIM_X,
-    DIM_Z,
-    H_POSITION,
-    cv_process_noise,
-    cv_transition,
-    position_noise,
-)
+from sitl_bridge.tracking.config import TrackerConfig
+from sitl_bridge.tracking.filters import CVFilter, IMMFilter, TrackFilter
+from sitl_bridge.tracking.models import DIM_X, measurement_model, position_noise
 
 TENTATIVE = "tentative"
 CONFIRMED = "confirmed"
@@ -29,7 +26,9 @@ DELETED = "deleted"
 @dataclass(frozen=True)
 class TrackEstimate:
     """A track's state at ``stamp_s`` (local NED): pos_m (3,), vel_m_s (3,), pos_cov_m2 (3, 3),
-    radius_m, status (tentative | confirmed)."""
+    radius_m, status (tentative | confirmed); state_cov (6, 6): the covariance of
+    [pos_m, vel_m_s] (m^2, m^2/s, m^2/s^2); mode_probs (n_modes,): the IMM's model
+    probabilities in the order of ``TrackerConfig.imm_accel_psd_m2_s3`` ((1.0,) for ``cv``)."""
 
     track_id: int
     stamp_s: float
@@ -38,6 +37,8 @@ class TrackEstimate:
     pos_cov_m2: np.ndarray
     radius_m: float
     status: str
+    state_cov: np.ndarray | None = None
+    mode_probs: tuple[float, ...] = (1.0,)
 
     @property
     def confirmed(self) -> bool:
@@ -52,7 +53,7 @@ class Track:
     """
 
     track_id: int
-    kf: KalmanFilter
+    filter: TrackFilter
     stamp_s: float
     created_s: float
     radius_m: float
@@ -83,59 +84,95 @@ class Track:
         else:
             self.radius_m += (radius_m - self.radius_m) / self.radius_samples
 
+    @property
+    def kf(self) -> KalmanFilter | IMMEstimator:
+        """The filterpy estimator (KalmanFilter or IMMEstimator; ``x`` (6, 1), ``P`` (6, 6))."""
+        return self.filter.kf
+
     def estimate(self) -> TrackEstimate:
-        return _estimate(self, self.kf.x[:, 0], self.kf.P, self.stamp_s)
+        return _estimate(self, self.filter.x, self.filter.P, self.stamp_s)
 
 
 def _estimate(track: Track, x: np.ndarray, P: np.ndarray, stamp_s: float) -> TrackEstimate:
     return TrackEstimate(track_id=track.track_id, stamp_s=stamp_s, pos_m=x[0:3].copy(),
                          vel_m_s=x[3:6].copy(), pos_cov_m2=P[0:3, 0:3].copy(),
-                         radius_m=track.radius_m, status=track.status)
+                         radius_m=track.radius_m, status=track.status, state_cov=P.copy(),
+                         mode_probs=tuple(float(p) for p in track.filter.mode_probs))
 
 
 def new_filter(pos_m: np.ndarray, pos_sigma_m: float, vel_m_s: np.ndarray | None,
-               vel_sigma_m_s: float) -> KalmanFilter:
-    """A KalmanFilter initiated from one detection: position from the measurement with its
-    noise, velocity from the measured one if given, else zero, with ``vel_sigma_m_s``."""
-    kf = KalmanFilter(dim_x=DIM_X, dim_z=DIM_Z)
-    kf.x = np.zeros((DIM_X, 1))
-    kf.x[0:3, 0] = pos_m
+               vel_sigma_m_s: float, config: TrackerConfig) -> TrackFilter:
+    """The estimator of a track initiated from one detection: position from the measurement
+    with its noise, velocity from the measured one if given, else zero, with
+    ``vel_sigma_m_s``; the motion model from ``config.model``."""
+    x0 = np.zeros(DIM_X)
+    x0[0:3] = pos_m
     if vel_m_s is not None:
-        kf.x[3:6, 0] = vel_m_s
-    kf.P = np.diag([pos_sigma_m**2] * 3 + [vel_sigma_m_s**2] * 3)
-    kf.H = H_POSITION.copy()
-    kf.R = position_noise(pos_sigma_m)
-    return kf
+        x0[3:6] = vel_m_s
+    P0 = np.diag([pos_sigma_m**2] * 3 + [vel_sigma_m_s**2] * 3)
+    if config.model == "cv":
+        return CVFilter(x0, P0, pos_sigma_m, config.accel_psd_m2_s3)
+    return IMMFilter(x0, P0, pos_sigma_m, config.imm_accel_psd_m2_s3, config.imm_sojourn_s)
 
 
-def predict(track: Track, t_s: float, accel_psd_m2_s3: float) -> None:
+def predict(track: Track, t_s: float) -> None:
     """Move the track's state to time ``t_s`` (no-op when ``t_s <= track.stamp_s``)."""
     dt_s = t_s - track.stamp_s
     if dt_s <= 0.0:
         return
-    track.kf.predict(F=cv_transition(dt_s), Q=cv_process_noise(dt_s, accel_psd_m2_s3))
+    track.filter.predict(dt_s)
     track.stamp_s = t_s
 
 
-def predicted(track: Track, t_s: float, accel_psd_m2_s3: float) -> TrackEstimate:
+def predicted(track: Track, t_s: float) -> TrackEstimate:
     """The track's state extrapolated to ``t_s`` without changing the track (times before
     the track's own stamp give its current state)."""
     dt_s = t_s - track.stamp_s
     if dt_s <= 0.0:
         return track.estimate()
-    x, P = track.kf.get_prediction(F=cv_transition(dt_s), Q=cv_process_noise(dt_s, accel_psd_m2_s3))
-    return _estimate(track, x[:, 0], P, t_s)
+    x, P = track.filter.prediction(dt_s)
+    return _estimate(track, x, P, t_s)
 
 
 def innovation(track: Track, z_m: np.ndarray, sigma_m: float) -> tuple[float, np.ndarray]:
     """Squared Mahalanobis distance of a position measurement from the track's (already
-    predicted) state, and its innovation covariance S (3, 3)."""
-    x, P = track.kf.x[:, 0], track.kf.P
+    predicted) combined state, and its innovation covariance S (3, 3)."""
+    return _position_d2(track.filter.x, track.filter.P, z_m, sigma_m)
+
+
+def gate_distances(track: Track, z_m: np.ndarray, sigmas_m: np.ndarray, per_model: bool = True,
+                   gate_psd_m2_s3: float = np.inf) -> np.ndarray:
+    """The d^2 (n,) that gate and associate position measurements z_m (n, 3) of 1-sigma
+    ``sigmas_m`` (n,): with ``per_model`` the smallest over the filter's models of each
+    model's own d^2 (a measurement is inside the union of the models' gates: a turn the
+    quiet model finds impossible is still gated by the manoeuvre model), each model's last
+    process noise counted at most at ``gate_psd_m2_s3``; else the combined estimate's."""
+    priors = track.filter.model_priors(gate_psd_m2_s3) if per_model else [(track.filter.x, track.filter.P)]
+    eye = np.eye(3)
+    R = sigmas_m[:, None, None] ** 2 * eye  # (n, 3, 3)
+    best = np.full(len(z_m), np.inf)
+    for x, P in priors:
+        y = z_m - x[0:3]
+        S = P[0:3, 0:3] + R
+        d2 = np.einsum("ni,ni->n", y, np.linalg.solve(S, y[:, :, None])[:, :, 0])
+        np.minimum(best, d2, out=best)
+    return best
+
+
+def _position_d2(x: np.ndarray, P: np.ndarray, z_m: np.ndarray, sigma_m: float) -> tuple[float, np.ndarray]:
     y = z_m - x[0:3]
     S = P[0:3, 0:3] + position_noise(sigma_m)
     return float(y @ np.linalg.solve(S, y)), S
 
 
-def update(track: Track, z_m: np.ndarray, sigma_m: float) -> None:
-    """Kalman update with a position measurement z_m (3,) of 1-sigma noise ``sigma_m``."""
-    track.kf.update(np.asarray(z_m, dtype=float).reshape(DIM_Z, 1), R=position_noise(sigma_m), H=H_POSITION)
+def update(track: Track, z_m: np.ndarray, sigma_m: float, vel_m_s: np.ndarray | None = None,
+           vel_sigma_m_s: float | None = None) -> None:
+    """Update with a position measurement z_m (3,) of 1-sigma noise ``sigma_m`` per axis and,
+    if both are given, a measured velocity (3,) of 1-sigma ``vel_sigma_m_s`` per axis."""
+    z = np.asarray(z_m, dtype=float)
+    if vel_m_s is None or vel_sigma_m_s is None:
+        H, R = measurement_model(sigma_m)
+    else:
+        z = np.concatenate([z, np.asarray(vel_m_s, dtype=float)])
+        H, R = measurement_model(sigma_m, vel_sigma_m_s)
+    track.filter.update(z, H, R)

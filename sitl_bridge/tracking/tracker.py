@@ -3,9 +3,15 @@
 One scan at a time (:meth:`ObstacleTracker.update` or :meth:`~ObstacleTracker.ingest` for a
 whole radar message): every live track is predicted to the scan's timestamp (F and Q rebuilt
 from each track's own delta), detections are gated (Mahalanobis, chi-square 3 dof) and
-associated (GNN), associated tracks are updated with filterpy's KalmanFilter, unassociated
+associated (GNN), associated tracks are updated (filterpy's IMMEstimator over quiet and
+manoeuvre constant-velocity models, or one KalmanFilter: ``TrackerConfig.model``), unassociated
 detections start tentative tracks, tentative tracks are confirmed after M hits in N scans and
 tracks are deleted after K consecutive misses, N unconfirmed scans or too much uncertainty.
+
+Gating uses the combined (IMM) predicted position and 3 dof whatever the detection carries;
+the update then uses the detection's measured velocity too when it states its noise and
+``TrackerConfig.use_velocity`` is set (a velocity innovation at a turn-round is what tells the
+manoeuvre model to take over, so it must not gate the detection out).
 
 A track counts a *miss* only in a scan that should have seen it: when the caller gives the
 sensor position and range, a track whose predicted surface lies beyond the range is neither
@@ -26,7 +32,7 @@ from sitl_bridge.messages import RadarDetection, RadarMessage
 from sitl_bridge.tracking import management
 from sitl_bridge.tracking.association import associate, gate_threshold
 from sitl_bridge.tracking.config import TrackerConfig
-from sitl_bridge.tracking.track import CONFIRMED, Track, TrackEstimate, innovation, predict, predicted, update
+from sitl_bridge.tracking.track import CONFIRMED, Track, TrackEstimate, gate_distances, predict, predicted, update
 
 
 @dataclass(frozen=True)
@@ -75,13 +81,16 @@ class ObstacleTracker:
         self._last_scan_s = stamp_s
         self.counters["scans"] += 1
         for track in self._tracks:
-            predict(track, stamp_s, self.config.accel_psd_m2_s3)
+            predict(track, stamp_s)
         z = np.array([d.pos_ned_m for d in detections], dtype=float).reshape(-1, 3)
         d2 = self._distances(z, detections)
         assoc = associate(d2, self._gate, self.config.association)
         for ti, di in assoc.pairs:
             track, det = self._tracks[ti], detections[di]
-            update(track, z[di], det.pos_sigma_m)
+            if self.config.use_velocity and det.vel_ned_m_s is not None and det.vel_sigma_m_s is not None:
+                update(track, z[di], det.pos_sigma_m, np.asarray(det.vel_ned_m_s, dtype=float), det.vel_sigma_m_s)
+            else:
+                update(track, z[di], det.pos_sigma_m)
             track.observe_radius(det.radius_m)
             track.record(hit=True)
         for ti in assoc.unassigned_tracks:
@@ -95,16 +104,19 @@ class ObstacleTracker:
 
     def _distances(self, z: np.ndarray, detections: Sequence[RadarDetection]) -> np.ndarray:
         d2 = np.full((len(self._tracks), len(detections)), np.inf)
+        if not detections:
+            return d2
+        per_model = self.config.gating == "models"
+        sigmas = np.array([d.pos_sigma_m for d in detections], dtype=float)
         for ti, track in enumerate(self._tracks):
-            for di, det in enumerate(detections):
-                d2[ti, di], _ = innovation(track, z[di], det.pos_sigma_m)
+            d2[ti] = gate_distances(track, z, sigmas, per_model, self.config.gate_accel_psd_m2_s3)
         return d2
 
     @staticmethod
     def _in_view(track: Track, sensor_pos_m: Sequence[float] | None, sensor_range_m: float | None) -> bool:
         if sensor_pos_m is None or sensor_range_m is None:
             return True
-        centre_m = float(np.linalg.norm(track.kf.x[0:3, 0] - np.asarray(sensor_pos_m, dtype=float)))
+        centre_m = float(np.linalg.norm(track.filter.x[0:3] - np.asarray(sensor_pos_m, dtype=float)))
         return centre_m - track.radius_m <= sensor_range_m
 
     def _initiate(self, stamp_s: float, detections: Sequence[RadarDetection]) -> tuple[int, int]:
@@ -142,7 +154,7 @@ class ObstacleTracker:
     def predict_to(self, t_s: float, confirmed_only: bool = True) -> list[TrackEstimate]:
         """Live tracks extrapolated to time ``t_s`` (e.g. the time a setpoint takes effect),
         without changing them; a ``t_s`` before a track's stamp gives its current state."""
-        return [predicted(t, t_s, self.config.accel_psd_m2_s3) for t in self._tracks
+        return [predicted(t, t_s) for t in self._tracks
                 if t.status == CONFIRMED or not confirmed_only]
 
     def __len__(self) -> int:

@@ -53,14 +53,14 @@ def test_process_noise_composes_over_split_intervals():
 
 
 def test_one_predict_update_equals_hand_computed_kalman_equations():
-    cfg = TrackerConfig(accel_psd_m2_s3=0.7, init_vel_sigma_m_s=2.0)
+    cfg = TrackerConfig(model="cv", accel_psd_m2_s3=0.7, init_vel_sigma_m_s=2.0)
     track = initiate(1, det((10.0, 20.0, -5.0), sigma=0.4), 100.0, cfg)
     x0, P0 = track.kf.x[:, 0].copy(), track.kf.P.copy()
     np.testing.assert_allclose(x0, [10, 20, -5, 0, 0, 0])
     np.testing.assert_allclose(P0, np.diag([0.16] * 3 + [4.0] * 3))
 
     dt, z, sigma = 0.5, np.array([10.6, 19.7, -5.2]), 0.3
-    predict(track, 100.0 + dt, cfg.accel_psd_m2_s3)
+    predict(track, 100.0 + dt)
     update(track, z, sigma)
 
     F = np.eye(6) + np.eye(6, k=3) * dt
@@ -266,7 +266,7 @@ def test_filter_nees_and_nis_are_consistent_over_50_seeded_runs():
     per-scan mean NEES over 50 runs lies in the 95% chi-square(6) band at >= 90% of scans, and
     the mean NIS in the chi-square(3) band."""
     n_runs, n_steps, q, sigma = 50, 40, 0.5, 0.5
-    cfg = TrackerConfig(accel_psd_m2_s3=q, init_vel_sigma_m_s=2.0)
+    cfg = TrackerConfig(model="cv", accel_psd_m2_s3=q, init_vel_sigma_m_s=2.0)
     nees = np.zeros((n_runs, n_steps))
     nis = np.zeros((n_runs, n_steps))
     for run in range(n_runs):
@@ -280,7 +280,7 @@ def test_filter_nees_and_nis_are_consistent_over_50_seeded_runs():
             t += dt
             x = cv_transition(dt) @ x + rng.multivariate_normal(np.zeros(6), cv_process_noise(dt, q))
             z = x[:3] + rng.normal(0, sigma, 3)
-            predict(track, t, q)
+            predict(track, t)
             y = z - track.kf.x[:3, 0]
             nis[run, k] = y @ np.linalg.solve(track.kf.P[:3, :3] + np.eye(3) * sigma**2, y)
             update(track, z, sigma)
@@ -298,7 +298,7 @@ def test_nees_check_detects_an_overconfident_filter():
     """The NEES check can fail: a filter told q 100x too small on a manoeuvring truth is
     overconfident and its mean NEES leaves the band (so the test above is not vacuous)."""
     q_true, q_filter, sigma, n_runs = 2.0, 0.02, 0.5, 20
-    cfg = TrackerConfig(accel_psd_m2_s3=q_filter, init_vel_sigma_m_s=2.0)
+    cfg = TrackerConfig(model="cv", accel_psd_m2_s3=q_filter, init_vel_sigma_m_s=2.0)
     nees = []
     for run in range(n_runs):
         rng = np.random.default_rng(run)
@@ -306,7 +306,7 @@ def test_nees_check_detects_an_overconfident_filter():
         x = np.concatenate([rng.normal(0, sigma, 3), rng.normal(0, 2.0, 3)])
         for k in range(1, 41):
             x = cv_transition(0.5) @ x + rng.multivariate_normal(np.zeros(6), cv_process_noise(0.5, q_true))
-            predict(track, 0.5 * k, q_filter)
+            predict(track, 0.5 * k)
             update(track, x[:3] + rng.normal(0, sigma, 3), sigma)
             e = x - track.kf.x[:, 0]
             nees.append(e @ np.linalg.solve(track.kf.P, e))
