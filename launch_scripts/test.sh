@@ -1,9 +1,14 @@
 #!/usr/bin/env bash
 # Set up if needed, lint, then run the test suite. Extra arguments go to pytest
 # (e.g. `launch_scripts/test.sh -m slow` for the slow suites, `-k tracker`).
+# Without arguments the default suite runs (slow suites deselected); under CI (CI=true) the
+# slow suites run too, in the same pytest session.
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 launch_scripts/setup.sh
 .venv/bin/ruff check .
+if [ "$#" -eq 0 ] && [ "${CI:-}" = "true" ]; then
+  set -- -m "slow or not slow"
+fi
 exec .venv/bin/python -m pytest "$@"
