@@ -326,9 +326,13 @@ def test_tracking_bench_reports_rmse_and_nees_for_the_paper_obstacle():
     report = tracking_bench("paper", n_runs=4, seed=3, n_scans=40)
     moving, matched = report["moving_obstacle"], report["model_matched"]
     assert moving["motion"] == "patrol" and moving["runs_with_confirmed_track"] == 4
-    assert moving["sigma_m"] == pytest.approx(0.5)
+    assert moving["sigma_m"] == pytest.approx(0.5) and moving["vel_sigma_m_s"] == pytest.approx(0.4)
+    assert report["moving_obstacle_position_only"]["vel_sigma_m_s"] is None
     assert moving["rmse_per_axis_m"] < moving["sigma_m"]
+    assert moving["rmse_3d_m"] == pytest.approx(moving["rmse_per_axis_m"] * np.sqrt(3), rel=0.3)
     assert 0.0 < matched["nees_mean"] < 20.0
     lo, hi = matched["nees_band_95"]
     assert lo < 6.0 < hi
+    lo3, hi3 = matched["pos_nees_band_95"]
+    assert lo3 < 3.0 < hi3 and 0.0 < matched["pos_nees_mean"] < 10.0
     assert tracking_bench("paper", n_runs=4, seed=3, n_scans=40) == report  # seeded: repeats exactly
