@@ -22,6 +22,7 @@ BENCHMARKS: dict[str, str] = {
     "env": "sitl_bridge.bench.env_bench",
     "sitl": "sitl_bridge.bench.sitl_bench",
     "agent": "sitl_bridge.bench.agent_bench",
+    "tracking": "sitl_bridge.bench.tracking_bench",
 }
 
 
