@@ -127,6 +127,7 @@ class AgentRunner:
         self._commanding = False
         self._last_command_wall_s = time.monotonic()
         self._link_back_wall_s: float | None = None
+        self._link_lock = threading.Lock()
 
     # ----------------------------------------------------------------- lifecycle
     def run(self) -> AgentSummary:
@@ -165,6 +166,7 @@ class AgentRunner:
         self.link.connect(self.options.connect_timeout_s)
         self.link.wait_healthy(self.options.connect_timeout_s)
         self._log_link("connected")
+        self.link.on_link_change(self._on_link_change)
         self._publish("starting")
         if self.options.dry_run:
             log.warning("dry run: not arming, not taking off, not sending setpoints")
@@ -279,12 +281,23 @@ class AgentRunner:
         if telemetry.link_alive:
             return self._relink() if self.summary.outcome == "link lost" else True
         self._link_back_wall_s = None
-        if self.summary.outcome != "link lost":
+        self._mark_link_lost()
+        return False
+
+    def _mark_link_lost(self) -> None:
+        """Stop commanding at once; called by the link monitor's callback the moment the
+        heartbeat times out (and again, harmlessly, by the next decision step)."""
+        with self._link_lock:
+            if self.summary.outcome != "searching":
+                return
             self.summary.link_losses += 1
             self.summary.outcome = "link lost"
             self._commanding = False
-            self._log_link("link lost: not commanding")
-        return False
+        self._log_link("link lost: not commanding")
+
+    def _on_link_change(self, alive: bool) -> None:
+        if not alive:
+            self._mark_link_lost()
 
     def _relink(self) -> bool:
         """The link is back after a loss: resume once it has stayed up ``relink_settle_wall_s``

@@ -11,7 +11,7 @@ ArduCopter mode names for ArduPilot (``GUIDED``, ``LOITER``, ``RTL``, ``LAND``, 
 Landed states are ``UNKNOWN``, ``ON_GROUND``, ``IN_AIR``, ``TAKING_OFF``, ``LANDING``.
 
 Link loss: a link is alive while a HEARTBEAT from the vehicle is less than
-:data:`HEARTBEAT_TIMEOUT_S` old (MAVLink's own rule); :meth:`AutopilotLink.link_alive` polls it
+:data:`HEARTBEAT_TIMEOUT_S` old (2.8 s, inside MAVLink's usual 3 s); :meth:`AutopilotLink.link_alive` polls it
 and :meth:`AutopilotLink.on_link_change` registers a callback run on every change.
 """
 
@@ -24,8 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: A vehicle is lost after this long without a HEARTBEAT.
-HEARTBEAT_TIMEOUT_S = 3.0
+#: A vehicle is lost after this long without a HEARTBEAT: more than two 1 Hz heartbeat periods
+#: (one lost heartbeat never trips it), and with the monitor's 0.1 s poll a loss is reported
+#: within 3 s of the last heartbeat (the agents' requirement; MAVSDK itself uses 3 s).
+HEARTBEAT_TIMEOUT_S = 2.8
 #: Minimum setpoint stream rate PX4 needs is 2 Hz; the links stream at this rate.
 SETPOINT_RATE_HZ = 20.0
 
@@ -166,7 +168,7 @@ class AutopilotLink(abc.ABC):
     @abc.abstractmethod
     def on_link_change(self, callback: LinkCallback) -> None:
         """Call ``callback(alive)`` from the link's monitor thread on every change of
-        :meth:`link_alive` (lost after 3 s without HEARTBEAT, and back)."""
+        :meth:`link_alive` (lost after HEARTBEAT_TIMEOUT_S without HEARTBEAT, and back)."""
 
     # --- helpers shared by both backends ----------------------------------------------
     def is_airborne(self) -> bool:

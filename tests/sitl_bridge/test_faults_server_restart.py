@@ -70,7 +70,7 @@ def test_server_restart_agents_stop_then_relaunch_and_complete(tmp_path: Path) -
         wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         print("link loss detected after the kill (wall s):", {u: round(t, 3) for u, t in detected.items()})  # noqa: T201
         for uav in range(swarm.n):
-            assert detected[uav] <= 3.5, detected  # 3 s without HEARTBEAT, plus one decision step
+            assert detected[uav] <= 3.0, detected  # the link monitor: 3 s without HEARTBEAT
             records = swarm.agent_records(uav, 0)
             lost, back = _link_events(records, LOST)[0], _link_events(records, BACK)[0]
             # nothing commanded while the link was lost
