@@ -101,9 +101,12 @@ def test_truncated_frame_does_not_swallow_the_next_datagram(port_and_link: tuple
             vehicle.send(hb)
             thread.join(0.05)
         assert not errors and not thread.is_alive(), errors
+        # The reader may have bound between a cut frame and its whole twin: send pairs until a
+        # cut one is counted too, then the whole one after it must still have been taken.
+        wait_until(lambda: (vehicle.send(hb[:-5]), vehicle.send(hb), link.rejects.get("truncated", 0) >= 1)[-1],
+                   10.0, "a truncated frame to be counted")
         assert link.telemetry().system_id == 1
         assert link.telemetry().flight_mode == "HOLD"
-        assert link.rejects.get("truncated", 0) >= 1
     finally:
         vehicle.close()
 
