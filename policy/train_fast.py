@@ -19,19 +19,21 @@ the observation holds ``time_fraction``, so the cut is visible to the value func
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from policy.episode_stats import concat_episodes
 from policy.losses import entropy_bonus, ppo_clip_loss, value_loss
-from policy.network import NetworkSpec, PolicyNet, ValueNet, export_arrays
+from policy.network import PolicyNet, ValueNet, export_arrays
 from policy.normalization import RunningMeanStd
 from policy.returns import gae
 from policy.trainer_base import (
+    BatchedTrainer,
     ExportedPolicy,
     IterationResult,
+    config_to_dict,
     numpy_state,
     restore_numpy_state,
     sample_discrete,
@@ -71,27 +73,18 @@ class PPOConfig:
     ablate_avoidance: bool = False
 
     def to_dict(self) -> dict:
-        out = asdict(self)
-        out["hidden"] = list(self.hidden)
-        return out
+        return config_to_dict(self)
 
 
-class PPOTrainer:
+class PPOTrainer(BatchedTrainer):
     """PPO over a batched :class:`SearchEnv` (see the module docstring)."""
 
     algo = "ppo"
 
     def __init__(self, scenario: Scenario, config: PPOConfig, seed: int,
                  device: torch.device | str = "cpu") -> None:
-        self.scenario = scenario
-        self.config = config
-        self.seed = seed
-        self.device = torch.device(device)
-        self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
-        self.env = SearchEnv(scenario, n_envs=config.n_envs, seed=seed, ablate_avoidance=config.ablate_avoidance)
+        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True)
         self.discrete = self.env.action_set.n is not None
-        self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
-                                hidden=tuple(config.hidden), per_agent=False, agent_index=True)
         self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
         self.critic = seeded_build(seed + 1, lambda: ValueNet(self.spec, config.central_critic)).to(self.device)
         self.optimizer = torch.optim.Adam([*self.policy.parameters(), *self.critic.parameters()],

@@ -22,20 +22,22 @@ this trainer is for (a reference point; ``--algo ppo`` is the one that converges
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from policy.episode_stats import EPISODE_KEYS
 from policy.losses import paper_loss
-from policy.network import NetworkSpec, PolicyNet, export_arrays
+from policy.network import PolicyNet, export_arrays
 from policy.returns import discounted_return
 from policy.schedules import EpsilonSchedule
 from policy.stopping import VarianceStoppingRule
 from policy.trainer_base import (
+    BatchedTrainer,
     ExportedPolicy,
     IterationResult,
+    config_to_dict,
     numpy_state,
     restore_numpy_state,
     seeded_build,
@@ -63,29 +65,20 @@ class PaperConfig:
     ablate_avoidance: bool = False
 
     def to_dict(self) -> dict:
-        out = asdict(self)
-        out["hidden"] = list(self.hidden)
-        return out
+        return config_to_dict(self)
 
 
-class PaperTrainer:
+class PaperTrainer(BatchedTrainer):
     """Algorithm 1 over a batched :class:`SearchEnv` (see the module docstring)."""
 
     algo = "paper"
 
     def __init__(self, scenario: Scenario, config: PaperConfig, seed: int,
                  device: torch.device | str = "cpu") -> None:
-        self.scenario = scenario
-        self.config = config
-        self.seed = seed
-        self.device = torch.device(device)
-        self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
-        self.env = SearchEnv(scenario, n_envs=config.n_envs, seed=seed, ablate_avoidance=config.ablate_avoidance)
-        if self.env.action_set.n is None:
+        if scenario.uav.action_set == "continuous":
             raise ValueError("--algo paper needs a discrete action set (epsilon-greedy over actions); "
                              f"scenario '{scenario.name}' uses 'continuous'")
-        self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
-                                hidden=tuple(config.hidden), per_agent=True, agent_index=False)
+        super().__init__(scenario, config, seed, device, per_agent=True, agent_index=False)
         self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
         self.optimizer = torch.optim.SGD(self.policy.parameters(), lr=config.lr)
         start = scenario.training.epsilon if config.epsilon_start is None else config.epsilon_start

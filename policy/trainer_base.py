@@ -11,12 +11,14 @@ A trainer owns its batched environment and exposes:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
 
 from policy.spec import NetworkSpec
+from sim.env import SearchEnv
 
 
 @dataclass
@@ -75,3 +77,32 @@ def sample_discrete(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     u = rng.random(probs.shape[:-1] + (1,))
     idx = (np.cumsum(probs, axis=-1) < u).sum(axis=-1)
     return np.minimum(idx, probs.shape[-1] - 1).astype(np.int64)
+
+
+class BatchedTrainer:
+    """The set-up both trainers share: the scenario, config, seed, device, the discount
+    (``config.gamma`` or the scenario's), the batched env, and the network spec.
+
+    Subclasses set ``algo`` and call ``super().__init__`` with how their networks are laid out
+    (``per_agent`` networks or one shared network with an ``agent_index`` input).
+    """
+
+    algo = "abstract"
+
+    def __init__(self, scenario: Any, config: Any, seed: int, device: torch.device | str, *,
+                 per_agent: bool, agent_index: bool) -> None:
+        self.scenario = scenario
+        self.config = config
+        self.seed = seed
+        self.device = torch.device(device)
+        self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
+        self.env = SearchEnv(scenario, n_envs=config.n_envs, seed=seed, ablate_avoidance=config.ablate_avoidance)
+        self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
+                                hidden=tuple(config.hidden), per_agent=per_agent, agent_index=agent_index)
+
+
+def config_to_dict(config: Any) -> dict:
+    """A trainer config as JSON-ready data (tuples as lists)."""
+    out = asdict(config)
+    out["hidden"] = list(config.hidden)
+    return out
