@@ -6,8 +6,8 @@ garbage, oversized, wrong-schema, bad-field, stale, future-dated and spoofed tea
 every UAV's team key, a team message from a UAV the team lacks, and garbage, stale and future
 radar scans on every UAV's radar key (:mod:`sitl_bridge.faults.hostile`; every one that parses
 names a fake target). Each agent drops and counts every one by reason (its summary's
-``bus.dropped``: exactly what was sent where no honest traffic could add to the count, at
-least that for ``stale`` / ``future``), nothing crashes (every agent ends ``complete``), and
+``bus.dropped``: everything sent in the counted rounds and at most one warm-up round more
+where no honest traffic could add to the count, at least that for ``stale`` / ``future``), nothing crashes (every agent ends ``complete``), and
 team knowledge stays right (the true targets only; all found in world truth).
 """
 
@@ -46,10 +46,11 @@ ROUNDS = 8
 EXACT = ("decode", "oversized", "schema", "invalid", "spoofed")
 
 
-def _attack(swarm: FaultSwarm, session, rng: np.random.Generator) -> Counter:  # type: ignore[no-untyped-def]
-    """ROUNDS rounds of every class; returns what each agent must have dropped, by reason."""
+def _attack(swarm: FaultSwarm, session, rng: np.random.Generator,  # type: ignore[no-untyped-def]
+            rounds: int = ROUNDS) -> Counter:
+    """``rounds`` rounds of every class; returns what each agent must have dropped, by reason."""
     expected = Counter()
-    for _ in range(ROUNDS):
+    for _ in range(rounds):
         now_s = swarm.swarm_time(time.time())
         for uav in range(swarm.n):
             for cls, key, payload in team_attack(swarm.swarm_id, uav, swarm.n, now_s, rng):
@@ -82,7 +83,11 @@ def test_hostile_peer_messages_are_dropped_counted_and_change_nothing(tmp_path: 
         session = zenoh.open(zenoh_config(connect=[swarm.hub], listen=["tcp/127.0.0.1:0"], multicast_scouting=False))
         # the hub, the server and four agents: linked to all of them, so nothing needs routing
         wait_for(lambda: len(list(session.info.peers_zid())) >= swarm.n + 2, 30, "the hostile peer in the mesh")
-        expected = _attack(swarm, session, np.random.default_rng(66))
+        rng = np.random.default_rng(66)
+        # One warm-up round first: the mesh links exist, but a subscriber's route can still be
+        # settling for the very first puts; the counted rounds follow it.
+        warm_up = _attack(swarm, session, rng, rounds=1)
+        expected = _attack(swarm, session, rng)
         wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         assert_team_knowledge_right(swarm)
         hub_dropped = swarm.watcher.snapshot().dropped
@@ -99,12 +104,13 @@ def test_hostile_peer_messages_are_dropped_counted_and_change_nothing(tmp_path: 
         dropped = end["bus"]["dropped"]
         print(f"uav {uav} dropped:", {k: v for k, v in dropped.items() if v})  # noqa: T201
         for reason, count in expected.items():
-            if reason in EXACT:
-                assert dropped[reason] == count, (uav, reason, dropped)
+            if reason in EXACT:  # every counted round, plus at most the warm-up round
+                assert count <= dropped[reason] <= count + warm_up[reason], (uav, reason, dropped)
             else:
                 assert dropped[reason] >= count, (uav, reason, dropped)
         assert dropped["internal"] == 0
         assert end["targets_found"] == len(swarm.scenario.targets)
     assert all_targets_found(swarm)
     # the hub's watcher validates the team key too (it has no own key and no team limits)
-    assert hub_dropped.get("decode", 0) == ROUNDS * swarm.n and hub_dropped.get("spoofed", 0) == ROUNDS * swarm.n
+    for reason in ("decode", "spoofed"):
+        assert ROUNDS * swarm.n <= hub_dropped.get(reason, 0) <= (ROUNDS + 1) * swarm.n, hub_dropped
