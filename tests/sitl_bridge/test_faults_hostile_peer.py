@@ -7,8 +7,9 @@ every UAV's team key, a team message from a UAV the team lacks, and garbage, sta
 radar scans on every UAV's radar key (:mod:`sitl_bridge.faults.hostile`; every one that parses
 names a fake target). Each agent drops and counts every one by reason (its summary's
 ``bus.dropped``: everything sent in the counted rounds and at most one warm-up round more
-where no honest traffic could add to the count, at least that for ``stale`` / ``future``), nothing crashes (every agent ends ``complete``), and
-team knowledge stays right (the true targets only; all found in world truth).
+where no honest traffic could add to the count, at least that for ``stale`` / ``future``),
+nothing crashes (every agent ends ``complete``), and team knowledge stays right (the true
+targets only; all found in world truth).
 """
 
 from __future__ import annotations
