@@ -77,6 +77,18 @@ def alive(procs: list[psutil.Process]) -> list[psutil.Process]:
     return out
 
 
+def wait_recording_descendants(proc: subprocess.Popen, timeout_s: float,
+                               seen: dict[int, psutil.Process]) -> int:
+    """Wait for ``proc`` to exit (at most ``timeout_s``), adding every descendant seen on the
+    way to ``seen`` (pid -> process) so a test can check afterwards that none outlived it."""
+    deadline = time.monotonic() + timeout_s
+    while proc.poll() is None and time.monotonic() < deadline:
+        for p in descendants(proc.pid):
+            seen.setdefault(p.pid, p)
+        time.sleep(0.2)
+    return proc.wait(10)
+
+
 def kill_tree(proc: subprocess.Popen) -> None:
     """Last-resort clean-up of a test's launcher and everything under it."""
     for p in [*descendants(proc.pid)]:

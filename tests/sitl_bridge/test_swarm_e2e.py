@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import re
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +17,12 @@ from sitl_bridge.swarm.tlogs import read_tlog
 from tests.sitl_bridge.swarm_harness import (
     alive,
     decisions_logged,
-    descendants,
     kill_tree,
     paper_policy,
     start,
     swarm_cli,
     wait_for,
+    wait_recording_descendants,
 )
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(400)]
@@ -49,12 +48,7 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
         view = subprocess.run(swarm_cli("view", "--swarm-id", swarm_id, "--zenoh-connect", hub, "--no-multicast",
                                         "--once", "--scenario", "paper"),
                               check=False, capture_output=True, text=True, timeout=60)
-        deadline = time.monotonic() + 180
-        while proc.poll() is None and time.monotonic() < deadline:
-            for p in descendants(proc.pid):
-                seen.setdefault(p.pid, p)
-            time.sleep(0.2)
-        rc = proc.wait(10)
+        rc = wait_recording_descendants(proc, 180, seen)
     finally:
         if proc.poll() is None:
             kill_tree(proc)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 from pathlib import Path
 
 import psutil
@@ -21,6 +20,7 @@ from tests.sitl_bridge.swarm_harness import (
     start,
     swarm_cli,
     wait_for,
+    wait_recording_descendants,
 )
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(300)]
@@ -51,12 +51,7 @@ def _fly_until(tmp_path: Path, policy: str, action) -> tuple[int, dict, list[psu
         for p in descendants(proc.pid):
             seen.setdefault(p.pid, p)
         action(proc.pid)
-        deadline = time.monotonic() + 150
-        while proc.poll() is None and time.monotonic() < deadline:
-            for p in descendants(proc.pid):
-                seen.setdefault(p.pid, p)
-            time.sleep(0.2)
-        rc = proc.wait(10)
+        rc = wait_recording_descendants(proc, 150, seen)
     finally:
         if proc.poll() is None:
             kill_tree(proc)
