@@ -16,8 +16,13 @@ visit_patch        27    3x3x3 team visit counts around the own cell, log1p(n)/l
                          to 1; -1 for cells outside the space (walls)
 unvisited_dir      6     fraction of never-visited cells beyond the own cell toward +x, -x,
                          +y, -y, +z, -z (0 when no cell lies that way)
-peers              4*M   M nearest peers: relative position / size (3), present flag (1)
+peers              8*M   M nearest peers: relative position / size (3), the same / radar
+                         range clipped to [-1, 1] (3, the close-range view), (distance -
+                         separation) / radar range clipped to [-1, 1] (1), present flag (1)
 =================  ====  ==========================================================
+
+Version history: 1 had 4 features per peer (no close-range view: the 0.2-unit separation was
+0.005 of a feature on a 40-unit map); 2 adds them (dim 77 -> 89).
 
 Inputs are batched over B rows (E*U in training, 1 in an agent). The visit grid is given
 per team (G grids) with ``grid_index`` (B,) mapping each row to its team's grid. A batched env
@@ -36,7 +41,7 @@ from sim.cache import per_scenario
 from sim.scenario import Scenario
 from sim.visits import unvisited_slabs, visit_code
 
-OBS_LAYOUT_VERSION = 1
+OBS_LAYOUT_VERSION = 2
 K_OBSTACLES = 3
 M_PEERS = 3
 _PATCH = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
@@ -66,7 +71,7 @@ def observation_layout(scenario: Scenario | None = None) -> ObservationLayout:
         version=OBS_LAYOUT_VERSION,
         names=("own_pos", "own_vel", "obstacles", "found_fraction", "time_fraction", "visit_patch",
                "unvisited_dir", "peers"),
-        sizes=(3, 3, 8 * K_OBSTACLES, 1, 1, 27, 6, 4 * M_PEERS),
+        sizes=(3, 3, 8 * K_OBSTACLES, 1, 1, 27, 6, 8 * M_PEERS),
     )
 
 
@@ -107,6 +112,7 @@ class _Constants:
     inv_size: np.ndarray  # (3, 1, 1)
     inv_speed: float
     inv_radar: float
+    separation: float
     inv_time_limit: float
     cell_size: float
     grid_max: np.ndarray  # (3, 1)
@@ -155,7 +161,8 @@ def _constants(scenario: Scenario) -> _Constants:
     return _Constants(
         dim=layout.dim, parts={name: layout.slice(name) for name in layout.names},
         pos_scale=(2.0 / size)[:, None], inv_size=(1.0 / size)[:, None, None], inv_speed=1.0 / scenario.uav.speed,
-        inv_radar=1.0 / scenario.uav.radar_range, inv_time_limit=1.0 / scenario.episode.time_limit_steps,
+        inv_radar=1.0 / scenario.uav.radar_range, separation=scenario.uav.separation,
+        inv_time_limit=1.0 / scenario.episode.time_limit_steps,
         cell_size=scenario.space.cell_size, grid_max=(np.asarray(grid, np.intp) - 1)[:, None],
         cell_strides=(gy * gz, gz, 1), code_size=(gx + 2) * int(padded.prod()),
         padded_cell=(((ix + 1) * padded[0] + iy + 1) * padded[1] + iz + 1).ravel(),
@@ -216,19 +223,27 @@ def _obstacle_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, o
 
 
 def _peer_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, out: np.ndarray) -> None:
-    """M nearest valid peers: rel pos / size, present flag, zeros when absent; written into
-    ``out`` (B, 4M). own (3, B)."""
+    """M nearest valid peers: rel pos / size, clip(rel pos / radar, -1, 1),
+    clip((distance - separation) / radar, -1, 1), present flag, zeros when absent; written
+    into ``out`` (B, 8M). own (3, B)."""
     B, P = inp.peer_valid.shape
     if P == 0:
         out[:] = 0.0
         return
     valid = inp.peer_valid.T
     rel = inp.peer_pos.transpose(2, 1, 0) - own[:, None, :]
-    feat = np.empty((B, P, 4), np.float32)
+    distance = _distances(rel)
+    feat = np.empty((B, P, 8), np.float32)
     feat_t = feat.transpose(2, 1, 0)
     np.multiply(rel, valid * c.inv_size, out=feat_t[0:3])
-    feat_t[3] = valid
-    _nearest_first(feat, _distances(rel), valid, M_PEERS, out)
+    per_radar = valid * c.inv_radar
+    close = feat_t[3:7]
+    np.multiply(rel, per_radar, out=close[0:3])
+    np.multiply(distance - c.separation, per_radar, out=close[3])
+    np.minimum(close, 1.0, out=close)
+    np.maximum(close, -1.0, out=close)
+    feat_t[7] = valid
+    _nearest_first(feat, distance, valid, M_PEERS, out)
 
 
 def _visit_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, patch_out: np.ndarray,

@@ -80,6 +80,9 @@ class UavTeam:
     radar_range: radius within which obstacles and targets are sensed, world units.
     avoid_distance: d_s of eq. 13, distance to an obstacle surface that triggers the reflex.
     separation: UAV-UAV distance (centres) at or below which two UAVs collide.
+    peer_reflex: also apply the reflex of eq. 14 to other UAVs (see :mod:`sim.world`, step
+        2b): a move that would bring the UAV within ``separation + avoid_distance`` of
+        another UAV's proposed position, and closer to it than now, is reversed.
     """
 
     starts: tuple[tuple[float, float, float], ...]
@@ -88,6 +91,7 @@ class UavTeam:
     radar_range: float
     avoid_distance: float
     separation: float
+    peer_reflex: bool = False
 
     @property
     def count(self) -> int:
@@ -293,6 +297,12 @@ class _Reader:
             raise self.fail(name, f"must be >= {lo}, got {value!r}")
         return int(value)
 
+    def boolean(self, name: str, default: Any = ...) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise self.fail(name, f"must be true or false, got {value!r}")
+        return value
+
     def string(self, name: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
         value = self.raw(name, default)
         if not isinstance(value, str):
@@ -373,6 +383,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
         radar_range=r.number("radar_range", lo=0.0, lo_open=True),
         avoid_distance=r.number("avoid_distance", lo=0.0),
         separation=r.number("separation", lo=0.0),
+        peer_reflex=r.boolean("peer_reflex", False),
     )
     r.done()
     return team

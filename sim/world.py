@@ -10,6 +10,10 @@ Order within a step (documented because reward terms depend on it):
 2. Each active UAV proposes ``pos + displacement``. If the proposed position comes within
    ``avoid_distance`` (d_s) of an obstacle's surface, kappa1 = 1 and the action is reversed
    (eq. 14): the UAV flies ``pos - displacement`` instead.
+2b. With ``uav.peer_reflex``, other UAVs count as obstacles for the reflex too: an active UAV
+   that moves, was not reversed in step 2, and whose proposed position comes within
+   ``separation + avoid_distance`` of another active UAV's proposed position, and closer to
+   it than the UAV is now, is reversed the same way (kappa1 = 1). One pass, all UAVs at once.
 3. If the resulting position leaves the space, the UAV is reset to its previous position
    (eq. 16) and the step counts as a border crossing.
 4. A UAV inside an obstacle (distance to surface <= 0, kappa2 = 1 of eq. 15) or within
@@ -63,6 +67,7 @@ class _Constants:
     cell_strides: tuple[int, int, int]
     n_cells: int
     separation_sq: float
+    peer_reflex_sq: float  # (separation + avoid_distance)^2, or -1 when the peer reflex is off
     radar_sq: float
     not_self: np.ndarray  # (U, U, 1) bool, False on the diagonal
 
@@ -74,7 +79,10 @@ def _constants(scenario: Scenario) -> _Constants:
     return _Constants(size_t=np.asarray(scenario.space.size, float)[:, None, None],
                       grid_max_t=(np.array([gx, gy, gz], np.intp) - 1)[:, None, None],
                       cell_strides=(gy * gz, gz, 1), n_cells=gx * gy * gz,
-                      separation_sq=scenario.uav.separation ** 2, radar_sq=scenario.uav.radar_range ** 2,
+                      separation_sq=scenario.uav.separation ** 2,
+                      peer_reflex_sq=(scenario.uav.separation + scenario.uav.avoid_distance) ** 2
+                      if scenario.uav.peer_reflex and U > 1 else -1.0,
+                      radar_sq=scenario.uav.radar_range ** 2,
                       not_self=~np.eye(U, dtype=bool)[:, :, None])
 
 
@@ -126,6 +134,23 @@ def _separation_t(dist_sq: np.ndarray, active_t: np.ndarray, separation_sq: floa
     return np.logical_or.reduce(close, axis=1)
 
 
+def _peer_reflex_t(old: np.ndarray, proposed: np.ndarray, disp: np.ndarray, active: np.ndarray,
+                   threshold_sq: float, not_self: np.ndarray) -> np.ndarray:
+    """(U,E) bool, step 2b of :func:`step_world`: the active, moving UAV's proposed position
+    (3,U,E) comes within sqrt(threshold_sq) of another active UAV's proposed position and
+    closer to it than the UAV's old position (3,U,E) is."""
+    after = pair_sq_distances_t(proposed, proposed)  # [i, j]: UAV i after, j after
+    before = pair_sq_distances_t(old, proposed)  # [i, j]: UAV i now, j after
+    close = after <= threshold_sq
+    close &= after < before
+    close &= active[None]
+    close &= not_self
+    hit = np.logical_or.reduce(close, axis=1)
+    hit &= active
+    hit &= np.logical_or.reduce(disp != 0.0, axis=0)
+    return hit
+
+
 def move_world_objects(size: np.ndarray, state: WorldState, rng: np.random.Generator) -> None:
     """Step 1 of :func:`step_world`: obstacles, then (if any move) targets, one step, in place.
     ``size`` (3,) is the space in world units. The autopilot server's world uses this too."""
@@ -163,6 +188,13 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
             proposed = old + disp
     else:
         reflex = np.zeros(active.shape, bool)
+    if c.peer_reflex_sq > 0:
+        toward_peer = _peer_reflex_t(old, proposed, disp, active, c.peer_reflex_sq, c.not_self)
+        toward_peer &= ~reflex
+        if toward_peer.any():
+            np.negative(disp, out=disp, where=toward_peer)
+            proposed = old + disp
+            reflex |= toward_peer
     outside = proposed < 0.0
     outside |= proposed >= c.size_t
     border = np.logical_or.reduce(outside, axis=0)

@@ -67,7 +67,7 @@ def test_auto_reset_reports_metrics_and_restarts() -> None:
 def test_observation_layout_is_versioned_and_matches_state() -> None:
     scenario = load_scenario("paper")
     layout = observation_layout(scenario)
-    assert layout.version == OBS_LAYOUT_VERSION and layout.dim == 77
+    assert layout.version == OBS_LAYOUT_VERSION and layout.dim == 89
     env = SearchEnv(scenario, n_envs=1, seed=0)
     obs = env.reset()[0]
     own = obs[:, layout.slice("own_pos")]
@@ -77,9 +77,12 @@ def test_observation_layout_is_versioned_and_matches_state() -> None:
     assert np.all(patch[:, :, :, :2] == 0.0), "nothing visited yet"
     # Nothing visited: every direction that has cells is fully unexplored; none lie above.
     assert np.allclose(obs[:, layout.slice("unvisited_dir")], [[1, 1, 1, 1, 0, 1]] * 4)
-    peers = obs[:, layout.slice("peers")].reshape(4, 3, 4)
-    assert np.all(peers[:, :, 3] == 1.0)
+    peers = obs[:, layout.slice("peers")].reshape(4, 3, 8)
+    assert np.all(peers[:, :, 7] == 1.0)
     assert np.isclose(peers[0, 0, 0] * 14, 3.5), "nearest peer of UAV 0 is 3.5 units east"
+    radar = scenario.uav.radar_range
+    assert np.isclose(peers[0, 0, 3], min(3.5 / radar, 1.0)), "close-range view: rel / radar, clipped"
+    assert np.isclose(peers[0, 0, 6], min((3.5 - scenario.uav.separation) / radar, 1.0))
 
 
 def test_bad_actions_are_rejected() -> None:

@@ -62,6 +62,7 @@ def _write_modified(tmp_path: Path, old: str, new: str) -> Path:
     [
         ("radar_range = 2.0", "radar_range = -1.0", "uav.radar_range"),
         ("radar_range = 2.0", "radar_rnage = 2.0", "uav.radar_rnage"),
+        ("peer_reflex = true", "peer_reflex = 1", "uav.peer_reflex"),
         ("r0 = 100.0", "r0 = \"lots\"", "reward.r0"),
         ("delta = [0.4, 0.2, 0.1, 0.2, 0.1]", "delta = [0.5, 0.2, 0.1, 0.2, 0.1]", "reward.delta"),
         ("size = [14.0, 14.0, 3.0]", "size = [14.0, 14.0]", "space.size"),

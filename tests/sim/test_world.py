@@ -67,12 +67,41 @@ def test_border_crossing_resets_to_previous_position() -> None:
     assert np.allclose(state.uav_pos[0, 0], [13.9, 5.0, 1.5])
 
 
+def _two_uavs(gap: float, peer_reflex: bool):
+    return scenario_with("paper", uav={"starts": [[5.0, 5.0, 1.5], [5.0, 5.0 + gap, 1.5]], "separation": 0.2,
+                                       "peer_reflex": peer_reflex},
+                         obstacles=[], targets=[{"position": [13.0, 13.0, 2.5]}])
+
+
 def test_uav_uav_collision_crashes_both() -> None:
-    s = scenario_with("paper", uav={"starts": [[5.0, 5.0, 1.5], [5.0, 5.5, 1.5]], "separation": 0.2},
-                      obstacles=[], targets=[{"position": [13.0, 13.0, 2.5]}])
+    s = _two_uavs(0.5, peer_reflex=False)
     state = _world(s)
     ev = step_world(s, state, np.array([[[0, 0.2, 0], [0, -0.2, 0]]]), np.random.default_rng(0))
     assert ev.collided.all() and not state.uav_active.any()
+
+
+def test_peer_reflex_reverses_head_on_moves() -> None:
+    s = _two_uavs(0.5, peer_reflex=True)
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0, 0.2, 0], [0, -0.2, 0]]]), np.random.default_rng(0))
+    assert ev.reflex.all() and not ev.collided.any() and state.uav_active.all()
+    assert np.allclose(state.uav_pos[0, :, 1], [4.8, 5.7]), "both flew the reversed move"
+
+
+def test_peer_reflex_spares_a_uav_moving_away_and_one_hovering() -> None:
+    # Proposed gap 0.5 + 0.2 - 0.2 = 0.5 > 0.4: no reflex; UAV 0 flees as UAV 1 closes in.
+    s = _two_uavs(0.5, peer_reflex=True)
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0, -0.2, 0], [0, -0.2, 0]]]), np.random.default_rng(0))
+    assert not ev.reflex.any()
+    s = _two_uavs(0.35, peer_reflex=True)  # UAV 0 hovers, UAV 1 approaches to 0.15 -> 1 reverses
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0, 0, 0], [0, -0.2, 0]]]), np.random.default_rng(0))
+    assert ev.reflex.tolist() == [[False, True]] and np.isclose(state.uav_pos[0, 1, 1], 5.55)
+    s = _two_uavs(0.35, peer_reflex=True)  # both fly -y, 0.35 apart after: 1 closes in on 0, 0 flees
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0, -0.2, 0], [0, -0.2, 0]]]), np.random.default_rng(0))
+    assert ev.reflex.tolist() == [[False, True]], "the follower is reversed, the fleeing UAV is not"
 
 
 def test_patrol_moves_between_waypoints_and_turns() -> None:
