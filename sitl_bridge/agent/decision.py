@@ -64,6 +64,7 @@ def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
                       fence_margin_m: float = 1.0) -> SafetyConfig:
     """Safety limits from the scenario: the space is the geofence, d_s the avoid distance."""
     mpu = scenario.space.meters_per_unit
+    uav = scenario.uav
     corner = world_to_ned_m(np.asarray(scenario.space.size), mpu)
     lo = np.minimum(0.0, corner)
     hi = np.maximum(0.0, corner)
@@ -75,6 +76,7 @@ def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
         fence_max_ned=tuple(hi),  # type: ignore[arg-type]
         fence_margin_m=fence_margin_m,
         horizon_s=scenario.space.step_s,
+        peer_reflex_m=(uav.separation + uav.avoid_distance) * mpu if uav.peer_reflex else None,
     )
 
 

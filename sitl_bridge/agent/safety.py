@@ -8,6 +8,9 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
    if the position reached after ``horizon_s`` would come within ``avoid_distance_m`` of a
    tracked obstacle's surface (predicted to the same time), the command is reversed. If the
    reversed command is unsafe too, the UAV flies straight away from the nearest obstacle.
+2b. Peer reflex (the sim's step 2b, when the scenario sets ``uav.peer_reflex``): if no
+   obstacle reflex fired and the position reached would come within ``peer_reflex_m`` of a
+   peer's predicted position, and closer to it than the UAV is now, the command is reversed.
 3. Peer separation: a command that would bring the UAV within ``separation_m`` of a peer's
    predicted position loses its component toward that peer.
 4. Geofence: a command that would leave the box ``[fence_min_ned, fence_max_ned]`` (shrunk
@@ -34,6 +37,7 @@ class SafetyConfig:
     fence_max_ned: tuple[float, float, float]
     fence_margin_m: float = 1.0
     horizon_s: float = 0.5
+    peer_reflex_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,20 @@ def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleE
     return direction * cfg.max_speed_m_s
 
 
+def _peer_reflex(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], cfg: SafetyConfig,
+                 fired: list[str]) -> np.ndarray:
+    if cfg.peer_reflex_m is None or not peers or not vel.any() or "obstacle_reflex" in fired:
+        return vel
+    reached = pos + vel * cfg.horizon_s
+    for peer in peers:
+        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
+        after = np.linalg.norm(reached - peer_next)
+        if after <= cfg.peer_reflex_m and after < np.linalg.norm(pos - peer_next):
+            fired.append("peer_reflex")
+            return -vel
+    return vel
+
+
 def _peer_separation(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate],
                      cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
     for peer in peers:
@@ -130,6 +148,7 @@ def apply_safety(pos_ned_m: np.ndarray, vel_cmd_ned_m_s: np.ndarray, obstacles: 
         vel = vel * (cfg.max_speed_m_s / speed)
         fired.append("speed_limit")
     vel = _obstacle_reflex(pos, vel, obstacles, cfg, fired)
+    vel = _peer_reflex(pos, vel, peers, cfg, fired)
     vel = _peer_separation(pos, vel, peers, cfg, fired)
     vel = _geofence(pos, vel, cfg, fired)
     return SafetyResult(vel_ned_m_s=vel, fired=fired)

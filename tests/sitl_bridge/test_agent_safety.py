@@ -32,6 +32,22 @@ def test_reflex_reverses_toward_a_moving_obstacle() -> None:
     assert apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [leaving], [], CFG).fired == []
 
 
+def test_peer_reflex_reverses_a_move_toward_a_peer_like_the_sim() -> None:
+    cfg = SafetyConfig(**{**CFG.__dict__, "peer_reflex_m": 4.0, "separation_m": 0.5})
+    peer = PeerEstimate(HERE + np.array([5.0, 0, 0]), np.array([-2.0, 0, 0]))  # 4 m away after 0.5 s
+    res = apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [], [peer], cfg)
+    assert np.allclose(res.vel_ned_m_s, [-4.0, 0.0, 0.0]) and res.fired == ["peer_reflex"]
+    # Moving away from the same peer is left alone; so is everything when the rule is off.
+    assert apply_safety(HERE, np.array([-4.0, 0.0, 0.0]), [], [peer], cfg).fired == []
+    assert "peer_reflex" not in apply_safety(HERE, np.array([4.0, 0.0, 0.0]), [], [peer], CFG).fired
+
+
+def test_safety_config_follows_the_scenario_peer_reflex() -> None:
+    on = safety_config_for(scenario_with("paper", uav={"peer_reflex": True}))
+    off = safety_config_for(scenario_with("paper", uav={"peer_reflex": False}))
+    assert off.peer_reflex_m is None and on.peer_reflex_m == (0.2 + 0.2) * 10.0
+
+
 def test_trapped_between_obstacles_escapes_away_from_nearest() -> None:
     ahead = ObstacleEstimate(HERE + np.array([6.0, 0, 0]), np.zeros(3), 5.0)
     behind = ObstacleEstimate(HERE + np.array([-6.5, 0, 0]), np.zeros(3), 5.0)
