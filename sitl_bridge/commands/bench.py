@@ -23,6 +23,7 @@ BENCHMARKS: dict[str, str] = {
     "sitl": "sitl_bridge.bench.sitl_bench",
     "agent": "sitl_bridge.bench.agent_bench",
     "tracking": "sitl_bridge.bench.tracking_bench",
+    "train": "sitl_bridge.bench.train_bench",
 }
 
 

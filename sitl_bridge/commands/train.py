@@ -102,6 +102,16 @@ def _config(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    summary = train(args)
+    print(json.dumps({"stopped_because": summary["stopped_because"], "policy": summary["policy"],  # noqa: T201
+                      "training": {k: summary["training"][k] for k in
+                                   ("episodes", "uav_steps", "wall_s", "uav_steps_per_s", "reached_0.99_in_training")},
+                      "evaluation": summary["evaluation"]}, indent=2))
+    return 0
+
+
+def train(args: argparse.Namespace) -> dict:
+    """Run the training the parsed ``args`` describe; returns the run's summary.json dict."""
     import torch
 
     from policy.train_fast import PPOTrainer
@@ -126,13 +136,8 @@ def run(args: argparse.Namespace) -> int:
     setup = RunSetup(run_dir=args.out, scenario=scenario, command=command, seed=args.seed, device=str(device),
                      eval_episodes=args.eval_episodes, checkpoint_every_s=args.checkpoint_every)
     with _progress_bar(budget, disabled=args.no_progress) as on_progress:
-        summary = run_training(trainer, setup, budget, clock=time.perf_counter, resume=args.resume,
-                               on_progress=on_progress)
-    print(json.dumps({"stopped_because": summary["stopped_because"], "policy": summary["policy"],  # noqa: T201
-                      "training": {k: summary["training"][k] for k in
-                                   ("episodes", "uav_steps", "wall_s", "uav_steps_per_s", "reached_0.99_in_training")},
-                      "evaluation": summary["evaluation"]}, indent=2))
-    return 0
+        return run_training(trainer, setup, budget, clock=time.perf_counter, resume=args.resume,
+                            on_progress=on_progress)
 
 
 class _progress_bar:  # noqa: N801 - used as a context manager like open()
