@@ -124,6 +124,7 @@ class SearchEnv:
             peer_valid=_rows_last(st.uav_active.T[peers], (U - 1, B)),
             visits=st.visits, grid_index=rows, found_fraction=found.take(rows), step=st.step.take(rows),
             visit_code=self._visit_views.code, unvisited_slabs=self._visit_views.slabs,
+            unvisited_blocks=self._visit_views.blocks,
         )
         obs = build_observations(self.scenario, inputs)  # (U*E, D), row u*E + e
         return np.ascontiguousarray(obs.reshape(U, E, self.obs_dim).transpose(1, 0, 2))

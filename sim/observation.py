@@ -16,13 +16,18 @@ visit_patch        27    3x3x3 team visit counts around the own cell, log1p(n)/l
                          to 1; -1 for cells outside the space (walls)
 unvisited_dir      6     fraction of never-visited cells beyond the own cell toward +x, -x,
                          +y, -y, +z, -z (0 when no cell lies that way)
+coverage_blocks    16    the horizontal plane cut into 4 x 4 blocks (x-major, world frame): the
+                         fraction of each block's columns no UAV of the team has entered at any
+                         altitude (0 for an empty block)
 peers              8*M   M nearest peers: relative position / size (3), the same / radar
                          range clipped to [-1, 1] (3, the close-range view), (distance -
                          separation) / radar range clipped to [-1, 1] (1), present flag (1)
 =================  ====  ==========================================================
 
 Version history: 1 had 4 features per peer (no close-range view: the 0.2-unit separation was
-0.005 of a feature on a 40-unit map); 2 adds them (dim 77 -> 89).
+0.005 of a feature on a 40-unit map); 2 adds them (dim 77 -> 89); 3 adds ``coverage_blocks``, a
+coarse map of where the team has not searched (``unvisited_dir`` counts 3D cells, most of which
+a UAV at mid altitude never needs to enter), dim 105.
 
 Inputs are batched over B rows (E*U in training, 1 in an agent). The visit grid is given
 per team (G grids) with ``grid_index`` (B,) mapping each row to its team's grid. A batched env
@@ -39,9 +44,9 @@ import numpy as np
 
 from sim.cache import per_scenario
 from sim.scenario import Scenario
-from sim.visits import unvisited_slabs, visit_code
+from sim.visits import N_BLOCKS, block_sizes, unvisited_blocks, unvisited_slabs, visit_code
 
-OBS_LAYOUT_VERSION = 2
+OBS_LAYOUT_VERSION = 3
 K_OBSTACLES = 3
 M_PEERS = 3
 _PATCH = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
@@ -70,8 +75,8 @@ def observation_layout(scenario: Scenario | None = None) -> ObservationLayout:
     return ObservationLayout(
         version=OBS_LAYOUT_VERSION,
         names=("own_pos", "own_vel", "obstacles", "found_fraction", "time_fraction", "visit_patch",
-               "unvisited_dir", "peers"),
-        sizes=(3, 3, 8 * K_OBSTACLES, 1, 1, 27, 6, 8 * M_PEERS),
+               "unvisited_dir", "coverage_blocks", "peers"),
+        sizes=(3, 3, 8 * K_OBSTACLES, 1, 1, 27, 6, N_BLOCKS, 8 * M_PEERS),
     )
 
 
@@ -82,8 +87,8 @@ class ObservationInputs:
     own_pos, own_vel (B,3); obstacle_pos, obstacle_vel (B,N,3), obstacle_radius (B,N),
     obstacle_valid (B,N) bool; peer_pos (B,P,3), peer_valid (B,P) bool; visits (G,gx,gy,gz);
     grid_index (B,) int; found_fraction (B,); step (B,) steps since the start.
-    Optional views of ``visits`` (computed from it when None): visit_code (G,gx+2,gy+2,gz+2)
-    and unvisited_slabs (G,gx+gy+gz), as :mod:`sim.visits` defines them.
+    Optional views of ``visits`` (computed from it when None): visit_code (G,gx+2,gy+2,gz+2),
+    unvisited_slabs (G,gx+gy+gz) and unvisited_blocks (G,16), as :mod:`sim.visits` defines them.
     """
 
     own_pos: np.ndarray
@@ -100,6 +105,7 @@ class ObservationInputs:
     step: np.ndarray
     visit_code: np.ndarray | None = None
     unvisited_slabs: np.ndarray | None = None
+    unvisited_blocks: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -122,6 +128,7 @@ class _Constants:
     patch_offsets: np.ndarray
     dir_matrix: np.ndarray
     dir_cols: np.ndarray
+    inv_block_size: np.ndarray  # (16,) float32, 0 for empty blocks
 
 
 def _direction_tables(grid_shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -168,6 +175,7 @@ def _constants(scenario: Scenario) -> _Constants:
         padded_cell=(((ix + 1) * padded[0] + iy + 1) * padded[1] + iz + 1).ravel(),
         patch_offsets=_PATCH @ np.array([padded[0] * padded[1], padded[1], 1], np.intp),
         dir_matrix=dir_matrix, dir_cols=dir_cols,
+        inv_block_size=np.divide(1.0, sizes := block_sizes(grid), out=np.zeros_like(sizes), where=sizes > 0),
     )
 
 
@@ -281,5 +289,7 @@ def build_observations(scenario: Scenario, inp: ObservationInputs) -> np.ndarray
     out_t[parts["found_fraction"].start] = inp.found_fraction
     np.minimum(inp.step * c.inv_time_limit, 2.0, out=out_t[parts["time_fraction"].start])
     _visit_features(c, inp, own, out[:, parts["visit_patch"]], out[:, parts["unvisited_dir"]])
+    blocks = inp.unvisited_blocks if inp.unvisited_blocks is not None else unvisited_blocks(inp.visits)
+    np.multiply(blocks.take(inp.grid_index, axis=0), c.inv_block_size, out=out[:, parts["coverage_blocks"]])
     _peer_features(c, inp, own, out[:, parts["peers"]])
     return out

@@ -7,7 +7,10 @@ Two views of it feed the observation (:mod:`sim.observation`):
   ``log1p(min(n, 8)) / log1p(8)`` with a one-cell wall of -1 around the space, so the 3x3x3
   patch around any cell is a plain gather;
 - the *unvisited slabs* (G, gx+gy+gz) float32 (exact counts): the number of never-visited cells in each
-  x slab, then each y slab, then each z slab.
+  x slab, then each y slab, then each z slab;
+- the *unvisited blocks* (G, 16) float32 (exact counts): the horizontal plane cut into 4 x 4
+  blocks of columns (column (i, j) is in block (i*4 // gx, j*4 // gy), x-major), the number of
+  columns of each block that no UAV has entered at any altitude.
 
 :func:`visit_code` and :func:`unvisited_slabs` compute them from a grid (what a deployed agent
 does once per decision); :class:`VisitViews` keeps them up to date in a batched env from the
@@ -54,11 +57,42 @@ def unvisited_slabs(visits: np.ndarray) -> np.ndarray:
     return unvisited @ slab_matrix(tuple(visits.shape[1:]))  # type: ignore[arg-type]
 
 
-class VisitViews:
-    """The visit code and unvisited slabs of E grids, kept up to date incrementally.
+#: Blocks per horizontal axis of :func:`unvisited_blocks`.
+BLOCKS_PER_AXIS = 4
+N_BLOCKS = BLOCKS_PER_AXIS * BLOCKS_PER_AXIS
 
-    ``code`` (E, gx+2, gy+2, gz+2) float32 and ``slabs`` (E, gx+gy+gz) float32 always equal
-    ``visit_code(visits)`` and ``unvisited_slabs(visits)`` of the grids they follow, provided
+
+def column_blocks(grid_shape: tuple[int, int, int]) -> np.ndarray:
+    """Block index (gx*gy,) int of every column (ix, iy), flattened x-major (ix*gy + iy)."""
+    gx, gy, _ = grid_shape
+    ix, iy = np.meshgrid(np.arange(gx), np.arange(gy), indexing="ij")
+    return ((ix * BLOCKS_PER_AXIS // gx) * BLOCKS_PER_AXIS + iy * BLOCKS_PER_AXIS // gy).ravel()
+
+
+def block_sizes(grid_shape: tuple[int, int, int]) -> np.ndarray:
+    """Columns per block (16,) float32 (0 for blocks a grid narrower than 4 leaves empty)."""
+    return np.bincount(column_blocks(grid_shape), minlength=N_BLOCKS).astype(np.float32)
+
+
+def unvisited_blocks(visits: np.ndarray) -> np.ndarray:
+    """Never-visited columns per 4 x 4 horizontal block, (G, 16) float32, of grids (G, gx, gy, gz)."""
+    G = visits.shape[0]
+    grid = tuple(visits.shape[1:])
+    unvisited = ~np.logical_or.reduce(visits.reshape(G, -1, grid[2]) > 0, axis=2)  # (G, gx*gy)
+    blocks = column_blocks(grid)  # type: ignore[arg-type]
+    out = np.zeros((G, N_BLOCKS), np.float32)
+    for g in range(G):
+        out[g] = np.bincount(blocks, weights=unvisited[g], minlength=N_BLOCKS)
+    return out
+
+
+class VisitViews:
+    """The visit code, unvisited slabs and unvisited blocks of E grids, kept up to date
+    incrementally.
+
+    ``code`` (E, gx+2, gy+2, gz+2) float32, ``slabs`` (E, gx+gy+gz) float32 and ``blocks``
+    (E, 16) float32 always equal ``visit_code(visits)``, ``unvisited_slabs(visits)`` and
+    ``unvisited_blocks(visits)`` of the grids they follow, provided
     every change to those grids is reported through :meth:`reset` or :meth:`entered`.
     """
 
@@ -68,8 +102,16 @@ class VisitViews:
         self._empty_code = visit_code(np.zeros((1, gx, gy, gz), np.int32))[0]
         self._full_slabs = np.concatenate([np.full(gx, gy * gz), np.full(gy, gx * gz),
                                            np.full(gz, gx * gy)]).astype(np.float32)
+        self._full_blocks = block_sizes(grid_shape)
         self.code = np.repeat(self._empty_code[None], n_envs, axis=0)
         self.slabs = np.repeat(self._full_slabs[None], n_envs, axis=0)
+        self.blocks = np.repeat(self._full_blocks[None], n_envs, axis=0)
+        # per env, column seen (some cell of it entered); flat cell -> flat column and its block
+        self._gz = gz
+        self._column_seen = np.zeros(n_envs * gx * gy, bool)
+        self._column_block = column_blocks(grid_shape)
+        self._env_column = env_ids = np.arange(n_envs)[:, None] * (gx * gy)
+        self._env_block = env_ids // (gx * gy) * N_BLOCKS
         # flat cell -> flat index of that cell in the padded code grid, and its x, y, z slabs
         ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
         self._padded_cell = (((ix + 1) * (gy + 2) + iy + 1) * (gz + 2) + iz + 1).ravel()
@@ -84,6 +126,8 @@ class VisitViews:
         """The grids of ``env_index`` were cleared (every count 0)."""
         self.code[env_index] = self._empty_code
         self.slabs[env_index] = self._full_slabs
+        self.blocks[env_index] = self._full_blocks
+        self._column_seen.reshape(len(self.blocks), -1)[env_index] = False
 
     def entered(self, visits: np.ndarray, cell: np.ndarray, first_visit: np.ndarray) -> None:
         """The UAVs' visits of this step are counted in ``visits`` (E, gx, gy, gz). cell (E,U)
@@ -103,3 +147,18 @@ class VisitViews:
         slab = (self._cell_slabs.take(cell, axis=0) + self._env_slab).reshape(-1)
         removed = np.bincount(slab, weights=np.repeat(claimed.reshape(-1), 3), minlength=self.slabs.size)
         self.slabs -= removed.reshape(self.slabs.shape)
+        self._columns_entered(cell, claimed, ids)
+
+    def _columns_entered(self, cell: np.ndarray, claimed: np.ndarray, ids: np.ndarray) -> None:
+        """Count the columns seen for the first time among the newly visited cells ``claimed``
+        (E,U); several UAVs may enter new cells of one new column: one of them claims it."""
+        column = cell // self._gz  # (E,U) flat column within its grid
+        flat_col = column + self._env_column
+        new_col = claimed & ~self._column_seen.take(flat_col)
+        if not new_col.any():
+            return
+        self._claim.put(flat_col[new_col], ids[new_col])
+        first = new_col & (self._claim.take(flat_col) == ids)
+        self._column_seen.put(flat_col[first], True)
+        block = (self._column_block.take(column) + self._env_block)[first]
+        self.blocks -= np.bincount(block, minlength=self.blocks.size).reshape(self.blocks.shape)

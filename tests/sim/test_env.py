@@ -67,7 +67,7 @@ def test_auto_reset_reports_metrics_and_restarts() -> None:
 def test_observation_layout_is_versioned_and_matches_state() -> None:
     scenario = load_scenario("paper")
     layout = observation_layout(scenario)
-    assert layout.version == OBS_LAYOUT_VERSION and layout.dim == 89
+    assert layout.version == OBS_LAYOUT_VERSION and layout.dim == 105
     env = SearchEnv(scenario, n_envs=1, seed=0)
     obs = env.reset()[0]
     own = obs[:, layout.slice("own_pos")]
@@ -77,6 +77,10 @@ def test_observation_layout_is_versioned_and_matches_state() -> None:
     assert np.all(patch[:, :, :, :2] == 0.0), "nothing visited yet"
     # Nothing visited: every direction that has cells is fully unexplored; none lie above.
     assert np.allclose(obs[:, layout.slice("unvisited_dir")], [[1, 1, 1, 1, 0, 1]] * 4)
+    assert np.all(obs[:, layout.slice("coverage_blocks")] == 1.0), "no column searched yet"
+    after = env.step(np.zeros((1, 4), np.int64))[0][0]  # a1 = +Y: every UAV enters a fresh column
+    blocks = after[:, layout.slice("coverage_blocks")]
+    assert np.all(blocks[0] == blocks) and 0.5 < blocks.mean() < 1.0, "one shared team map, some columns gone"
     peers = obs[:, layout.slice("peers")].reshape(4, 3, 8)
     assert np.all(peers[:, :, 7] == 1.0)
     assert np.isclose(peers[0, 0, 0] * 14, 3.5), "nearest peer of UAV 0 is 3.5 units east"

@@ -12,7 +12,7 @@ from sim.observation import ObservationInputs, build_observations
 from sim.scenario import load_scenario
 from sim.sensing import sense_obstacles
 from sim.state import WorldState
-from sim.visits import VisitViews, unvisited_slabs, visit_code
+from sim.visits import VisitViews, unvisited_blocks, unvisited_slabs, visit_code
 from sim.world import step_world
 from tests.conftest import scenario_with
 
@@ -33,6 +33,7 @@ def test_incremental_visit_views_match_the_grid(name: str) -> None:
         views = env._visit_views
         assert np.array_equal(views.code, visit_code(env.state.visits))
         assert np.array_equal(views.slabs, unvisited_slabs(env.state.visits))
+        assert np.array_equal(views.blocks, unvisited_blocks(env.state.visits))
 
 
 def test_several_uavs_entering_one_new_cell_count_it_once() -> None:
@@ -44,6 +45,9 @@ def test_several_uavs_entering_one_new_cell_count_it_once() -> None:
     visits.reshape(2, -1)[1, 9] = 1
     views.entered(visits, cell, np.ones((2, 3), bool))
     assert np.array_equal(views.slabs, unvisited_slabs(visits))
+    assert np.array_equal(views.blocks, unvisited_blocks(visits))
+    # cells 7 and 9 are in columns 3 and 4 of env 1: two columns, in blocks (0, 3) and (2, 0)
+    assert views.blocks[1].sum() == 16 - 2 and views.blocks[0].sum() == 16 - 1
     assert np.array_equal(views.code, visit_code(visits))
 
 

@@ -69,7 +69,7 @@ def test_a_crashed_uav_is_terminated_and_removed_the_others_fly_on() -> None:
     assert np.isclose(rew["uav_0"], 0.1 * (-1 - 10 - 100)) and np.isclose(rew["uav_1"], 0.1 * -1)
     assert env.agents == ["uav_1"]
     obs, *_ = env.step({"uav_1": 1})
-    assert set(obs) == {"uav_1"} and obs["uav_1"].shape == (89,) and obs["uav_1"].dtype == np.float32
+    assert set(obs) == {"uav_1"} and obs["uav_1"].shape == (105,) and obs["uav_1"].dtype == np.float32
 
 
 def test_finding_every_target_terminates_all_with_the_episode_metrics() -> None:
@@ -98,7 +98,7 @@ def test_max_steps_truncates_every_live_agent() -> None:
 def test_spaces_and_bad_input_are_named() -> None:
     env = SearchParallelEnv("paper")
     assert env.possible_agents == ["uav_0", "uav_1", "uav_2", "uav_3"]
-    assert env.observation_space("uav_2").shape == (89,) and env.observation_space("uav_2").dtype == np.float32
+    assert env.observation_space("uav_2").shape == (105,) and env.observation_space("uav_2").dtype == np.float32
     assert env.action_space("uav_0").n == 5
     cont = SearchParallelEnv(scenario_with("paper", uav={"action_set": "continuous"}))
     assert cont.action_space("uav_1").shape == (3,)
