@@ -55,6 +55,12 @@ class EpisodeTracker:
         """(E,) world units flown by the team so far."""
         return self._path.sum(axis=1)
 
+    def running_sums(self) -> tuple[np.ndarray, ...]:
+        """The per-world sums, for a compiled step to add to in place: returns (E,U) float64,
+        collisions, borders, reflexes (E,U) int64, path (E,U) float64, found_at (E,) float64
+        (NaN until the team has found every target)."""
+        return self.returns, self._collisions, self._borders, self._reflexes, self._path, self.found_at
+
     def reset(self, env_index: np.ndarray) -> None:
         """Zero the sums of the listed worlds."""
         self.returns[env_index] = 0.0

@@ -7,6 +7,7 @@ positions and velocities carry N(0, sigma^2) noise per axis (world units, units/
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,7 +71,7 @@ def standard_normal_f32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.
     from ``rng.standard_normal`` (one call is cheapest there); larger ones from the Box-Muller
     transform of one (2, ceil(n/2)) float32 uniform draw, about twice as fast there (tails
     reach about 5.8 sigma with 24-bit uniforms)."""
-    n = int(np.prod(shape))
+    n = math.prod(shape)
     if n < BOX_MULLER_MIN:
         return rng.standard_normal(shape, dtype=np.float32)
     half = (n + 1) // 2
