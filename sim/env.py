@@ -11,7 +11,15 @@ Contract (the env's spec; the PettingZoo wrapper in :mod:`sim.pettingzoo_env` bu
   the first observation of the next episode and ``info["episode"]`` holds the metrics of
   the episodes that just ended (1-D arrays keyed as in :class:`EpisodeTracker`).
 - ``info["active"]`` (E, U): UAVs flying at the start of the step (crashed UAVs are ignored).
-- ``state``: the :class:`~sim.state.WorldState`, for baselines, plots and tests (read only).
+- ``state``: the :class:`~sim.state.WorldState`, for baselines, plots and tests (read only;
+  its arrays may be updated in place by the next step: copy what you keep).
+- ``last_events``: the :class:`~sim.world.StepEvents` of the last step (None after a reset).
+
+Backends (``backend=``): ``"numpy"`` is the reference; ``"compiled"`` runs the same step and
+observation through numba kernels (:mod:`sim.compiled`, the ``fast`` extra), giving the same
+observations, rewards, flags, info, metrics and state bit for bit and drawing the same random
+numbers; ``"auto"`` (default) picks compiled when numba imports and ``n_envs`` is at most
+:data:`sim.compiled.AUTO_MAX_ENVS`, else numpy. ``env.backend`` names the one in use.
 
 Seeding: one ``numpy.random.Generator`` from ``seed`` drives layouts, motion and sensing, so
 the same seed and actions give the same trajectory.
@@ -24,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from sim.actions import ActionSet, action_set_for
+from sim.compiled import resolve_backend
 from sim.layout import reset_worlds
 from sim.metrics import EpisodeTracker
 from sim.observation import ObservationInputs, build_observations, observation_layout
@@ -39,7 +48,7 @@ class SearchEnv:
     """Batched multi-UAV target search (see the module docstring for the contract)."""
 
     def __init__(self, scenario: Scenario, n_envs: int = 1, seed: int = 0, *,
-                 ablate_avoidance: bool = False, autoreset: bool = True) -> None:
+                 ablate_avoidance: bool = False, autoreset: bool = True, backend: str = "auto") -> None:
         self.scenario = scenario
         self.n_envs = int(n_envs)
         self.n_uav = scenario.n_uav
@@ -51,7 +60,7 @@ class SearchEnv:
         self.rng = np.random.default_rng(seed)
         self.state: WorldState = allocate_state(scenario, self.n_envs)
         self.tracker = EpisodeTracker(self.n_envs, self.n_uav, scenario)
-        self.last_events: StepEvents | None = None
+        self._last_events: StepEvents | None = None
         E, U = self.n_envs, self.n_uav
         self._action_shape = (E, U) if self.action_set.is_discrete else (E, U, 3)
         self._peer_index = np.array([[j for j in range(U) if j != i] for i in range(U)], dtype=np.int64)
@@ -60,6 +69,22 @@ class SearchEnv:
         self._grid_index = np.tile(np.arange(E), U)
         # The visit grid's views the observation reads, kept in step with state.visits.
         self._visit_views = VisitViews(E, scenario.space.grid_shape)
+        self.backend = resolve_backend(backend, self.n_envs)
+        self._compiled: Any = None
+        self._compiled_events = False  # the compiled step's events are newer than _last_events
+        if self.backend == "compiled":
+            from sim.compiled.stepper import CompiledStepper
+
+            self._compiled = CompiledStepper(scenario, E, self.action_set, self.layout, self.tracker,
+                                             self._visit_views, ablate_avoidance)
+
+    @property
+    def last_events(self) -> StepEvents | None:
+        """The events of the last step (None after a reset)."""
+        if self._compiled_events:
+            self._last_events = self._compiled.events()
+            self._compiled_events = False
+        return self._last_events
 
     # ------------------------------------------------------------------ public API
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -70,7 +95,7 @@ class SearchEnv:
         reset_worlds(self.scenario, self.state, every, self.rng)
         self.tracker.reset(every)
         self._visit_views.reset(every)
-        self.last_events = None
+        self._last_events, self._compiled_events = None, False
         return self.observe()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -78,11 +103,32 @@ class SearchEnv:
         actions = np.asarray(actions)
         if actions.shape != self._action_shape:
             raise ValueError(f"actions must have shape {self._action_shape}, got {actions.shape}")
+        st = self.state
+        if self._compiled is not None:
+            reward, terminated, truncated, active_before, n_ended = self._compiled.step(st, actions, self.rng)
+            self._compiled_events = True
+        else:
+            reward, terminated, truncated, active_before = self._step_numpy(actions)
+            n_ended = int(np.logical_or(terminated, truncated).any())
+        info: dict[str, Any] = {"active": active_before}
+        if n_ended:
+            done = np.flatnonzero(terminated | truncated)
+            info["episode"] = self.tracker.finish(done, st)
+            if self.autoreset:
+                reset_worlds(self.scenario, st, done, self.rng)
+                self.tracker.reset(done)
+                self._visit_views.reset(done)
+        obs = self.observe()
+        return obs, reward, terminated, truncated, info
+
+    def _step_numpy(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The reference step up to the episode ends: reward (E,U) float32, terminated,
+        truncated (E,), active_before (E,U)."""
         scenario, st = self.scenario, self.state
         displacement = self.action_set.displacement(actions, scenario.uav.speed)
         active_before = st.uav_active.copy(order="K")
         events = step_world(scenario, st, displacement, self.rng, reflex_enabled=not self.ablate_avoidance)
-        self.last_events = events
+        self._last_events = events
         assert events.cell is not None
         first_visit = events.visit_count == 0
         first_visit &= active_before
@@ -95,20 +141,12 @@ class SearchEnv:
         terminated |= ~np.logical_or.reduce(st.uav_active, axis=1)
         truncated = st.step >= scenario.episode.max_steps
         truncated &= ~terminated
-        info: dict[str, Any] = {"active": active_before}
-        ended = terminated | truncated
-        if ended.any():
-            done = np.flatnonzero(ended)
-            info["episode"] = self.tracker.finish(done, st)
-            if self.autoreset:
-                reset_worlds(scenario, st, done, self.rng)
-                self.tracker.reset(done)
-                self._visit_views.reset(done)
-        obs = self.observe()
-        return obs, reward.astype(np.float32), terminated, truncated, info
+        return reward.astype(np.float32), terminated, truncated, active_before
 
     def observe(self) -> np.ndarray:
         """Observations of the current state, (E, U, D) float32 (radar is sampled here)."""
+        if self._compiled is not None:
+            return self._compiled.observe(self.state, self.rng)
         E, U = self.n_envs, self.n_uav
         st = self.state
         det = sense_obstacles(self.scenario, st, self.rng)

@@ -13,7 +13,9 @@ episode, the episode metrics (:mod:`sim.metrics`) under ``episode`` as Python sc
 (``steps_to_find_all`` is None when the team never found every target).
 
 ``reset(seed=...)`` reseeds the env's one Generator, so the same seed and actions repeat the
-episode exactly. No rendering (``render_mode`` must be None).
+episode exactly. No rendering (``render_mode`` must be None). ``backend`` is the
+:class:`~sim.env.SearchEnv` backend; the default picks the compiled one when numba imports (the
+same results, several times faster for one world).
 
 PettingZoo and Gymnasium are imported here only (the dev extra); nothing else in ``sim`` needs
 them.
@@ -38,13 +40,13 @@ class SearchParallelEnv(ParallelEnv):
     metadata: ClassVar[dict[str, Any]] = {"name": "swarmsearch_v0", "render_modes": [], "is_parallelizable": True}
 
     def __init__(self, scenario: Scenario | str = "paper", *, seed: int = 0, ablate_avoidance: bool = False,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, backend: str = "auto") -> None:
         if render_mode is not None:
             raise ValueError(f"render_mode must be None (no rendering), got {render_mode!r}")
         self.render_mode = render_mode
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self._env = SearchEnv(self.scenario, n_envs=1, seed=seed, ablate_avoidance=ablate_avoidance,
-                              autoreset=False)
+                              autoreset=False, backend=backend)
         self.possible_agents = [f"uav_{i}" for i in range(self._env.n_uav)]
         self.agent_name_mapping = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
