@@ -11,6 +11,13 @@ second (E * n_uav * steps / seconds) and of the time of one batched step, in wal
 the same from this process's CPU time (``cpu_*`` keys) tells what a step costs when other
 processes share the cores. The single-env figure is the median wall-clock step time with E = 1.
 
+Backends (:mod:`sim.compiled`): every E is timed with ``--backend`` (default ``auto``: the numba
+kernels when numba imports, up to ``AUTO_MAX_ENVS`` worlds); ``backends`` names the one each E
+ran, ``backend`` the single env's. The single env is also timed on the numpy reference
+(``single_env_step_us_numpy``, ``single_env_cpu_step_us_numpy``) when another backend ran it, and
+``first_step_s`` is the wall time from building that env to its first step's end (numba
+compiling the kernels, or loading them from its disk cache).
+
 BLAS threads matter little (the env does no large matrix products) but are reported; pin
 them with ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1`` for one-core figures.
 """
@@ -31,7 +38,8 @@ DESCRIPTION = """Time SearchEnv.step (random valid actions, auto-reset and obser
 
 examples:
   OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 swarmsearch bench env --json
-  swarmsearch bench env --scenario large --n-envs 1,256 --seconds 5"""
+  swarmsearch bench env --scenario large --n-envs 1,256 --seconds 5
+  swarmsearch bench env --backend numpy --n-envs 1"""
 
 _ACTION_POOL = 64
 
@@ -44,6 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="timed seconds per number of worlds, split over the repeats (default 3)")
     parser.add_argument("--repeats", type=int, default=5, help="timed repeats; the median is reported (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="env and action seed (default 0)")
+    parser.add_argument("--backend", default="auto", choices=("auto", "numpy", "compiled"),
+                        help="SearchEnv backend (default auto: compiled when numba imports, see sim/compiled)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -60,7 +70,7 @@ def _env_counts(text: str) -> list[int]:
 def run(args: argparse.Namespace) -> int:
     if args.seconds <= 0 or args.repeats < 1:
         raise ValueError("--seconds must be > 0 and --repeats >= 1")
-    result = bench_env(args.scenario, args.n_envs, args.seconds, args.repeats, args.seed)
+    result = bench_env(args.scenario, args.n_envs, args.seconds, args.repeats, args.seed, args.backend)
     if args.json:
         print(json.dumps(result))  # noqa: T201
     else:
@@ -69,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeats: int = 5,
-              seed: int = 0) -> dict[str, Any]:
+              seed: int = 0, backend: str = "auto") -> dict[str, Any]:
     """Measure and return the JSON-ready result (keys in the module docstring)."""
     from sim.scenario import load_scenario
 
@@ -77,7 +87,9 @@ def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeat
     counts = list(dict.fromkeys(n_envs_list))
     if 1 not in counts:
         counts = [1, *counts]
-    per_count = {E: _time_env(scenario, E, seconds, repeats, seed) for E in counts}
+    per_count = {E: _time_env(scenario, E, seconds, repeats, seed, backend) for E in counts}
+    single = per_count[1]
+    numpy_single = single if single["backend"] == "numpy" else _time_env(scenario, 1, seconds, repeats, seed, "numpy")
     return {
         "benchmark": "env",
         "scenario": scenario.name,
@@ -85,25 +97,33 @@ def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeat
         "action_set": scenario.uav.action_set,
         "uav_steps_per_s": {str(E): per_count[E]["uav_steps_per_s"] for E in counts if E in n_envs_list},
         "step_us": {str(E): per_count[E]["step_us"] for E in counts if E in n_envs_list},
-        "single_env_step_us": per_count[1]["step_us"],
+        "single_env_step_us": single["step_us"],
+        "backend": single["backend"],
+        "backends": {str(E): per_count[E]["backend"] for E in counts if E in n_envs_list},
+        "single_env_step_us_numpy": numpy_single["step_us"],
+        "first_step_s": single["first_step_s"],
         "repeats": repeats,
         "seconds_per_count": seconds,
         "cpu_uav_steps_per_s": {str(E): per_count[E]["cpu_uav_steps_per_s"] for E in counts if E in n_envs_list},
         "cpu_step_us": {str(E): per_count[E]["cpu_step_us"] for E in counts if E in n_envs_list},
-        "single_env_cpu_step_us": per_count[1]["cpu_step_us"],
+        "single_env_cpu_step_us": single["cpu_step_us"],
+        "single_env_cpu_step_us_numpy": numpy_single["cpu_step_us"],
         "steps_timed": {str(E): per_count[E]["steps"] for E in counts},
         "machine": machine_info(),
     }
 
 
-def _time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: int) -> dict[str, float]:
+def _time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: int, backend: str) -> dict[str, Any]:
     import numpy as np
 
     from sim.env import SearchEnv
 
-    env = SearchEnv(scenario, n_envs=n_envs, seed=seed)
+    start = time.perf_counter()
+    env = SearchEnv(scenario, n_envs=n_envs, seed=seed, backend=backend)
     env.reset()
     pool = _action_pool(env, np.random.default_rng(seed + 1))
+    env.step(pool[0])
+    first_step_s = time.perf_counter() - start
     episode = scenario.episode.max_steps
     warm_s, _ = _run_steps(env, pool, episode)  # one episode length of warm-up (resets included)
     per_repeat_s = seconds / repeats
@@ -114,7 +134,8 @@ def _time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: in
     cpu_s = statistics.median(cpu for _, cpu in times) / steps
     uav = n_envs * env.n_uav
     return {"step_us": step_s * 1e6, "uav_steps_per_s": uav / step_s, "cpu_step_us": cpu_s * 1e6,
-            "cpu_uav_steps_per_s": uav / max(cpu_s, 1e-12), "steps": steps}
+            "cpu_uav_steps_per_s": uav / max(cpu_s, 1e-12), "steps": steps, "backend": env.backend,
+            "first_step_s": first_step_s}
 
 
 def _action_pool(env: Any, rng: Any) -> list[Any]:
@@ -200,9 +221,12 @@ def format_table(result: dict[str, Any]) -> str:
     lines = [f"scenario {result['scenario']} ({result['n_uav']} UAVs, {result['action_set']}); "
              f"{m['cpu_model']}, {m['usable_cores']} usable cores, numpy {m['numpy']}, "
              f"BLAS threads {m['blas_threads']}",
-             f"{'n_envs':>8s} {'step_us':>12s} {'uav_steps_per_s':>16s} {'cpu_step_us':>12s} {'per_cpu_s':>12s}"]
+             f"{'n_envs':>8s} {'backend':>9s} {'step_us':>12s} {'uav_steps_per_s':>16s} {'cpu_step_us':>12s} "
+             f"{'per_cpu_s':>12s}"]
     for key, rate in result["uav_steps_per_s"].items():
-        lines.append(f"{key:>8s} {result['step_us'][key]:12.1f} {rate:16,.0f} {result['cpu_step_us'][key]:12.1f} "
-                     f"{result['cpu_uav_steps_per_s'][key]:12,.0f}")
-    lines.append(f"single env: {result['single_env_step_us']:.1f} us/step (median of {result['repeats']})")
+        lines.append(f"{key:>8s} {result['backends'][key]:>9s} {result['step_us'][key]:12.1f} {rate:16,.0f} "
+                     f"{result['cpu_step_us'][key]:12.1f} {result['cpu_uav_steps_per_s'][key]:12,.0f}")
+    lines.append(f"single env: {result['single_env_step_us']:.1f} us/step on {result['backend']} "
+                 f"(numpy {result['single_env_step_us_numpy']:.1f}; median of {result['repeats']}); "
+                 f"first step {result['first_step_s']:.2f} s after building the env")
     return "\n".join(lines)

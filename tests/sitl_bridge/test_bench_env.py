@@ -20,6 +20,10 @@ def test_bench_env_json_has_the_figures_and_the_machine(capsys: pytest.CaptureFi
     assert all(isinstance(v, float) and v > 0 for v in rates.values())
     assert isinstance(result["single_env_step_us"], float) and result["single_env_step_us"] > 0
     assert sorted(result["cpu_uav_steps_per_s"]) == ["2", "3"] and result["single_env_cpu_step_us"] >= 0
+    # The default backend (compiled when numba imports), with the numpy reference's figure beside it.
+    assert result["backend"] in ("compiled", "numpy") and sorted(result["backends"]) == ["2", "3"]
+    assert result["single_env_step_us_numpy"] > 0 and result["single_env_cpu_step_us_numpy"] >= 0
+    assert result["first_step_s"] > 0
     # Every repeat covers whole episodes, so auto-resets are timed.
     assert all(steps % 150 == 0 and steps >= 150 for steps in result["steps_timed"].values())
     machine = result["machine"]
@@ -35,3 +39,11 @@ def test_bench_env_table_and_bad_counts(capsys: pytest.CaptureFixture[str]) -> N
     with pytest.raises(SystemExit):
         main(["bench", "env", "--n-envs", "0,x"])
     assert "--n-envs" in capsys.readouterr().err
+
+
+def test_bench_env_numpy_backend_reports_one_single_env_figure(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "env", "--n-envs", "1", "--seconds", "0.01", "--repeats", "1", "--backend", "numpy",
+                 "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["backend"] == "numpy" and result["backends"] == {"1": "numpy"}
+    assert result["single_env_step_us_numpy"] == result["single_env_step_us"]
