@@ -143,11 +143,14 @@ def test_moving_targets_and_every_obstacle_motion_equal_the_reference() -> None:
 
 
 def test_other_radar_and_reflex_settings_equal_the_reference() -> None:
-    """Perfect detection, velocity noise only, no peer reflex: the branches the shipped files skip."""
+    """Perfect detection, velocity noise only, no peer reflex, a noiseless radar and no obstacles:
+    the branches the shipped files skip."""
     scenario = scenario_with("paper-random", uav={"peer_reflex": False},
                              sensing={"obstacle_detection_prob": 1.0, "target_detection_prob": 1.0,
                                       "position_noise_sigma": 0.0, "velocity_noise_sigma": 0.03})
     _lockstep(scenario, 9, 700)
+    _lockstep(scenario_with("paper", obstacles=[], sensing={"position_noise_sigma": 0.0,
+                                                            "velocity_noise_sigma": 0.0}), 13, 300)
 
 
 def test_one_uav_and_several_worlds_equal_the_reference() -> None:
