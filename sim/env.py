@@ -69,7 +69,7 @@ class SearchEnv:
         self._grid_index = np.tile(np.arange(E), U)
         # The visit grid's views the observation reads, kept in step with state.visits.
         self._visit_views = VisitViews(E, scenario.space.grid_shape)
-        self.backend = resolve_backend(backend, self.n_envs)
+        self.backend = resolve_backend(backend, self.n_envs, self.layout)
         self._compiled: Any = None
         self._compiled_events = False  # the compiled step's events are newer than _last_events
         if self.backend == "compiled":

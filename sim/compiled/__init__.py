@@ -9,7 +9,9 @@ it, and :func:`load_numba` is the one place that tries. Backends:
 
 - ``"numpy"``: the reference, any number of worlds;
 - ``"compiled"``: the numba kernels (ImportError naming the extra without numba);
-- ``"auto"`` (default): compiled when numba imports and ``n_envs <= AUTO_MAX_ENVS``, else numpy.
+- ``"auto"`` (default): compiled when numba imports and ``n_envs <= AUTO_MAX_ENVS``, else numpy
+  (numpy too, with a warning, if the observation layout changed and the kernels were not updated:
+  they write :data:`COMPILED_LAYOUT`).
 
 Kernels are cached on disk (``cache=True``): the first use on a machine compiles them
 (measured by ``swarmsearch bench env``, key ``compile_s``), later processes load them.
@@ -21,6 +23,9 @@ import importlib
 import logging
 from types import ModuleType
 
+from sim.observation import K_OBSTACLES, M_PEERS, ObservationLayout
+from sim.visits import N_BLOCKS
+
 BACKENDS = ("auto", "numpy", "compiled")
 #: Largest n_envs for which "auto" picks the compiled kernels: the largest batch measured, where
 #: they were still 1.4x (paper) to 1.9x (large) faster than numpy; there was no crossover from
@@ -28,6 +33,10 @@ BACKENDS = ("auto", "numpy", "compiled")
 AUTO_MAX_ENVS = 4096
 #: The install extra that brings numba.
 EXTRA = "swarmsearch[fast]"
+#: The observation layout the kernels write (sim/compiled/observe_kernel.py): version, part sizes.
+COMPILED_LAYOUT = (3, {"own_pos": 3, "own_vel": 3, "obstacles": 8 * K_OBSTACLES, "found_fraction": 1,
+                       "time_fraction": 1, "visit_patch": 27, "unvisited_dir": 6, "coverage_blocks": N_BLOCKS,
+                       "peers": 8 * M_PEERS})
 
 _log = logging.getLogger(__name__)
 
@@ -41,8 +50,16 @@ def load_numba() -> ModuleType | None:
         return None
 
 
-def resolve_backend(backend: str, n_envs: int) -> str:
-    """The backend that runs: ``"numpy"`` or ``"compiled"`` for a requested ``backend``."""
+def layout_supported(layout: ObservationLayout) -> bool:
+    """Whether the kernels write ``layout`` (:data:`COMPILED_LAYOUT`)."""
+    version, sizes = COMPILED_LAYOUT
+    return layout.version == version and dict(zip(layout.names, layout.sizes, strict=True)) == sizes
+
+
+def resolve_backend(backend: str, n_envs: int, layout: ObservationLayout | None = None) -> str:
+    """The backend that runs, ``"numpy"`` or ``"compiled"``, for a requested ``backend``;
+    ``layout`` (when given) must be one the kernels write for ``"compiled"``, and ``"auto"``
+    falls back to numpy with a warning when it is not."""
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "numpy":
@@ -54,5 +71,12 @@ def resolve_backend(backend: str, n_envs: int) -> str:
         return "numpy"
     if backend == "auto" and n_envs > AUTO_MAX_ENVS:
         return "numpy"
-    _log.debug("compiled backend for %d worlds", n_envs)
+    if layout is not None and not layout_supported(layout):
+        message = (f"the compiled kernels write observation layout {COMPILED_LAYOUT}, this build has version "
+                   f"{layout.version} {dict(zip(layout.names, layout.sizes, strict=True))}: update "
+                   "sim/compiled/observe_kernel.py")
+        if backend == "compiled":
+            raise NotImplementedError(message + " or use backend='numpy'")
+        _log.warning("%s; backend 'auto' runs numpy meanwhile", message)
+        return "numpy"
     return "compiled"

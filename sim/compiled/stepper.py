@@ -19,7 +19,8 @@ import operator
 import numpy as np
 
 from sim.actions import ActionSet
-from sim.compiled.observe_kernel import OBSTACLE_FEATURES, PEER_FEATURES, observe_worlds
+from sim.compiled import COMPILED_LAYOUT, layout_supported
+from sim.compiled.observe_kernel import observe_worlds
 from sim.compiled.step_kernel import baked_constants, discrete_displacement, motion_counts, step_worlds
 from sim.metrics import EpisodeTracker
 from sim.observation import K_OBSTACLES, M_PEERS, ObservationLayout
@@ -27,15 +28,13 @@ from sim.observation import _constants as _observation_constants
 from sim.scenario import Scenario
 from sim.sensing import standard_normal_f32
 from sim.state import MOTION_CODES, WorldState
-from sim.visits import BLOCKS_PER_AXIS, N_BLOCKS, VISIT_CODE_LUT, VisitViews
+from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT, VisitViews
 from sim.world import StepEvents
 
 _STATE_FIELDS = operator.attrgetter(*(f.name for f in dataclasses.fields(WorldState)))
 #: Layout parts the observation kernel writes, in the order it takes their starts.
 _PARTS = ("own_pos", "own_vel", "obstacles", "found_fraction", "time_fraction", "visit_patch", "unvisited_dir",
           "coverage_blocks", "peers")
-#: The observation layout the kernel writes.
-LAYOUT_VERSION = 3
 
 
 class CompiledStepper:
@@ -47,7 +46,9 @@ class CompiledStepper:
 
     def __init__(self, scenario: Scenario, n_envs: int, action_set: ActionSet, layout: ObservationLayout,
                  tracker: EpisodeTracker, views: VisitViews, ablate_avoidance: bool) -> None:
-        _check_layout(layout)
+        if not layout_supported(layout):
+            raise NotImplementedError(f"the compiled kernels write observation layout {COMPILED_LAYOUT}, not "
+                                      f"version {layout.version} {layout.names}")
         _check_cache()
         E, U, T, O = n_envs, scenario.n_uav, scenario.n_targets, scenario.n_obstacles
         uav, sensing = scenario.uav, scenario.sensing
@@ -163,15 +164,3 @@ def _check_cache() -> None:
     if codes != today or blocks != BLOCKS_PER_AXIS or not np.array_equal(lut, VISIT_CODE_LUT):
         raise RuntimeError("the cached numba kernels were compiled with other constants of sim/state.py or "
                            "sim/visits.py: delete sim/compiled/__pycache__ (or $NUMBA_CACHE_DIR) to recompile")
-
-
-def _check_layout(layout: ObservationLayout) -> None:
-    """The kernel writes observation layout :data:`LAYOUT_VERSION`; another is an error to fix here."""
-    expected = {"own_pos": 3, "own_vel": 3, "obstacles": OBSTACLE_FEATURES * K_OBSTACLES, "found_fraction": 1,
-                "time_fraction": 1, "visit_patch": 27, "unvisited_dir": 6, "coverage_blocks": N_BLOCKS,
-                "peers": PEER_FEATURES * M_PEERS}
-    got = dict(zip(layout.names, layout.sizes, strict=True))
-    if layout.version != LAYOUT_VERSION or got != expected:
-        raise NotImplementedError(f"the compiled backend writes observation layout {LAYOUT_VERSION} {expected}; "
-                                  f"this build has version {layout.version} {got}: use backend='numpy' or update "
-                                  "sim/compiled/observe_kernel.py")

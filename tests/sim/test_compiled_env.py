@@ -217,3 +217,15 @@ def test_pettingzoo_wrapper_gets_the_compiled_backend() -> None:
     assert env.search_env.backend == "compiled"
     parallel_api_test(env, num_cycles=200)
     assert SearchParallelEnv("paper", backend="numpy").search_env.backend == "numpy"
+
+
+def test_a_layout_the_kernels_do_not_write_falls_back_on_auto_and_fails_on_compiled(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    version, sizes = sim.compiled.COMPILED_LAYOUT
+    monkeypatch.setattr(sim.compiled, "COMPILED_LAYOUT", (version - 1, sizes))
+    scenario = load_scenario("paper")
+    with caplog.at_level("WARNING", logger="sim.compiled"):
+        assert SearchEnv(scenario).backend == "numpy"
+    assert "observe_kernel.py" in caplog.text
+    with pytest.raises(NotImplementedError, match="observation layout"):
+        SearchEnv(scenario, backend="compiled")
