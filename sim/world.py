@@ -225,7 +225,8 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     state.step += 1
     return StepEvents(moved=np.logical_or.reduce(disp != 0.0, axis=0).T, reflex=reflex.T, collided=collided.T,
                       border=border.T, visit_count=visit_count.T, newly_found=newly_found.transpose(2, 0, 1),
-                      new_targets=new_targets.T, all_found_now=all_found_now, displacement=disp.T, cell=cell.T)
+                      new_targets=new_targets.T, all_found_now=all_found_now,
+                      displacement=disp.copy().T, cell=cell.T)  # a copy: it must outlive an auto-reset
 
 
 def _count_visits(scenario: Scenario, c: _Constants, state: WorldState, pos: np.ndarray,

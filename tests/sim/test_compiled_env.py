@@ -62,10 +62,7 @@ def _lockstep(scenario: Scenario, seed: int, steps: int, policy: Policy = _rando
             _assert_same(x, y, f"step {t}: {name}")
         if t % 7 == 0 or "episode" in want[4]:  # the events are built on demand on the compiled path
             for name, value in vars(ref.last_events).items():
-                # The reference's events.displacement is a view of state.uav_vel, which an
-                # autoreset zeroes; the compiled events keep what was flown.
-                if name != "displacement" or "episode" not in want[4] or not kwargs.get("autoreset", True):
-                    _assert_same(getattr(fast.last_events, name), value, f"step {t}: events.{name}")
+                _assert_same(getattr(fast.last_events, name), value, f"step {t}: events.{name}")
         if t % 97 == 0:  # an extra observation draws the radar again on both
             _assert_same(fast.observe(), ref.observe(), f"step {t}: observe()")
         for name, value in vars(ref.state).items():
@@ -172,8 +169,9 @@ def test_without_autoreset_past_max_steps_equals_the_reference() -> None:
     _lockstep(scenario, 12, 300, hover_in_place, autoreset=False)
 
 
-def test_events_are_fresh_arrays_and_bad_actions_draw_nothing() -> None:
-    env = SearchEnv(load_scenario("paper"), seed=0, backend="compiled")
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_events_are_fresh_arrays_and_bad_actions_draw_nothing(backend: str) -> None:
+    env = SearchEnv(load_scenario("paper"), seed=0, backend=backend)
     env.reset()
     env.step(np.zeros((1, 4), np.int64))
     first = env.last_events

@@ -25,7 +25,7 @@ def _random_actions(env: SearchEnv, rng: np.random.Generator) -> np.ndarray:
 
 @pytest.mark.parametrize("name", ["paper", "large"])
 def test_incremental_visit_views_match_the_grid(name: str) -> None:
-    env = SearchEnv(load_scenario(name), n_envs=6, seed=2)
+    env = SearchEnv(load_scenario(name), n_envs=6, seed=2, backend="numpy")  # the reference's VisitViews
     env.reset()
     rng = np.random.default_rng(0)
     for _ in range(220):  # past max_steps: auto-resets happen too
@@ -73,7 +73,7 @@ def _plain_observation(env: SearchEnv, det_rng: np.random.Generator) -> np.ndarr
 
 @pytest.mark.parametrize("name", ["paper", "paper-random", "large"])
 def test_env_observations_equal_the_plain_builder(name: str) -> None:
-    env = SearchEnv(load_scenario(name), n_envs=5, seed=4)
+    env = SearchEnv(load_scenario(name), n_envs=5, seed=4, backend="numpy")
     env.reset()
     rng = np.random.default_rng(1)
     for t in range(40):
@@ -97,7 +97,7 @@ def test_state_memory_layout_changes_nothing() -> None:
         {"position": [3.0, 9.0, 1.5], "radius": 0.7, "motion": "random_walk", "speed": 0.2},
         {"position": [6.0, 4.0, 2.0], "radius": 0.5, "motion": "patrol", "speed": 0.1,
          "waypoints": [[4.0, 4.0, 2.0], [9.0, 4.0, 2.0]]}])
-    env = SearchEnv(scenario, n_envs=3, seed=0)
+    env = SearchEnv(scenario, n_envs=3, seed=0, backend="numpy")
     env.reset()
     fast, plain = env.state, _c_ordered(env.state)
     assert not plain.uav_pos.T.flags.c_contiguous and fast.uav_pos.T.flags.c_contiguous
@@ -115,8 +115,8 @@ def test_state_memory_layout_changes_nothing() -> None:
 @pytest.mark.parametrize("name", ["paper", "large"])
 def test_the_generator_is_consumed_the_same_way_whatever_the_actions(name: str) -> None:
     """Paired evaluation relies on it: motion and sensing draws have fixed shapes."""
-    a = SearchEnv(load_scenario(name), n_envs=3, seed=11, autoreset=False)
-    b = SearchEnv(load_scenario(name), n_envs=3, seed=11, autoreset=False)
+    a = SearchEnv(load_scenario(name), n_envs=3, seed=11, autoreset=False, backend="numpy")
+    b = SearchEnv(load_scenario(name), n_envs=3, seed=11, autoreset=False, backend="numpy")
     a.reset()
     b.reset()
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(2)
@@ -132,7 +132,7 @@ def test_patrols_that_differ_between_worlds_move_only_where_set() -> None:
     scenario = scenario_with("paper", obstacles=[
         {"position": [6.0, 4.0, 2.0], "radius": 0.5, "motion": "patrol", "speed": 0.1,
          "waypoints": [[4.0, 4.0, 2.0], [9.0, 4.0, 2.0]]}])
-    every, some = SearchEnv(scenario, n_envs=3, seed=0), SearchEnv(scenario, n_envs=3, seed=0)
+    every, some = (SearchEnv(scenario, n_envs=3, seed=0, backend="numpy") for _ in range(2))
     every.reset()
     some.reset()
     some.state.obstacle_motion[1, 0] = 0  # world 1: static (whole-row selection no longer applies)
