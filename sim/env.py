@@ -69,14 +69,37 @@ class SearchEnv:
         self._grid_index = np.tile(np.arange(E), U)
         # The visit grid's views the observation reads, kept in step with state.visits.
         self._visit_views = VisitViews(E, scenario.space.grid_shape)
-        self.backend = resolve_backend(backend, self.n_envs, self.layout)
+        self._backend_requested = backend
+        self._start_backend()
+
+    def _start_backend(self) -> None:
+        """Resolve ``backend`` and build the compiled stepper if it is the one."""
+        self.backend = resolve_backend(self._backend_requested, self.n_envs, self.layout)
         self._compiled: Any = None
         self._compiled_events = False  # the compiled step's events are newer than _last_events
         if self.backend == "compiled":
             from sim.compiled.stepper import CompiledStepper
 
-            self._compiled = CompiledStepper(scenario, E, self.action_set, self.layout, self.tracker,
-                                             self._visit_views, ablate_avoidance)
+            self._compiled = CompiledStepper(self.scenario, self.n_envs, self.action_set, self.layout, self.tracker,
+                                             self._visit_views, self.ablate_avoidance)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle (training checkpoints) without the compiled stepper: the unpickling process
+        chooses its backend again, so a checkpoint resumes with or without numba."""
+        state = self.__dict__.copy()
+        state["_last_events"] = self.last_events
+        for derived in ("_compiled", "_compiled_events", "backend"):
+            state.pop(derived, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        if "last_events" in state:  # pickled before the backends existed
+            state["_last_events"] = state.pop("last_events")
+        state.setdefault("_backend_requested", "auto")
+        self.__dict__.update(state)
+        self._visit_views.resync(self.state.visits)  # the compiled kernels keep only its public views
+        self._start_backend()
 
     @property
     def last_events(self) -> StepEvents | None:

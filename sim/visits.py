@@ -129,6 +129,14 @@ class VisitViews:
         self.blocks[env_index] = self._full_blocks
         self._column_seen.reshape(len(self.blocks), -1)[env_index] = False
 
+    def resync(self, visits: np.ndarray) -> None:
+        """Recompute every view from the grids ``visits`` (E, gx, gy, gz) themselves (after
+        an unpickle, or when another stepper kept only the public views up to date)."""
+        self.code[...] = visit_code(visits)
+        self.slabs[...] = unvisited_slabs(visits)
+        self.blocks[...] = unvisited_blocks(visits)
+        self._column_seen[...] = np.logical_or.reduce(visits.reshape(len(visits), -1, self._gz) > 0, axis=2).reshape(-1)
+
     def entered(self, visits: np.ndarray, cell: np.ndarray, first_visit: np.ndarray) -> None:
         """The UAVs' visits of this step are counted in ``visits`` (E, gx, gy, gz). cell (E,U)
         flat cell index within its grid (C order) of every UAV, flying or not; first_visit

@@ -6,6 +6,7 @@ and the backend is chosen as documented (numba missing is simulated through the 
 
 from __future__ import annotations
 
+import pickle
 from collections import Counter
 from collections.abc import Callable
 from typing import Any
@@ -227,3 +228,24 @@ def test_a_layout_the_kernels_do_not_write_falls_back_on_auto_and_fails_on_compi
     assert "observe_kernel.py" in caplog.text
     with pytest.raises(NotImplementedError, match="observation layout"):
         SearchEnv(scenario, backend="compiled")
+
+
+def test_a_pickled_env_resumes_on_whichever_backend_loads_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Training checkpoints pickle the env: one written on the compiled backend resumes on numpy
+    (a machine without numba) and goes on exactly as the original."""
+    env = SearchEnv(load_scenario("paper-random"), n_envs=3, seed=5, backend="auto")
+    assert env.backend == "compiled"
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        env.step(_random(env, rng))
+    blob = pickle.dumps(env)
+    monkeypatch.setattr(sim.compiled, "load_numba", lambda: None)
+    clone = pickle.loads(blob)
+    assert clone.backend == "numpy"
+    _assert_same(vars(clone.last_events), vars(env.last_events), "events survive the pickle")
+    for t in range(200):
+        actions = _random(env, rng)
+        for part, got, want in zip(("obs", "reward", "terminated", "truncated", "info"), clone.step(actions),
+                                   env.step(actions), strict=True):
+            _assert_same(got, want, f"step {t} after unpickling: {part}")
