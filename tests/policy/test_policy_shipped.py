@@ -32,3 +32,16 @@ def test_shipped_policy_loads_strictly_and_acts(name):
     result = evaluate(scenario, lambda: controller, episodes=20, seed=0)
     assert result.summary["success_rate"] >= 0.9
     assert result.summary["collisions_per_episode"] == 0.0
+
+
+@pytest.mark.parametrize("name", [n for n in shipped_policy_names() if n not in REQUIRED])
+def test_every_other_shipped_policy_loads_strictly_and_searches(name):
+    """Policies shipped beyond the required ones (``large``) load against their scenario and
+    find targets on a few seeded episodes (a loose bar: their figures are in the artifacts README)."""
+    scenario = load_scenario(name)
+    load_artifact(resolve_policy_path(name), scenario=scenario, strict_scenario=True,
+                  action_set=action_set_for(scenario.uav.action_set))
+    controller = RuntimeController.from_file(name, scenario)
+    result = evaluate(scenario, lambda: controller, episodes=8, seed=0, n_envs=8)
+    assert result.summary["success_rate"] >= 0.5
+    assert result.summary["collisions_per_episode"] <= 0.25
