@@ -23,6 +23,16 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 _PORTS = random.SystemRandom()  # port picking only; the fuzz itself is seeded
 
 
+def _terminate(proc: subprocess.Popen, timeout_s: float) -> None:
+    """SIGTERM, then SIGKILL if it has not exited within ``timeout_s``; waits for the exit."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=timeout_s)
+
+
 def free_udp_ports(n: int, tries: int = 200) -> int:
     """A base port b with b..b+n-1 all free on 127.0.0.1 right now (PX4's i-th port layout)."""
     for _ in range(tries):
@@ -100,12 +110,7 @@ class JsonChild:
                 self.proc.stdin.close()
                 self.proc.wait(timeout=timeout_s)
             except (subprocess.TimeoutExpired, OSError):
-                self.proc.send_signal(signal.SIGTERM)
-                try:
-                    self.proc.wait(timeout=timeout_s)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait(timeout=timeout_s)
+                _terminate(self.proc, timeout_s)
         self._reader.join(timeout=2.0)
         self._log.close()
         return int(self.proc.returncode)
@@ -130,12 +135,7 @@ class SitlProcess:
     def stop(self, timeout_s: float = 15.0) -> tuple[int, dict[str, Any]]:
         """SIGTERM (a clean stop writes the statistics); the exit code and the statistics."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=timeout_s)
+            _terminate(self.proc, timeout_s)
         self._log.close()
         stats = json.loads(self.stats_path.read_text()) if self.stats_path.is_file() else {}
         return int(self.proc.returncode), stats
