@@ -110,8 +110,8 @@ class VisitViews:
         self._gz = gz
         self._column_seen = np.zeros(n_envs * gx * gy, bool)
         self._column_block = column_blocks(grid_shape)
-        self._env_column = env_ids = np.arange(n_envs)[:, None] * (gx * gy)
-        self._env_block = env_ids // (gx * gy) * N_BLOCKS
+        self._env_column = np.arange(n_envs)[:, None] * (gx * gy)
+        self._env_block = np.arange(n_envs)[:, None] * N_BLOCKS
         # flat cell -> flat index of that cell in the padded code grid, and its x, y, z slabs
         ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
         self._padded_cell = (((ix + 1) * (gy + 2) + iy + 1) * (gz + 2) + iz + 1).ravel()
