@@ -51,6 +51,12 @@ class PPOConfig:
     anneal_uav_steps: when set, the learning rate falls linearly to 5% of ``lr`` and the
     entropy coefficient from ``ent_coef`` to ``ent_coef_final`` (default ``ent_coef``) over
     that many UAV-steps, then stays there.
+
+    team_reward: in [0, 1], the share of each UAV's training reward that is its team's mean
+    reward this step (over the UAVs flying at its start): 0 trains on eq. 19 per UAV as the
+    paper does, 1 on the team's mean alone. The paper pays r0 only to the UAV that finds a
+    target, so UAVs race for the same one; a share of the team's reward pays the others for
+    spreading out. Episode returns in the logs stay eq. 19's.
     """
 
     n_envs: int = 64
@@ -68,12 +74,29 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     hidden: tuple[int, ...] = (64, 64)
     central_critic: bool = False
+    team_reward: float = 0.0
     normalize_obs: bool = True
     scale_rewards: bool = True
     ablate_avoidance: bool = False
 
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.team_reward <= 1.0:
+            raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
+
     def to_dict(self) -> dict:
         return config_to_dict(self)
+
+
+def blend_team_reward(reward: np.ndarray, active: np.ndarray, share: float) -> np.ndarray:
+    """(E, U) rewards -> (1 - share) * own + share * mean over the env's ``active`` (E, U) UAVs.
+
+    Inactive UAVs keep their own reward (0 once crashed); an env with no active UAV is unchanged.
+    """
+    if share == 0.0:
+        return reward
+    n_active = active.sum(axis=1, keepdims=True)
+    team = np.where(active, reward, 0.0).sum(axis=1, keepdims=True) / np.maximum(n_active, 1)
+    return np.where(active, (1.0 - share) * reward + share * team, reward)
 
 
 class PPOTrainer(BatchedTrainer):
@@ -180,6 +203,7 @@ class PPOTrainer(BatchedTrainer):
             active = info["active"]
             uav_done = (terminated | truncated)[:, None] | ~self.env.state.uav_active
             buf["obs"][t], buf["actions"][t], buf["logp"][t], buf["values"][t] = obs_n, actions, logp, values
+            reward = blend_team_reward(reward, active, cfg.team_reward)
             buf["rewards"][t] = self._scale_reward(reward, active, uav_done)
             buf["dones"][t], buf["mask"][t] = uav_done, active
             if "episode" in info:

@@ -72,6 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper.add_argument("--anneal", type=int, metavar="UAV_STEPS",
                        help="ppo: anneal lr (to 5%%) and entropy coefficient over this many UAV-steps")
     hyper.add_argument("--central-critic", action="store_true", help="ppo: critic sees every UAV's observation")
+    hyper.add_argument("--team-reward", type=float, metavar="SHARE",
+                       help="ppo: share (0-1) of each UAV's training reward that is its team's mean reward (0)")
     hyper.add_argument("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper.add_argument("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper.add_argument("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
@@ -95,7 +97,8 @@ def _config(args: argparse.Namespace):
     else:
         extra = {"n_steps": args.n_steps, "epochs": args.epochs, "minibatches": args.minibatches,
                  "ent_coef": args.ent_coef, "ent_coef_final": args.ent_coef_final,
-                 "anneal_uav_steps": args.anneal, "central_critic": args.central_critic or None}
+                 "anneal_uav_steps": args.anneal, "central_critic": args.central_critic or None,
+                 "team_reward": args.team_reward}
         cls = PPOConfig
     given = {k: v for k, v in {**common, **extra}.items() if v is not None}
     return cls(**given)
