@@ -91,7 +91,8 @@ class DecisionMaker:
         self.safety = safety or safety_config_for(scenario)
         self.action_set = action_set_for(scenario.uav.action_set)
         self.greedy = greedy
-        self.rng = np.random.default_rng(seed)
+        # one stream per UAV: agents of a swarm share the seed but not their draws
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, uav]))
         self._mpu = scenario.space.meters_per_unit
         self._step_s = scenario.space.step_s
 

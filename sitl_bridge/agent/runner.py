@@ -62,6 +62,7 @@ class AgentOptions:
     on_complete: str = "hold"
     dry_run: bool = False
     greedy: bool = True
+    sample_seed: int = 0
     max_speed_m_s: float | None = None
     max_mission_s: float | None = None
     connect_timeout_s: float = 30.0
@@ -115,7 +116,8 @@ class AgentRunner:
         self.clock = clock
         self.events = events
         self.maker = DecisionMaker(scenario, policy, options.uav,
-                                   safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy)
+                                   safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy,
+                                   seed=options.sample_seed)
         self.tracker = ObstacleTracker(tracker_config_for(scenario))
         self.team = TeamKnowledge(scenario, options.uav)
         self.summary = AgentSummary(uav=options.uav)

@@ -53,7 +53,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-mission-s", type=float, default=None,
                         help="give up (and hold) after this many swarm seconds of search "
                         "(default: the scenario's max_steps * step_s)")
-    parser.add_argument("--sampled", action="store_true", help="sample actions instead of the greedy choice")
+    parser.add_argument("--sampled", action="store_true",
+                        help="draw actions from the policy's distribution instead of its most probable one "
+                        "(better for policies whose greedy choice loops, e.g. large: see policy/artifacts/README.md)")
+    parser.add_argument("--sample-seed", type=int, default=0,
+                        help="seed of --sampled's draws, combined with --uav (default 0)")
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
     parser.add_argument("--log", default=None, help="JSON-lines event log file (default: none)")
@@ -112,7 +116,8 @@ def run(args: argparse.Namespace) -> int:
                           multicast_scouting=False if args.no_multicast else None, lease_s=1.0)
     events = EventLog(Path(args.log) if args.log else None)
     options = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete,
-                           dry_run=args.dry_run, greedy=not args.sampled, max_speed_m_s=args.max_speed,
+                           dry_run=args.dry_run, greedy=not args.sampled,
+                           sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
                            max_mission_s=args.max_mission_s)
     _install_sigterm()
     try:

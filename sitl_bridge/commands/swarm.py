@@ -44,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what the UAVs do once every target is found (default hold)")
     parser.add_argument("--world-hz", type=float, default=10.0,
                         help="world-truth messages per simulated second, the report's resolution (default 10)")
+    parser.add_argument("--sampled", action="store_true",
+                        help="agents draw actions from the policy's distribution instead of the greedy choice, "
+                        "seeded from --seed and their UAV index")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
 
 
@@ -54,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy, speed=args.speed,
                          out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
-                         plots=not args.no_plots, agent_verbose=max(1, args.verbose))
+                         plots=not args.no_plots, agent_verbose=max(1, args.verbose),
+                         sampled=args.sampled)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

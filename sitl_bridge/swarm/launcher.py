@@ -68,6 +68,7 @@ class SwarmConfig:
     plots: bool = True
     stop_grace_s: float = 5.0
     agent_extra_args: tuple[str, ...] = ()
+    sampled: bool = False
 
 
 @dataclass
@@ -132,7 +133,8 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         "agent", "--uav", str(uav), "--scenario", config.scenario, "--policy", policy_path,
         "--connect", f"udpin://{host}:{port}", "--backend", config.backend, "--swarm-id", swarm_id,
         "--speed", str(config.speed), "--clock-epoch", repr(epoch), "--on-complete", config.on_complete,
-        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False), *config.agent_extra_args],
+        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False),
+        *(("--sampled", "--sample-seed", str(config.seed)) if config.sampled else ()), *config.agent_extra_args],
         verbose=config.agent_verbose)
 
 

@@ -113,3 +113,23 @@ def test_decision_turns_action_into_ned_velocity() -> None:
                          peers=[], visits=np.zeros(scenario.space.grid_shape, np.int32), found_targets=0, step=0)
     decision = maker.decide(inp)
     assert np.allclose(decision.safe_vel_ned_m_s, [0.0, scenario.speed_m_s, 0.0])
+
+
+def test_sampled_decisions_repeat_per_seed_and_uav_and_differ_between_uavs() -> None:
+    from policy.runtime import PolicyRuntime
+
+    scenario = scenario_with("paper-random")
+    policy = PolicyRuntime.from_file("paper-random")
+    inp = DecisionInputs(pos_ned_m=np.array([50.0, 50.0, -20.0]), vel_ned_m_s=np.zeros(3), obstacles=[],
+                         peers=[], visits=np.zeros(scenario.space.grid_shape, np.int32), found_targets=0, step=0)
+
+    def draws(uav: int, seed: int) -> list[int]:
+        maker = DecisionMaker(scenario, policy, uav, greedy=False, seed=seed)
+        return [int(maker.decide(inp).action) for _ in range(60)]
+
+    assert draws(1, seed=7) == draws(1, seed=7)
+    assert draws(1, seed=7) != draws(1, seed=8)
+    # Agents of one swarm share the seed, not their random streams.
+    first = DecisionMaker(scenario, policy, 1, greedy=False, seed=7).rng.random(8)
+    second = DecisionMaker(scenario, policy, 2, greedy=False, seed=7).rng.random(8)
+    assert not np.allclose(first, second)
