@@ -122,7 +122,10 @@ class PPOTrainer(BatchedTrainer):
 
     # ------------------------------------------------------------------ bookkeeping
     def identity(self) -> dict:
-        return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": self.config.to_dict()}
+        config = self.config.to_dict()
+        if config["team_reward"] == 0.0:  # runs without a team share resume checkpoints from before it existed
+            del config["team_reward"]
+        return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:
         return {

@@ -33,3 +33,12 @@ def test_team_share_zero_is_the_papers_per_uav_reward_and_full_share_is_the_mean
 def test_team_share_outside_zero_to_one_is_refused(share):
     with pytest.raises(ValueError, match="team_reward"):
         PPOConfig(team_reward=share)
+
+
+def test_a_run_without_a_team_share_keeps_its_earlier_identity(tiny_scenario):
+    from policy.train_fast import PPOTrainer
+
+    plain = PPOTrainer(tiny_scenario, PPOConfig(n_envs=2, n_steps=4), seed=0).identity()
+    assert "team_reward" not in plain["config"]
+    shared = PPOTrainer(tiny_scenario, PPOConfig(n_envs=2, n_steps=4, team_reward=0.5), seed=0).identity()
+    assert shared["config"]["team_reward"] == 0.5
