@@ -9,7 +9,12 @@ Order within a step (documented because reward terms depend on it):
 1. Obstacles and targets move (:func:`sim.motion.move_objects`).
 2. Each active UAV proposes ``pos + displacement``. If the proposed position comes within
    ``avoid_distance`` (d_s) of an obstacle's surface, kappa1 = 1 and the action is reversed
-   (eq. 14): the UAV flies ``pos - displacement`` instead.
+   (eq. 14): the UAV flies ``pos - displacement`` instead. If that reversed position comes
+   within d_s of an obstacle too (the paper leaves this case open; it happens when a moving
+   obstacle closes on a UAV that is already leaving), the UAV escapes instead: it flies its
+   step length straight away from the centre of the obstacle whose surface is nearest to its
+   current position (straight up if it sits on that centre), the agent's ``obstacle_escape``
+   (:mod:`sitl_bridge.agent.safety`). Either way kappa1 = 1.
 2b. With ``uav.peer_reflex``, other UAVs count as obstacles for the reflex too: an active UAV
    that moves, was not reversed in step 2, and whose proposed position comes within
    ``separation + avoid_distance`` of another active UAV's proposed position, and closer to
@@ -151,6 +156,25 @@ def _peer_reflex_t(old: np.ndarray, proposed: np.ndarray, disp: np.ndarray, acti
     return hit
 
 
+def _escape_t(old: np.ndarray, disp: np.ndarray, obstacles: np.ndarray, radius: np.ndarray,
+              cornered: np.ndarray) -> None:
+    """Step 2's escape, in place on ``disp`` (3,U,E) for the ``cornered`` (U,E) UAVs: their
+    step length straight away from the centre of the obstacle (3,O,E), radius (O,E), whose
+    surface is nearest to ``old`` (3,U,E); straight up when a UAV sits on that centre."""
+    surface = np.sqrt(pair_sq_distances_t(old, obstacles))
+    surface -= radius[None]
+    nearest = np.argmin(surface, axis=1)  # (U,E), the first on ties
+    centre = np.take_along_axis(obstacles, np.broadcast_to(nearest[None], old.shape), axis=1)
+    away = old - centre
+    norm = np.sqrt((away[0] * away[0] + away[1] * away[1]) + away[2] * away[2])
+    step = np.sqrt((disp[0] * disp[0] + disp[1] * disp[1]) + disp[2] * disp[2])
+    on_centre = norm <= 1e-9
+    escape = away / np.where(on_centre, 1.0, norm) * step
+    escape[:, on_centre] = 0.0
+    escape[2][on_centre] = step[on_centre]
+    np.copyto(disp, escape, where=cornered[None])
+
+
 def move_world_objects(size: np.ndarray, state: WorldState, rng: np.random.Generator) -> None:
     """Step 1 of :func:`step_world`: obstacles, then (if any move) targets, one step, in place.
     ``size`` (3,) is the space in world units. The autopilot server's world uses this too."""
@@ -186,6 +210,13 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
         if reflex.any():
             np.negative(disp, out=disp, where=reflex)
             proposed = old + disp
+            near = np.sqrt(pair_sq_distances_t(proposed, obstacles))
+            near -= radius[None]
+            cornered = np.logical_or.reduce(near <= scenario.uav.avoid_distance, axis=1)
+            cornered &= reflex
+            if cornered.any():
+                _escape_t(old, disp, obstacles, radius, cornered)
+                proposed = old + disp
     else:
         reflex = np.zeros(active.shape, bool)
     if c.peer_reflex_sq > 0:

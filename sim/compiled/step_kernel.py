@@ -188,6 +188,45 @@ def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarr
             for j in range(3):
                 disp[u, j] = -disp[u, j]
                 proposed[u, j] = old[e, u, j] + disp[u, j]
+            if _near_obstacle(e, proposed[u, 0], proposed[u, 1], proposed[u, 2], obstacle_pos, obstacle_radius,
+                              avoid):
+                _escape(e, u, old, obstacle_pos, obstacle_radius, disp, proposed)
+
+
+@njit(cache=True)
+def _near_obstacle(e: int, x: float, y: float, z: float, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
+                   avoid: float) -> bool:
+    """Whether (x, y, z) lies within ``avoid`` of an obstacle surface of world e."""
+    near = False
+    for o in range(obstacle_pos.shape[1]):
+        surface = math.sqrt(_sq(x, y, z, obstacle_pos[e, o, 0], obstacle_pos[e, o, 1],
+                                obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
+        near |= surface <= avoid
+    return near
+
+
+@njit(cache=True)
+def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
+            disp: np.ndarray, proposed: np.ndarray) -> None:
+    """Step 2's escape for UAV u of world e (:func:`sim.world._escape_t`): its step length
+    straight away from the centre of the obstacle whose surface is nearest (up if on it)."""
+    best, nearest = math.inf, 0
+    for o in range(obstacle_pos.shape[1]):
+        surface = math.sqrt(_sq(old[e, u, 0], old[e, u, 1], old[e, u, 2], obstacle_pos[e, o, 0],
+                                obstacle_pos[e, o, 1], obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
+        if surface < best:
+            best, nearest = surface, o
+    ax = old[e, u, 0] - obstacle_pos[e, nearest, 0]
+    ay = old[e, u, 1] - obstacle_pos[e, nearest, 1]
+    az = old[e, u, 2] - obstacle_pos[e, nearest, 2]
+    norm = math.sqrt((ax * ax + ay * ay) + az * az)
+    step = math.sqrt((disp[u, 0] * disp[u, 0] + disp[u, 1] * disp[u, 1]) + disp[u, 2] * disp[u, 2])
+    if norm <= 1e-9:
+        disp[u, 0], disp[u, 1], disp[u, 2] = 0.0, 0.0, step
+    else:
+        disp[u, 0], disp[u, 1], disp[u, 2] = ax / norm * step, ay / norm * step, az / norm * step
+    for j in range(3):
+        proposed[u, j] = old[e, u, j] + disp[u, j]
 
 
 @njit(cache=True)

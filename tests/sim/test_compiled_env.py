@@ -249,3 +249,21 @@ def test_a_pickled_env_resumes_on_whichever_backend_loads_it(monkeypatch: pytest
         for part, got, want in zip(("obs", "reward", "terminated", "truncated", "info"), clone.step(actions),
                                    env.step(actions), strict=True):
             _assert_same(got, want, f"step {t} after unpickling: {part}")
+
+
+def test_reflex_escapes_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fast moving obstacles and a wide d_s corner UAVs often: the escape branch of step 2."""
+    import sim.world
+
+    escapes = Counter[str]()
+    reference_escape = sim.world._escape_t
+
+    def counting_escape(old, disp, obstacles, radius, cornered):
+        escapes["uavs"] += int(cornered.sum())
+        reference_escape(old, disp, obstacles, radius, cornered)
+
+    monkeypatch.setattr(sim.world, "_escape_t", counting_escape)
+    scenario = scenario_with("paper-random", uav={"avoid_distance": 0.8},
+                             random_layout={"n_obstacles": 6, "n_moving_obstacles": 6, "moving_obstacle_speed": 0.3})
+    _lockstep(scenario, 14, 800)
+    assert escapes["uavs"] >= 20

@@ -45,6 +45,28 @@ def test_reflex_reverses_the_action_near_an_obstacle() -> None:
     assert np.allclose(state.uav_pos[0, 0], [5.0, 4.8, 1.5])
 
 
+def test_reflex_escapes_when_the_reversed_move_is_no_safer() -> None:
+    # Surface 0.15 away, beside the UAV: +x and -x both end 0.192 from it (within d_s = 0.2).
+    # Reversing would keep the UAV at the obstacle; it flies its step straight away instead.
+    s = _one_uav([{"position": [5.0, 5.45, 1.5], "radius": 0.3}])
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0.2, 0.0, 0.0]]]), np.random.default_rng(0))
+    assert ev.reflex[0, 0] and ev.moved[0, 0] and not ev.collided[0, 0]
+    assert np.allclose(state.uav_pos[0, 0], [5.0, 4.8, 1.5])
+    assert np.allclose(ev.displacement[0, 0], [0.0, -0.2, 0.0])
+
+
+def test_escape_from_an_obstacle_closing_in_avoids_the_collision_a_reversal_causes() -> None:
+    # The case met in evaluation: a UAV climbing away from a moving obstacle just below it.
+    # The climb ends within d_s of the (moved) obstacle; its reversal would dive into it.
+    s = _one_uav([{"position": [4.76, 5.1, 1.16], "radius": 0.5}], starts=[[5.0, 5.0, 1.6]])
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0.0, 0.0, 0.2]]]), np.random.default_rng(0))
+    assert ev.reflex[0, 0] and not ev.collided[0, 0] and state.uav_active[0, 0]
+    away = np.array([0.24, -0.1, 0.44])
+    assert np.allclose(ev.displacement[0, 0], 0.2 * away / np.linalg.norm(away))
+
+
 def test_no_reflex_when_far_and_collision_without_reflex() -> None:
     s = _one_uav([{"position": [5.0, 5.8, 1.5], "radius": 0.5}])
     state = _world(s)
