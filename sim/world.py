@@ -13,8 +13,9 @@ Order within a step (documented because reward terms depend on it):
    within d_s of an obstacle too (the paper leaves this case open; it happens when a moving
    obstacle closes on a UAV that is already leaving), the UAV escapes instead: it flies its
    step length straight away from the centre of the obstacle whose surface is nearest to its
-   current position (straight up if it sits on that centre), the agent's ``obstacle_escape``
-   (:mod:`sitl_bridge.agent.safety`). Either way kappa1 = 1.
+   current position (straight up if it sits on that centre), less any component that would
+   leave the space (the agent's ``obstacle_escape`` then its geofence,
+   :mod:`sitl_bridge.agent.safety`). Either way kappa1 = 1.
 2b. With ``uav.peer_reflex``, other UAVs count as obstacles for the reflex too: an active UAV
    that moves, was not reversed in step 2, and whose proposed position comes within
    ``separation + avoid_distance`` of another active UAV's proposed position, and closer to
@@ -157,10 +158,11 @@ def _peer_reflex_t(old: np.ndarray, proposed: np.ndarray, disp: np.ndarray, acti
 
 
 def _escape_t(old: np.ndarray, disp: np.ndarray, obstacles: np.ndarray, radius: np.ndarray,
-              cornered: np.ndarray) -> None:
+              cornered: np.ndarray, size_t: np.ndarray) -> None:
     """Step 2's escape, in place on ``disp`` (3,U,E) for the ``cornered`` (U,E) UAVs: their
     step length straight away from the centre of the obstacle (3,O,E), radius (O,E), whose
-    surface is nearest to ``old`` (3,U,E); straight up when a UAV sits on that centre."""
+    surface is nearest to ``old`` (3,U,E); straight up when a UAV sits on that centre. A
+    component that would take the UAV out of the space (``size_t`` (3,1,1)) is dropped."""
     surface = np.sqrt(pair_sq_distances_t(old, obstacles))
     surface -= radius[None]
     nearest = np.argmin(surface, axis=1)  # (U,E), the first on ties
@@ -172,6 +174,8 @@ def _escape_t(old: np.ndarray, disp: np.ndarray, obstacles: np.ndarray, radius: 
     escape = away / np.where(on_centre, 1.0, norm) * step
     escape[:, on_centre] = 0.0
     escape[2][on_centre] = step[on_centre]
+    reached = old + escape
+    escape[(reached < 0.0) | (reached >= size_t)] = 0.0
     np.copyto(disp, escape, where=cornered[None])
 
 
@@ -215,7 +219,7 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
             cornered = np.logical_or.reduce(near <= scenario.uav.avoid_distance, axis=1)
             cornered &= reflex
             if cornered.any():
-                _escape_t(old, disp, obstacles, radius, cornered)
+                _escape_t(old, disp, obstacles, radius, cornered, c.size_t)
                 proposed = old + disp
     else:
         reflex = np.zeros(active.shape, bool)

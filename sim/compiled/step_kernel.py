@@ -165,10 +165,11 @@ def _move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: 
 
 @njit(cache=True)
 def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarray, obstacle_pos: np.ndarray,
-             obstacle_radius: np.ndarray, avoid: float, reflex_on: bool, disp: np.ndarray, proposed: np.ndarray,
-             reflex: np.ndarray) -> None:
-    """Step 2 for world e: crashed UAVs do not move, proposals near an obstacle are reversed.
-    disp, proposed (U,3) scratch; reflex (E,U) written."""
+             obstacle_radius: np.ndarray, avoid: float, reflex_on: bool, size: np.ndarray, disp: np.ndarray,
+             proposed: np.ndarray, reflex: np.ndarray) -> None:
+    """Step 2 for world e: crashed UAVs do not move, proposals near an obstacle are reversed
+    (or escape, :func:`_escape`). size (3,) the space; disp, proposed (U,3) scratch; reflex (E,U)
+    written."""
     n_obstacles = obstacle_pos.shape[1]
     for u in range(old.shape[1]):
         flying = 1.0 if active[e, u] else 0.0
@@ -190,7 +191,7 @@ def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarr
                 proposed[u, j] = old[e, u, j] + disp[u, j]
             if _near_obstacle(e, proposed[u, 0], proposed[u, 1], proposed[u, 2], obstacle_pos, obstacle_radius,
                               avoid):
-                _escape(e, u, old, obstacle_pos, obstacle_radius, disp, proposed)
+                _escape(e, u, old, obstacle_pos, obstacle_radius, size, disp, proposed)
 
 
 @njit(cache=True)
@@ -207,9 +208,10 @@ def _near_obstacle(e: int, x: float, y: float, z: float, obstacle_pos: np.ndarra
 
 @njit(cache=True)
 def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
-            disp: np.ndarray, proposed: np.ndarray) -> None:
+            size: np.ndarray, disp: np.ndarray, proposed: np.ndarray) -> None:
     """Step 2's escape for UAV u of world e (:func:`sim.world._escape_t`): its step length
-    straight away from the centre of the obstacle whose surface is nearest (up if on it)."""
+    straight away from the centre of the obstacle whose surface is nearest (up if on it), less
+    any component that would leave the space (3,)."""
     best, nearest = math.inf, 0
     for o in range(obstacle_pos.shape[1]):
         surface = math.sqrt(_sq(old[e, u, 0], old[e, u, 1], old[e, u, 2], obstacle_pos[e, o, 0],
@@ -226,6 +228,9 @@ def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_
     else:
         disp[u, 0], disp[u, 1], disp[u, 2] = ax / norm * step, ay / norm * step, az / norm * step
     for j in range(3):
+        reached = old[e, u, j] + disp[u, j]
+        if reached < 0.0 or reached >= size[j]:
+            disp[u, j] = 0.0
         proposed[u, j] = old[e, u, j] + disp[u, j]
 
 
@@ -449,8 +454,8 @@ def step_worlds(world: tuple, displacement: np.ndarray, draws: tuple, params: tu
     for e in range(E):
         for u in range(U):
             active[e, u] = uav_active[e, u]
-        _propose(e, displacement, uav_pos, active, obstacle_pos, obstacle_radius, avoid, reflex_on, disp, proposed,
-                 reflex)
+        _propose(e, displacement, uav_pos, active, obstacle_pos, obstacle_radius, avoid, reflex_on, size, disp,
+                 proposed, reflex)
         if peer_sq > 0:
             _peer_reflex(e, uav_pos, active, peer_sq, disp, proposed, reflex)
         _fly(e, uav_pos, uav_vel, active, size, disp, proposed, border, moved, flown)

@@ -258,12 +258,14 @@ def test_reflex_escapes_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> 
     escapes = Counter[str]()
     reference_escape = sim.world._escape_t
 
-    def counting_escape(old, disp, obstacles, radius, cornered):
+    def counting_escape(old, disp, obstacles, radius, cornered, size_t):
         escapes["uavs"] += int(cornered.sum())
-        reference_escape(old, disp, obstacles, radius, cornered)
+        reference_escape(old, disp, obstacles, radius, cornered, size_t)
+        step = np.sqrt((disp * disp).sum(axis=0))
+        escapes["cut_at_the_border"] += int((cornered & (step < 0.2 - 1e-9)).sum())
 
     monkeypatch.setattr(sim.world, "_escape_t", counting_escape)
     scenario = scenario_with("paper-random", uav={"avoid_distance": 0.8},
                              random_layout={"n_obstacles": 6, "n_moving_obstacles": 6, "moving_obstacle_speed": 0.3})
     _lockstep(scenario, 14, 800)
-    assert escapes["uavs"] >= 20
+    assert escapes["uavs"] >= 20 and escapes["cut_at_the_border"] >= 3

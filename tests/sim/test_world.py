@@ -202,3 +202,15 @@ def test_time_limit_truncates_and_costs_r6() -> None:
             assert np.all(reward < -0.9), "each step past T costs delta5 * r6 = -1"
     assert trunc.all() and not term.any()
     assert info["episode"]["success"].tolist() == [False, False]
+
+
+def test_escape_keeps_inside_the_space() -> None:
+    # Cornered under the ceiling (z < 3) by an obstacle below: +x and -x both end within d_s.
+    # The escape points mostly up; that part would leave the space and is dropped, so the UAV
+    # slides sideways away from the obstacle instead of being reset by the border rule.
+    s = _one_uav([{"position": [4.9, 5.0, 2.35], "radius": 0.45}], starts=[[5.0, 5.0, 2.9]])
+    state = _world(s)
+    ev = step_world(s, state, np.array([[[0.2, 0.0, 0.0]]]), np.random.default_rng(0))
+    assert ev.reflex[0, 0] and not ev.border[0, 0] and not ev.collided[0, 0]
+    away = np.array([0.1, 0.0, 0.55])
+    assert np.allclose(ev.displacement[0, 0], [0.2 * away[0] / np.linalg.norm(away), 0.0, 0.0])
