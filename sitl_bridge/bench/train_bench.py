@@ -21,6 +21,7 @@ import json
 import logging
 import os
 import platform
+import time
 from pathlib import Path
 
 HELP = "training figures: time to 99 %% success, throughput, greedy evaluation (issue 3)"
@@ -45,8 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-seconds", type=float, default=300.0,
                         help="wall-clock training budget per algorithm, seconds (default 300)")
     parser.add_argument("--eval-episodes", type=int, default=1000, help="greedy evaluation episodes (default 1000)")
-    parser.add_argument("--out", default="runs/bench-train",
-                        help="folder for the run folders (default runs/bench-train)")
+    parser.add_argument("--out", default=None,
+                        help="folder for the run folders (default runs/bench-train-<scenario>-<time>, "
+                        "a new one each run)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
@@ -80,13 +82,15 @@ def run(args: argparse.Namespace) -> int:
     from sitl_bridge.commands import train
 
     algos = args.algo or list(ALGOS)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out) if args.out else Path("runs") / f"bench-train-{Path(args.scenario).stem}-{stamp}"
     report: dict = {"scenario": args.scenario, "seed": args.seed, "max_seconds": args.max_seconds,
                     "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                 "python": platform.python_version()},
                     "algos": {}}
     for algo in algos:
         log.info("training %s on %s for at most %.0f s", algo, args.scenario, args.max_seconds)
-        summary = train.train(_train_args(args, algo, Path(args.out) / algo))
+        summary = train.train(_train_args(args, algo, out / algo))
         report["algos"][algo] = _figures(summary)
     if args.json:
         print(json.dumps(report, indent=2))  # noqa: T201
