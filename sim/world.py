@@ -112,12 +112,18 @@ def pair_sq_distances_t(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return total
 
 
+def _surface_t(points: np.ndarray, obstacles: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Distance (A, O, E) from points (3, A, E) to obstacle surfaces (3, O, E) / (O, E),
+    world-last; <= 0 inside."""
+    surface = np.sqrt(pair_sq_distances_t(points, obstacles))
+    surface -= radius[None]
+    return surface
+
+
 def obstacle_surface_distance(pos: np.ndarray, obstacle_pos: np.ndarray,
                               obstacle_radius: np.ndarray) -> np.ndarray:
     """Distance from UAVs (E,U,3) to obstacle surfaces (E,O,3)/(E,O): (E,U,O), <= 0 inside."""
-    surface = np.sqrt(pair_sq_distances_t(pos.T, obstacle_pos.T))
-    surface -= obstacle_radius.T[None]
-    return surface.transpose(2, 0, 1)
+    return _surface_t(pos.T, obstacle_pos.T, obstacle_radius.T).transpose(2, 0, 1)
 
 
 def _uav_separation_hits(pos: np.ndarray, active: np.ndarray, separation: float) -> np.ndarray:
@@ -163,9 +169,7 @@ def _escape_t(old: np.ndarray, disp: np.ndarray, obstacles: np.ndarray, radius: 
     step length straight away from the centre of the obstacle (3,O,E), radius (O,E), whose
     surface is nearest to ``old`` (3,U,E); straight up when a UAV sits on that centre. A
     component that would take the UAV out of the space (``size_t`` (3,1,1)) is dropped."""
-    surface = np.sqrt(pair_sq_distances_t(old, obstacles))
-    surface -= radius[None]
-    nearest = np.argmin(surface, axis=1)  # (U,E), the first on ties
+    nearest = np.argmin(_surface_t(old, obstacles, radius), axis=1)  # (U,E), the first on ties
     centre = np.take_along_axis(obstacles, np.broadcast_to(nearest[None], old.shape), axis=1)
     away = old - centre
     norm = np.sqrt((away[0] * away[0] + away[1] * away[1]) + away[2] * away[2])
@@ -207,16 +211,13 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     disp = np.multiply(displacement.T, active, order="C")  # crashed UAVs do not move
     proposed = old + disp
     if reflex_enabled and n_obstacles:
-        near = np.sqrt(pair_sq_distances_t(proposed, obstacles))
-        near -= radius[None]
-        reflex = np.logical_or.reduce(near <= scenario.uav.avoid_distance, axis=1)
+        avoid = scenario.uav.avoid_distance
+        reflex = np.logical_or.reduce(_surface_t(proposed, obstacles, radius) <= avoid, axis=1)
         reflex &= np.logical_or.reduce(disp != 0.0, axis=0)
         if reflex.any():
             np.negative(disp, out=disp, where=reflex)
             proposed = old + disp
-            near = np.sqrt(pair_sq_distances_t(proposed, obstacles))
-            near -= radius[None]
-            cornered = np.logical_or.reduce(near <= scenario.uav.avoid_distance, axis=1)
+            cornered = np.logical_or.reduce(_surface_t(proposed, obstacles, radius) <= avoid, axis=1)
             cornered &= reflex
             if cornered.any():
                 _escape_t(old, disp, obstacles, radius, cornered, c.size_t)

@@ -170,7 +170,6 @@ def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarr
     """Step 2 for world e: crashed UAVs do not move, proposals near an obstacle are reversed
     (or escape, :func:`_escape`). size (3,) the space; disp, proposed (U,3) scratch; reflex (E,U)
     written."""
-    n_obstacles = obstacle_pos.shape[1]
     for u in range(old.shape[1]):
         flying = 1.0 if active[e, u] else 0.0
         moving = False
@@ -178,12 +177,8 @@ def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarr
             disp[u, j] = displacement[e, u, j] * flying
             proposed[u, j] = old[e, u, j] + disp[u, j]
             moving |= disp[u, j] != 0.0
-        near = False
-        if reflex_on:
-            for o in range(n_obstacles):
-                surface = math.sqrt(_sq(proposed[u, 0], proposed[u, 1], proposed[u, 2], obstacle_pos[e, o, 0],
-                                        obstacle_pos[e, o, 1], obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
-                near |= surface <= avoid
+        near = reflex_on and _near_obstacle(e, proposed[u, 0], proposed[u, 1], proposed[u, 2], obstacle_pos,
+                                            obstacle_radius, avoid)
         reflex[e, u] = near and moving
         if near and moving:
             for j in range(3):
@@ -195,14 +190,20 @@ def _propose(e: int, displacement: np.ndarray, old: np.ndarray, active: np.ndarr
 
 
 @njit(cache=True)
+def _surface(e: int, o: int, x: float, y: float, z: float, obstacle_pos: np.ndarray,
+             obstacle_radius: np.ndarray) -> float:
+    """Distance from (x, y, z) to the surface of obstacle o of world e (<= 0 inside)."""
+    return math.sqrt(_sq(x, y, z, obstacle_pos[e, o, 0], obstacle_pos[e, o, 1], obstacle_pos[e, o, 2])) \
+        - obstacle_radius[e, o]
+
+
+@njit(cache=True)
 def _near_obstacle(e: int, x: float, y: float, z: float, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
-                   avoid: float) -> bool:
-    """Whether (x, y, z) lies within ``avoid`` of an obstacle surface of world e."""
+                   within: float) -> bool:
+    """Whether (x, y, z) lies within ``within`` of an obstacle surface of world e."""
     near = False
     for o in range(obstacle_pos.shape[1]):
-        surface = math.sqrt(_sq(x, y, z, obstacle_pos[e, o, 0], obstacle_pos[e, o, 1],
-                                obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
-        near |= surface <= avoid
+        near |= _surface(e, o, x, y, z, obstacle_pos, obstacle_radius) <= within
     return near
 
 
@@ -214,8 +215,7 @@ def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_
     any component that would leave the space (3,)."""
     best, nearest = math.inf, 0
     for o in range(obstacle_pos.shape[1]):
-        surface = math.sqrt(_sq(old[e, u, 0], old[e, u, 1], old[e, u, 2], obstacle_pos[e, o, 0],
-                                obstacle_pos[e, o, 1], obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
+        surface = _surface(e, o, old[e, u, 0], old[e, u, 1], old[e, u, 2], obstacle_pos, obstacle_radius)
         if surface < best:
             best, nearest = surface, o
     ax = old[e, u, 0] - obstacle_pos[e, nearest, 0]
@@ -286,11 +286,7 @@ def _collide(e: int, pos: np.ndarray, active: np.ndarray, obstacle_pos: np.ndarr
     """Step 4 for world e: inside an obstacle or within the separation of another active UAV."""
     U = pos.shape[1]
     for u in range(U):
-        hit = False
-        for o in range(obstacle_pos.shape[1]):
-            surface = math.sqrt(_sq(pos[e, u, 0], pos[e, u, 1], pos[e, u, 2], obstacle_pos[e, o, 0],
-                                    obstacle_pos[e, o, 1], obstacle_pos[e, o, 2])) - obstacle_radius[e, o]
-            hit |= surface <= 0.0
+        hit = _near_obstacle(e, pos[e, u, 0], pos[e, u, 1], pos[e, u, 2], obstacle_pos, obstacle_radius, 0.0)
         if U > 1 and separation_sq > 0:
             for j in range(U):
                 if j != u and active[e, j] and _sq(pos[e, u, 0], pos[e, u, 1], pos[e, u, 2], pos[e, j, 0],
