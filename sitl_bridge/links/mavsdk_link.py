@@ -33,6 +33,7 @@ from sitl_bridge.links.state import LinkMonitor, TelemetryStore
 from sitl_bridge.links.urls import parse_link_url
 
 log = logging.getLogger(__name__)
+COMMAND_ATTEMPTS = 3  # calls of one action or offboard command that ends in TIMEOUT
 core_log = logging.getLogger("mavsdk.core")
 
 _AUTOPILOT_NAMES = {0: "unknown", 1: "px4", 2: "ardupilot", 3: "generic"}
@@ -187,10 +188,18 @@ class MavsdkLink(AutopilotLink):
 
         if func is None or self._mavsdk is None:
             raise LinkError(f"mavsdk link: {what} needs a connected link (call connect first)")
-        try:
-            return func(*args)
-        except (ActionError, OffboardError) as exc:
-            raise CommandRejectedError(f"mavsdk link: {what} failed: {exc.result.name}") from None
+        # MAVSDK resends a command a few times before it reports TIMEOUT; on a lossy link that
+        # can still fail, so a timed-out call (every one used here is idempotent) is repeated.
+        for attempt in range(1, COMMAND_ATTEMPTS + 1):
+            try:
+                return func(*args)
+            except (ActionError, OffboardError) as exc:
+                result = exc.result.name
+                if result != "TIMEOUT" or attempt == COMMAND_ATTEMPTS:
+                    raise CommandRejectedError(f"mavsdk link: {what} failed: {result}"
+                                               + (f" ({attempt} attempts)" if attempt > 1 else "")) from None
+                log.warning("mavsdk link: %s timed out (attempt %d of %d); sending it again",
+                            what, attempt, COMMAND_ATTEMPTS)
 
     def arm(self, timeout_s: float = 10.0) -> None:
         if self.telemetry().armed:
