@@ -2,7 +2,7 @@
 becomes a controller factory (:func:`resolve_controller`, the one place to extend).
 
 Trained policies act through :class:`policy.policy_controller.RuntimeController` (the numpy
-:class:`policy.runtime.PolicyRuntime`, no torch), checked against the scenario when loaded.
+:class:`policy.runtime.numpy_runtime.PolicyRuntime`, no torch), checked against the scenario when loaded.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ MODES = ("greedy", "sampled")
 
 
 def _shipped_policy_names() -> list[str]:
-    from policy.artifact import shipped_policy_names
+    from policy.runtime.artifact import shipped_policy_names
 
     return shipped_policy_names()
 

@@ -21,8 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from policy.metrics_log import column
 from policy.rollout import Trajectory
+from policy.train.metrics_log import column
 
 UAV_COLOURS = plt.get_cmap("tab10").colors
 

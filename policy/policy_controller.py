@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.runtime import PolicyRuntime
+from policy.runtime.numpy_runtime import PolicyRuntime
 from sim.env import SearchEnv
 from sim.scenario import Scenario
 

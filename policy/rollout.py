@@ -1,6 +1,6 @@
 """Fly a policy on seeded episodes: evaluation figures for the artifact and trajectories for
 the plots. Torch-free: ``act`` is any callable obs (E, U, D) -> actions, for example a
-:class:`policy.runtime.PolicyRuntime`'s ``act``.
+:class:`policy.runtime.numpy_runtime.PolicyRuntime`'s ``act``.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ from sim.geo import GeoOrigin, world_to_ned_m
 from sim.scenario import Scenario
 from sitl_bridge.agent.safety import SafetyConfig
 from sitl_bridge.links.base import AutopilotLink, LinkError
-from sitl_bridge.links.urls import parse_link_url
+from sitl_bridge.mavlink.urls import parse_link_url
 
 #: Default largest distance, metres, between the vehicle and where the scenario expects it.
 DEFAULT_MAX_HOME_OFFSET_M = 15.0

@@ -37,14 +37,14 @@ import numpy as np
 
 from sim.geo import world_to_ned_m
 from sim.scenario import Scenario
-from sitl_bridge.agent.clock import SwarmClock
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
 from sitl_bridge.agent.eventlog import EventLog
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate
-from sitl_bridge.bus import SwarmBus
+from sitl_bridge.agent.swarm_clock import SwarmClock
+from sitl_bridge.agent.team import TeamKnowledge
+from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
-from sitl_bridge.links.flight import ensure_airborne
-from sitl_bridge.team import TeamKnowledge
+from sitl_bridge.links.sequences import ensure_airborne
 from sitl_bridge.tracking import ObstacleTracker
 from sitl_bridge.tracking.config import tracker_config_for
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_bridge.autopilot import flight
+from sitl_bridge.autopilot import flight_logic as flight
 from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
 from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import ParamTable

@@ -18,10 +18,10 @@ from sim.geo import GeoOrigin
 from sitl_bridge.autopilot import commands
 from sitl_bridge.autopilot.autopilot import Autopilot
 from sitl_bridge.autopilot.encoders import MessageBuilder
-from sitl_bridge.autopilot.framing import RejectCounters
 from sitl_bridge.autopilot.modes import mode_from_custom_mode
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
+from sitl_bridge.mavlink.framing import RejectCounters
 
 log = logging.getLogger(__name__)
 

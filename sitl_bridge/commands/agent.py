@@ -82,17 +82,17 @@ def _install_sigterm() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from policy.runtime import PolicyRuntime
+    from policy.runtime.numpy_runtime import PolicyRuntime
     from sim.actions import action_set_for
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
-    from sitl_bridge.agent.clock import SwarmClock
     from sitl_bridge.agent.eventlog import EventLog
     from sitl_bridge.agent.runner import AgentOptions, AgentRunner
-    from sitl_bridge.bus import SwarmBus
-    from sitl_bridge.bus_config import BusError, zenoh_config
+    from sitl_bridge.agent.swarm_clock import SwarmClock
+    from sitl_bridge.bus.config import BusError, zenoh_config
+    from sitl_bridge.bus.session import SwarmBus
+    from sitl_bridge.bus.wire import DEFAULT_LIMITS, MessageLimits
     from sitl_bridge.links.factory import make_link
-    from sitl_bridge.wire import DEFAULT_LIMITS, MessageLimits
 
     scenario = load_scenario(args.scenario)
     if not 0 <= args.uav < scenario.n_uav:

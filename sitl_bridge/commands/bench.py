@@ -1,6 +1,6 @@
 """``swarmsearch bench BENCHMARK``: the performance figures the issues ask for.
 
-Each sub-benchmark is a module (usually under :mod:`sitl_bridge.bench`) exposing ``HELP``,
+Each sub-benchmark is a module (usually under :mod:`sitl_bridge.tools.bench`) exposing ``HELP``,
 optional ``DESCRIPTION``, ``add_arguments(parser)`` and ``run(args) -> int``, with its heavy
 imports inside ``run``, exactly like a top-level command. Adding one is one line in
 :data:`BENCHMARKS`.
@@ -19,11 +19,11 @@ examples:
 
 #: sub-benchmark name -> module path. Order is the order ``--help`` lists them in.
 BENCHMARKS: dict[str, str] = {
-    "env": "sitl_bridge.bench.env_bench",
-    "sitl": "sitl_bridge.bench.sitl_bench",
-    "agent": "sitl_bridge.bench.agent_bench",
-    "tracking": "sitl_bridge.bench.tracking_bench",
-    "train": "sitl_bridge.bench.train_bench",
+    "env": "sitl_bridge.tools.bench.env_bench",
+    "sitl": "sitl_bridge.tools.bench.sitl_bench",
+    "agent": "sitl_bridge.tools.bench.agent_bench",
+    "tracking": "sitl_bridge.tools.bench.tracking_bench",
+    "train": "sitl_bridge.tools.bench.train_bench",
 }
 
 

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sitl_bridge.fuzz.campaign import FuzzOptions, print_report, run_fuzz
+    from sitl_bridge.tools.fuzz.campaign import FuzzOptions, print_report, run_fuzz
 
     options = FuzzOptions(target=args.target, datagrams=args.datagrams, seed=args.seed, rate_hz=args.rate,
                           baseline_s=args.baseline, fly_after=not args.no_flight)

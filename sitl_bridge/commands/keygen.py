@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sitl_bridge.links.signing import generate_key, write_key_file
+    from sitl_bridge.mavlink.signing import generate_key, write_key_file
 
     path = write_key_file(args.out, generate_key(), overwrite=args.force)
     log.info("wrote signing key %s", path)

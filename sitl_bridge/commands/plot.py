@@ -51,7 +51,7 @@ def _run_info(run_dir: Path):
 
 def _trajectory(run_dir: Path, seed: int, want_collision: bool):
     from policy.rollout import record_episode
-    from policy.runtime import PolicyRuntime
+    from policy.runtime.numpy_runtime import PolicyRuntime
 
     record, scenario = _run_info(run_dir)
     runtime = PolicyRuntime.from_file(run_dir / "policy.npz", scenario=scenario)
@@ -66,8 +66,8 @@ def _trajectory(run_dir: Path, seed: int, want_collision: bool):
 
 
 def run(args: argparse.Namespace) -> int:
-    from policy.metrics_log import read_csv
     from policy.plots import default_steps, plot_learning_curves, plot_trajectories
+    from policy.train.metrics_log import read_csv
 
     run_dir = Path(args.run_dir)
     out = Path(args.out) if args.out else run_dir / "plots"

@@ -42,7 +42,7 @@ def router_config(config_file: Path | None, listen: list[str], connect: list[str
     """A ``zenoh.Config`` in router mode (BusError names a bad file or endpoint)."""
     import zenoh
 
-    from sitl_bridge.bus_config import BusError, first_line, zenoh_config
+    from sitl_bridge.bus.config import BusError, first_line, zenoh_config
 
     conf = zenoh_config(config_file, connect=connect, multicast_scouting=multicast)
     try:
@@ -57,7 +57,7 @@ def router_config(config_file: Path | None, listen: list[str], connect: list[str
 def run(args: argparse.Namespace) -> int:
     import zenoh
 
-    from sitl_bridge.bus_config import BusError, first_line
+    from sitl_bridge.bus.config import BusError, first_line
 
     conf = router_config(args.config, args.listen, args.connect, args.multicast_scouting)
     stop = threading.Event()

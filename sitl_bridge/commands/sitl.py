@@ -109,8 +109,8 @@ def _open_feed(args: argparse.Namespace, world, rng):  # type: ignore[no-untyped
     """The zenoh publisher of radar and world truth, or None without --swarm-id."""
     if args.swarm_id is None or world is None:
         return None, None
-    from sitl_bridge.autopilot.radar import WorldPublisher
-    from sitl_bridge.bus import SwarmFeed, zenoh_config
+    from sitl_bridge.bus.session import SwarmFeed, zenoh_config
+    from sitl_bridge.sitl.radar import WorldPublisher
 
     config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
                           multicast_scouting=False if args.no_multicast_scouting else None)
@@ -125,8 +125,8 @@ def _signing(args: argparse.Namespace) -> tuple[bytes | None, Path | None]:
         if args.signing_state is not None:
             raise ValueError("--signing-state needs --signing-key")
         return None, None
-    from sitl_bridge.links.signing import read_key_file
-    from sitl_bridge.links.signing_session import default_state_path
+    from sitl_bridge.mavlink.signing import read_key_file
+    from sitl_bridge.mavlink.signing_session import default_state_path
 
     return read_key_file(args.signing_key), args.signing_state or default_state_path(args.signing_key, "sitl")
 
@@ -135,14 +135,14 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from sim.scenario import load_scenario
-    from sitl_bridge.autopilot.fleet import FleetConfig
-    from sitl_bridge.autopilot.server import ServerConfig, SitlServer
+    from sitl_bridge.sitl.fleet import FleetConfig
+    from sitl_bridge.sitl.server import ServerConfig, SitlServer
 
     scenario = load_scenario(args.scenario)
     world_rng, radar_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(args.seed).spawn(2))
     world = None
     if not args.no_obstacles:
-        from sitl_bridge.autopilot.world_truth import ScenarioWorld
+        from sitl_bridge.sitl.world_truth import ScenarioWorld
 
         world = ScenarioWorld(scenario, world_rng)
     n = args.vehicles if args.vehicles is not None else scenario.n_uav

@@ -85,8 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _config(args: argparse.Namespace):
-    from policy.train_fast import PPOConfig
-    from policy.train_paper import PaperConfig
+    from policy.train.paper_algorithm import PaperConfig
+    from policy.train.ppo import PPOConfig
 
     common = {"n_envs": args.n_envs, "lr": args.lr, "hidden": args.hidden, "gamma": args.gamma,
               "ablate_avoidance": args.ablate_avoidance}
@@ -117,10 +117,10 @@ def train(args: argparse.Namespace) -> dict:
     """Run the training the parsed ``args`` describe; returns the run's summary.json dict."""
     import torch
 
-    from policy.train_fast import PPOTrainer
-    from policy.train_loop import Budget, RunSetup, run_training
-    from policy.train_paper import PaperTrainer
-    from policy.trainer_base import resolve_device
+    from policy.train.base import resolve_device
+    from policy.train.loop import Budget, RunSetup, run_training
+    from policy.train.paper_algorithm import PaperTrainer
+    from policy.train.ppo import PPOTrainer
     from sim.scenario import load_scenario
 
     torch.set_num_threads(max(1, args.threads))

@@ -55,7 +55,7 @@ def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sitl_bridge.bus_config import zenoh_config
+    from sitl_bridge.bus.config import zenoh_config
     from sitl_bridge.swarm.asciimap import render_frame
     from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
 

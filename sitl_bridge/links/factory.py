@@ -6,9 +6,9 @@ import os
 import time
 
 from sitl_bridge.links.base import AutopilotLink, Clock, LinkConfigError
-from sitl_bridge.links.signing import SigningKeyError, read_key_file
-from sitl_bridge.links.signing_session import default_state_path
-from sitl_bridge.links.urls import LinkUrlError, parse_link_url
+from sitl_bridge.mavlink.signing import SigningKeyError, read_key_file
+from sitl_bridge.mavlink.signing_session import default_state_path
+from sitl_bridge.mavlink.urls import LinkUrlError, parse_link_url
 
 BACKENDS = ("mavsdk", "pymavlink")
 DEFAULT_BACKEND = "mavsdk"
@@ -20,7 +20,7 @@ def make_link(backend: str, url: str, *, system_id: int | None = None,
     """A link that is not connected yet; all configuration errors are raised here, as
     :class:`LinkConfigError` naming the backend, URL or key file.
 
-    ``signing_key_file`` (a :mod:`~sitl_bridge.links.signing` key file) makes every outgoing
+    ``signing_key_file`` (a :mod:`~sitl_bridge.mavlink.signing` key file) makes every outgoing
     frame signed; only the pymavlink backend can do that. ``accept_unsigned`` lets a signing
     link accept unsigned frames from the vehicle (for autopilots that verify but do not sign).
     The signing timestamp persists in ``signing_state_file`` (default: next to the key file,

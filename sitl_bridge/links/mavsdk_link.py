@@ -30,7 +30,7 @@ from sitl_bridge.links.base import (
     validate_velocity,
 )
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
-from sitl_bridge.links.urls import parse_link_url
+from sitl_bridge.mavlink.urls import parse_link_url
 
 log = logging.getLogger(__name__)
 COMMAND_ATTEMPTS = 3  # calls of one action or offboard command that ends in TIMEOUT

@@ -15,7 +15,7 @@ Malformed input never stops the reader: it is dropped and counted in :attr:`Mavl
 ``bad_signature``, ``replay`` and ``stale_timestamp``).
 
 Signing goes through pymavlink's ``setup_signing`` and a
-:class:`~sitl_bridge.links.signing_session.SigningSession`, which keeps the outgoing timestamp
+:class:`~sitl_bridge.mavlink.signing_session.SigningSession`, which keeps the outgoing timestamp
 at least the wall clock and persists it in ``signing_state_path`` (if given) before use, so a
 restarted agent never reuses a timestamp and refuses frames replayed from before the restart.
 """
@@ -32,8 +32,8 @@ from collections.abc import Callable
 from typing import Any
 
 from sitl_bridge.links.base import LinkConfigError, LinkError
-from sitl_bridge.links.signing_session import SigningSession, SigningStateError, TimestampStore
-from sitl_bridge.links.urls import LinkUrl
+from sitl_bridge.mavlink.signing_session import SigningSession, SigningStateError, TimestampStore
+from sitl_bridge.mavlink.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 

@@ -12,7 +12,7 @@ Offboard velocity is SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED, type_mask 2
 Signing: with ``signing_key`` every outgoing frame is signed; incoming unsigned frames are
 refused (and counted) except radio status, unless ``accept_unsigned`` is set; so are wrongly
 signed and replayed ones. ``signing_state_path`` persists the signing timestamp (see
-:mod:`~sitl_bridge.links.signing_session`); without it a restart relies on the clock alone.
+:mod:`~sitl_bridge.mavlink.signing_session`); without it a restart relies on the clock alone.
 """
 
 from __future__ import annotations
@@ -35,11 +35,11 @@ from sitl_bridge.links.base import (
     takeoff_done,
     validate_velocity,
 )
-from sitl_bridge.links.personality import PX4, Personality, personality_for
 from sitl_bridge.links.pymavlink_commands import CommandChannel
 from sitl_bridge.links.pymavlink_io import MavlinkIO
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
-from sitl_bridge.links.urls import parse_link_url
+from sitl_bridge.mavlink.dialect import PX4, Personality, personality_for
+from sitl_bridge.mavlink.urls import parse_link_url
 
 log = logging.getLogger(__name__)
 

@@ -32,7 +32,7 @@ from typing import Any
 
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
-from sitl_bridge.bus_config import BusError, zenoh_config
+from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
@@ -89,8 +89,8 @@ def default_timeout_s(scenario: Scenario, speed: float) -> float:
 def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     """Resolve and load the policy here, so a wrong one fails before anything starts;
     returns its path (the agents load the same file)."""
-    from policy.artifact import resolve_policy_path
-    from policy.runtime import PolicyRuntime
+    from policy.runtime.artifact import resolve_policy_path
+    from policy.runtime.numpy_runtime import PolicyRuntime
     from sim.actions import action_set_for
 
     path = resolve_policy_path(config.policy or scenario.name)

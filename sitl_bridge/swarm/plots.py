@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_bridge.messages import WorldMessage
+from sitl_bridge.bus.messages import WorldMessage
 
 
 def plots_available() -> bool:

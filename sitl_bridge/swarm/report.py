@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from sitl_bridge.messages import MessageError, WorldMessage, decode_world
+from sitl_bridge.bus.messages import MessageError, WorldMessage, decode_world
 from sitl_bridge.swarm.tlogs import TlogSummary
 
 #: Metres above home beyond which a vehicle counts as airborne for the separation figure.

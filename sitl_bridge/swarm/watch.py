@@ -2,7 +2,7 @@
 
 A :class:`SwarmWatcher` is a context manager around one zenoh session that subscribes to
 ``swarmsearch/<id>/world`` and ``swarmsearch/<id>/uav/*/team``, validates every sample with
-:mod:`sitl_bridge.messages` (a refused one is dropped and counted by reason, never fatal),
+:mod:`sitl_bridge.bus.messages` (a refused one is dropped and counted by reason, never fatal),
 keeps the latest world message and the latest team message of each UAV, and hands each
 world message to an optional ``on_world`` callback (the launcher records them). It never
 publishes and declares no liveliness token, so agents do not count it as a peer.
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sitl_bridge.bus_config import BusError, first_line
-from sitl_bridge.keys import parse_uav_key, uav_wildcard, validate_swarm_id, world_key
-from sitl_bridge.messages import MessageError, TeamMessage, WorldMessage, decode_team, decode_world
+from sitl_bridge.bus.config import BusError, first_line
+from sitl_bridge.bus.messages import MessageError, TeamMessage, WorldMessage, decode_team, decode_world
+from sitl_bridge.bus.topics import parse_uav_key, uav_wildcard, validate_swarm_id, world_key
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +40,7 @@ class SwarmSnapshot:
 
 class SwarmWatcher:
     """Read-only view of swarm ``swarm_id`` (see the module docstring). ``config`` is a ready
-    ``zenoh.Config`` (:func:`sitl_bridge.bus_config.zenoh_config`)."""
+    ``zenoh.Config`` (:func:`sitl_bridge.bus.config.zenoh_config`)."""
 
     def __init__(self, swarm_id: str, *, config: Any = None,
                  on_world: Callable[[WorldMessage], None] | None = None) -> None:

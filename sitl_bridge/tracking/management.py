@@ -6,7 +6,7 @@ from collections import deque
 
 import numpy as np
 
-from sitl_bridge.messages import RadarDetection
+from sitl_bridge.bus.messages import RadarDetection
 from sitl_bridge.tracking.config import TrackerConfig
 from sitl_bridge.tracking.track import CONFIRMED, DELETED, TENTATIVE, Track, new_filter
 

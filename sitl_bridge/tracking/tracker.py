@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl_bridge.messages import RadarDetection, RadarMessage
+from sitl_bridge.bus.messages import RadarDetection, RadarMessage
 from sitl_bridge.tracking import management
 from sitl_bridge.tracking.association import associate, gate_threshold
 from sitl_bridge.tracking.config import TrackerConfig

@@ -1,0 +1,108 @@
+"""What every trainer hands the training loop, and small torch helpers they share.
+
+A trainer owns its batched environment and exposes:
+
+* ``iterate() -> IterationResult``: collect experience, update the networks once;
+* ``state_dict()`` / ``load_state_dict(state)``: everything needed to resume exactly;
+* ``identity() -> dict``: hyper-parameters that must not change on resume;
+* ``export() -> ExportedPolicy``: the acting network for the artifact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from policy.runtime.spec import NetworkSpec
+from sim.env import SearchEnv
+
+
+@dataclass
+class IterationResult:
+    """One iteration: the episodes it finished (1-D arrays, see episode_stats.EPISODE_KEYS),
+    UAV-steps simulated (envs x UAVs x steps), and scalar losses for the log."""
+
+    episodes: dict[str, np.ndarray]
+    uav_steps: int
+    losses: dict[str, float] = field(default_factory=dict)
+    stop: bool = False
+
+
+@dataclass
+class ExportedPolicy:
+    """The acting network as arrays plus the observation transform it expects."""
+
+    spec: NetworkSpec
+    weights: dict[str, np.ndarray]
+    obs_mean: np.ndarray
+    obs_std: np.ndarray
+    obs_clip: float
+
+
+def resolve_device(name: str) -> torch.device:
+    """'auto' picks CUDA when present, else the CPU; 'cpu', 'cuda', 'cuda:1' are taken as given."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {name}: no CUDA device is available")
+    return device
+
+
+def seeded_build(seed: int, build: Callable[[], torch.nn.Module]) -> torch.nn.Module:
+    """Build a module with torch's initialisers seeded by ``seed``, leaving the global RNG as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return build()
+
+
+def numpy_state(rng: np.random.Generator) -> dict:
+    return rng.bit_generator.state
+
+
+def restore_numpy_state(rng: np.random.Generator, state: dict) -> None:
+    rng.bit_generator.state = state
+
+
+def to_tensor(array: np.ndarray, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(array)).to(device)
+
+
+def sample_discrete(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Inverse-CDF sampling of one index per row of probs (..., n) with a numpy Generator."""
+    u = rng.random(probs.shape[:-1] + (1,))
+    idx = (np.cumsum(probs, axis=-1) < u).sum(axis=-1)
+    return np.minimum(idx, probs.shape[-1] - 1).astype(np.int64)
+
+
+class BatchedTrainer:
+    """The set-up both trainers share: the scenario, config, seed, device, the discount
+    (``config.gamma`` or the scenario's), the batched env, and the network spec.
+
+    Subclasses set ``algo`` and call ``super().__init__`` with how their networks are laid out
+    (``per_agent`` networks or one shared network with an ``agent_index`` input).
+    """
+
+    algo = "abstract"
+
+    def __init__(self, scenario: Any, config: Any, seed: int, device: torch.device | str, *,
+                 per_agent: bool, agent_index: bool) -> None:
+        self.scenario = scenario
+        self.config = config
+        self.seed = seed
+        self.device = torch.device(device)
+        self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
+        self.env = SearchEnv(scenario, n_envs=config.n_envs, seed=seed, ablate_avoidance=config.ablate_avoidance)
+        self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
+                                hidden=tuple(config.hidden), per_agent=per_agent, agent_index=agent_index)
+
+
+def config_to_dict(config: Any) -> dict:
+    """A trainer config as JSON-ready data (tuples as lists)."""
+    out = asdict(config)
+    out["hidden"] = list(config.hidden)
+    return out

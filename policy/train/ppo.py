@@ -1,0 +1,279 @@
+"""The default trainer: PPO with one policy shared by every UAV (agent index appended).
+
+Why this and not the paper's update (measurements in ``policy/artifacts/README.md``):
+
+* batched rollouts: ``n_envs`` worlds step together, every UAV of every world is a sample;
+* generalised advantage estimation with a learned value baseline (local, or centralised
+  over all UAVs' observations with ``central_critic``), per-minibatch advantage normalisation,
+  PPO's clipped surrogate for several epochs per batch, an entropy bonus;
+* observation normalisation (running mean/std, frozen into the artifact) and reward scaling
+  by the running standard deviation of the discounted return (the reward of eq. 19 spans
+  about -20 to +440 per step);
+* parameters shared between UAVs with a one-hot agent index, so every UAV's experience
+  trains one network (4x to 8x the data per parameter of per-UAV networks).
+
+Crashed UAVs (``info["active"]`` False) carry no decision and are masked out of every loss;
+a UAV's crash ends its own return stream. Episodes cut at ``max_steps`` are treated as ended:
+the observation holds ``time_fraction``, so the cut is visible to the value function.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from policy.runtime.normalization import RunningMeanStd
+from policy.train.base import (
+    BatchedTrainer,
+    ExportedPolicy,
+    IterationResult,
+    config_to_dict,
+    numpy_state,
+    restore_numpy_state,
+    sample_discrete,
+    seeded_build,
+    to_tensor,
+)
+from policy.train.episode_stats import concat_episodes
+from policy.train.losses import entropy_bonus, ppo_clip_loss, value_loss
+from policy.train.network import PolicyNet, ValueNet, export_arrays
+from policy.train.returns import gae
+from sim.env import SearchEnv
+from sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters; ``gamma`` None takes the scenario's (Table 1: 0.99).
+
+    anneal_uav_steps: when set, the learning rate falls linearly to 5% of ``lr`` and the
+    entropy coefficient from ``ent_coef`` to ``ent_coef_final`` (default ``ent_coef``) over
+    that many UAV-steps, then stays there.
+
+    team_reward: in [0, 1], the share of each UAV's training reward that is its team's mean
+    reward this step (over the UAVs flying at its start): 0 trains on eq. 19 per UAV as the
+    paper does, 1 on the team's mean alone. The paper pays r0 only to the UAV that finds a
+    target, so UAVs race for the same one; a share of the team's reward pays the others for
+    spreading out. Episode returns in the logs stay eq. 19's.
+    """
+
+    n_envs: int = 64
+    n_steps: int = 64
+    epochs: int = 4
+    minibatches: int = 4
+    lr: float = 3e-4
+    gamma: float | None = None
+    lam: float = 0.95
+    clip: float = 0.2
+    ent_coef: float = 0.01
+    ent_coef_final: float | None = None
+    anneal_uav_steps: int | None = None
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: tuple[int, ...] = (64, 64)
+    central_critic: bool = False
+    team_reward: float = 0.0
+    normalize_obs: bool = True
+    scale_rewards: bool = True
+    ablate_avoidance: bool = False
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.team_reward <= 1.0:
+            raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
+
+    def to_dict(self) -> dict:
+        return config_to_dict(self)
+
+
+def blend_team_reward(reward: np.ndarray, active: np.ndarray, share: float) -> np.ndarray:
+    """(E, U) rewards -> (1 - share) * own + share * mean over the env's ``active`` (E, U) UAVs.
+
+    Inactive UAVs keep their own reward (0 once crashed); an env with no active UAV is unchanged.
+    """
+    if share == 0.0:
+        return reward
+    n_active = active.sum(axis=1, keepdims=True)
+    team = np.where(active, reward, 0.0).sum(axis=1, keepdims=True) / np.maximum(n_active, 1)
+    return np.where(active, (1.0 - share) * reward + share * team, reward)
+
+
+class PPOTrainer(BatchedTrainer):
+    """PPO over a batched :class:`SearchEnv` (see the module docstring)."""
+
+    algo = "ppo"
+
+    def __init__(self, scenario: Scenario, config: PPOConfig, seed: int,
+                 device: torch.device | str = "cpu") -> None:
+        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True)
+        self.discrete = self.env.action_set.n is not None
+        self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
+        self.critic = seeded_build(seed + 1, lambda: ValueNet(self.spec, config.central_critic)).to(self.device)
+        self.optimizer = torch.optim.Adam([*self.policy.parameters(), *self.critic.parameters()],
+                                          lr=config.lr, eps=1e-5)
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+        self.torch_gen = torch.Generator().manual_seed(seed + 2)
+        self.obs_rms = RunningMeanStd(self.env.obs_dim)
+        self.ret_rms = RunningMeanStd(1)
+        self.running_return = np.zeros((self.env.n_envs, self.env.n_uav))
+        self.obs = self.env.reset()
+        self.uav_steps = 0
+
+    # ------------------------------------------------------------------ bookkeeping
+    def identity(self) -> dict:
+        config = self.config.to_dict()
+        if config["team_reward"] == 0.0:  # runs without a team share resume checkpoints from before it existed
+            del config["team_reward"]
+        return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
+
+    def state_dict(self) -> dict:
+        return {
+            "policy": self.policy.state_dict(), "critic": self.critic.state_dict(),
+            "optimizer": self.optimizer.state_dict(), "rng": numpy_state(self.rng),
+            "torch_gen": self.torch_gen.get_state(), "obs_rms": self.obs_rms.state_dict(),
+            "ret_rms": self.ret_rms.state_dict(), "running_return": torch.from_numpy(self.running_return.copy()),
+            "obs": torch.from_numpy(self.obs.copy()), "uav_steps": self.uav_steps,
+        }
+
+    def load_state_dict(self, state: dict, env: SearchEnv) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.critic.load_state_dict(state["critic"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        restore_numpy_state(self.rng, state["rng"])
+        self.torch_gen.set_state(state["torch_gen"])
+        self.obs_rms.load_state_dict(state["obs_rms"])
+        self.ret_rms.load_state_dict(state["ret_rms"])
+        self.running_return = state["running_return"].numpy().copy()
+        self.obs = state["obs"].numpy().copy()
+        self.uav_steps = int(state["uav_steps"])
+        self.env = env
+
+    def export(self) -> ExportedPolicy:
+        if self.config.normalize_obs:
+            mean, std, clip = self.obs_rms.mean, self.obs_rms.std, self.obs_rms.clip
+        else:
+            mean, std, clip = np.zeros(self.spec.obs_dim), np.ones(self.spec.obs_dim), 1e9
+        return ExportedPolicy(self.spec, export_arrays(self.policy), mean.copy(), std.copy(), clip)
+
+    # ------------------------------------------------------------------ rollout
+    def _normalized(self, obs: np.ndarray, update: bool) -> np.ndarray:
+        if not self.config.normalize_obs:
+            return obs.astype(np.float32)
+        if update:
+            self.obs_rms.update(obs)
+        return self.obs_rms.normalize(obs)
+
+    def _act(self, obs_t: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """-> actions, log-probabilities (E, U), values (E, U), all numpy."""
+        with torch.no_grad():
+            out = self.policy(obs_t)
+            values = self.critic(obs_t).cpu().numpy()
+            if self.discrete:
+                log_probs = torch.log_softmax(out, dim=-1).cpu().numpy().astype(np.float64)
+                actions = sample_discrete(np.exp(log_probs), self.rng)
+                logp = np.take_along_axis(log_probs, actions[..., None], axis=-1)[..., 0]
+                return actions, logp, values
+            dist = self.policy.distribution(obs_t)
+            noise = self.rng.standard_normal(out.shape).astype(np.float32)
+            actions_t = out + dist.base_dist.scale * torch.as_tensor(noise, device=out.device)
+            return actions_t.cpu().numpy(), dist.log_prob(actions_t).cpu().numpy(), values
+
+    def _scale_reward(self, reward: np.ndarray, active: np.ndarray, uav_done: np.ndarray) -> np.ndarray:
+        if not self.config.scale_rewards:
+            return reward.astype(np.float64)
+        self.running_return = self.running_return * self.gamma + reward
+        if active.any():
+            self.ret_rms.update(self.running_return[active].reshape(-1, 1))
+        self.running_return[uav_done] = 0.0
+        return reward / float(self.ret_rms.std[0])
+
+    def _rollout(self) -> tuple[dict[str, np.ndarray], list[dict]]:
+        cfg, E, U = self.config, self.env.n_envs, self.env.n_uav
+        T = cfg.n_steps
+        buf = {
+            "obs": np.zeros((T, E, U, self.spec.obs_dim), np.float32),
+            "actions": np.zeros((T, E, U) if self.discrete else (T, E, U, 3),
+                                np.int64 if self.discrete else np.float32),
+            "logp": np.zeros((T, E, U)), "values": np.zeros((T, E, U)), "rewards": np.zeros((T, E, U)),
+            "dones": np.zeros((T, E, U), bool), "mask": np.zeros((T, E, U), bool),
+        }
+        episodes = []
+        for t in range(T):
+            obs_n = self._normalized(self.obs, update=True)
+            actions, logp, values = self._act(to_tensor(obs_n, self.device))
+            self.obs, reward, terminated, truncated, info = self.env.step(actions)
+            active = info["active"]
+            uav_done = (terminated | truncated)[:, None] | ~self.env.state.uav_active
+            buf["obs"][t], buf["actions"][t], buf["logp"][t], buf["values"][t] = obs_n, actions, logp, values
+            reward = blend_team_reward(reward, active, cfg.team_reward)
+            buf["rewards"][t] = self._scale_reward(reward, active, uav_done)
+            buf["dones"][t], buf["mask"][t] = uav_done, active
+            if "episode" in info:
+                episodes.append(info["episode"])
+        with torch.no_grad():
+            last = self.critic(to_tensor(self._normalized(self.obs, update=False), self.device)).cpu().numpy()
+        buf["advantages"], buf["returns"] = gae(buf["rewards"], buf["values"], buf["dones"], last,
+                                                self.gamma, cfg.lam)
+        return buf, episodes
+
+    # ------------------------------------------------------------------ update
+    def _schedule(self) -> tuple[float, float]:
+        """(learning rate, entropy coefficient) for the coming update."""
+        cfg = self.config
+        if cfg.anneal_uav_steps is None:
+            return cfg.lr, cfg.ent_coef
+        frac = min(1.0, self.uav_steps / cfg.anneal_uav_steps)
+        final_ent = cfg.ent_coef if cfg.ent_coef_final is None else cfg.ent_coef_final
+        return cfg.lr * (1.0 - 0.95 * frac), cfg.ent_coef + (final_ent - cfg.ent_coef) * frac
+
+    def _minibatch_loss(self, mb: dict[str, torch.Tensor], ent_coef: float) -> tuple[torch.Tensor, dict[str, float]]:
+        cfg = self.config
+        mask = mb["mask"]
+        adv = mb["advantages"]
+        sel = adv[mask]
+        adv = (adv - sel.mean()) / (sel.std() + 1e-8) if sel.numel() > 1 else adv
+        dist = self.policy.distribution(mb["obs"])
+        log_prob = dist.log_prob(mb["actions"])
+        pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, mask)
+        vl = value_loss(self.critic(mb["obs"]), mb["returns"], mask)
+        ent = entropy_bonus(dist.entropy(), mask)
+        loss = pg + cfg.vf_coef * vl - ent_coef * ent
+        with torch.no_grad():
+            kl = ((mb["logp"] - log_prob)[mask]).mean().item() if mask.any() else 0.0
+        return loss, {"policy_loss": pg.item(), "value_loss": vl.item(), "entropy": ent.item(),
+                      "approx_kl": kl, "loss": loss.item()}
+
+    def _update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
+        cfg = self.config
+        keys = ("obs", "actions", "logp", "advantages", "returns", "mask")
+        flat = {k: to_tensor(buf[k].reshape(-1, *buf[k].shape[2:]), self.device) for k in keys}
+        for k in ("logp", "advantages", "returns"):
+            flat[k] = flat[k].float()
+        n_rows = flat["obs"].shape[0]
+        size = max(1, n_rows // cfg.minibatches)
+        logs: dict[str, list[float]] = {}
+        lr, ent_coef = self._schedule()
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        for _ in range(cfg.epochs):
+            order = torch.randperm(n_rows, generator=self.torch_gen).to(self.device)
+            for start in range(0, n_rows - size + 1, size):
+                idx = order[start:start + size]
+                loss, info = self._minibatch_loss({k: v[idx] for k, v in flat.items()}, ent_coef)
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_([*self.policy.parameters(), *self.critic.parameters()],
+                                               cfg.max_grad_norm)
+                self.optimizer.step()
+                for k, v in info.items():
+                    logs.setdefault(k, []).append(v)
+        return {k: float(np.mean(v)) for k, v in logs.items()}
+
+    def iterate(self) -> IterationResult:
+        """One rollout of ``n_steps`` in every env, then ``epochs`` passes of minibatch PPO."""
+        buf, episodes = self._rollout()
+        losses = self._update(buf)
+        uav_steps = self.config.n_steps * self.env.n_envs * self.env.n_uav
+        self.uav_steps += uav_steps
+        return IterationResult(episodes=concat_episodes(episodes), uav_steps=uav_steps, losses=losses)

@@ -1,1 +1,0 @@
-"""Fault injection for swarm tests: a seeded lossy, jittery UDP relay for MAVLink links."""

@@ -1,0 +1,135 @@
+"""``swarmsearch bench agent``: the deployed agent's figures (issue 4).
+
+Three parts, each a real run (no mocks):
+
+1. **Stream** (always): the autopilot server with one vehicle and the real agent process for
+   UAV 0 (through :func:`sitl_bridge.swarm.launcher.run_swarm`), flown in real time for
+   ``--seconds`` of search. UAV 0 alone cannot find the whole team's targets, so it searches
+   until the limit. From the agent's summary record: decision latency (radar and team input to
+   setpoint out) p50/p99, peak resident memory, whether torch was imported. From the vehicle's
+   tlog: the rate of SET_POSITION_TARGET_LOCAL_NED arriving at the vehicle and the longest gap
+   between two of them while the agent commanded.
+2. **Tracking** (``--tracking-runs``): RMSE and NEES of the obstacle tracker on the scenario's
+   moving obstacle (:func:`sitl_bridge.tools.bench.tracking_bench.tracking_bench`).
+3. **Sim-to-SITL gap** (``--gap-runs N``, off by default: minutes): N seeded missions of the
+   full team against the server at ``--speed``, against the environment's steps to find all for
+   the same policy on the same scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HELP = "agent figures: decision latency, memory, setpoint stream, tracking, sim-to-SITL gap"
+DESCRIPTION = """Measure the deployed agent: one real agent process against the simulated autopilot
+(latency, memory, torch, setpoint stream), the tracker on the moving obstacle, and optionally the
+sim-to-SITL gap over seeded full-team missions.
+
+examples:
+  swarmsearch bench agent --json                          # 60 s stream, 50 tracking runs
+  swarmsearch bench agent --seconds 300 --json            # the 5-minute setpoint-stream figure
+  swarmsearch bench agent --gap-runs 20 --speed 4 --json  # sim-to-SITL gap over 20 missions"""
+
+log = logging.getLogger(__name__)
+SETPOINT_MSGID = 84  # SET_POSITION_TARGET_LOCAL_NED
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="paper", help="scenario with a shipped policy (default paper)")
+    parser.add_argument("--policy", default=None, help="policy name or path (default: the scenario's name)")
+    parser.add_argument("--seconds", type=float, default=60.0, help="search seconds of the stream run (default 60)")
+    parser.add_argument("--tracking-runs", type=int, default=50, help="seeded tracker runs (default 50; 0 skips)")
+    parser.add_argument("--gap-runs", type=int, default=0, help="seeded full-team missions for the gap (default 0)")
+    parser.add_argument("--speed", type=float, default=4.0, help="server speed for the gap missions (default 4)")
+    parser.add_argument("--out", type=Path, default=None, help="keep the runs' files here (default: a temp dir)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def setpoint_stream(tlog_path: Path, sysid: int) -> dict[str, float]:
+    """Rate (Hz) and longest gap (ms) of setpoints received by vehicle ``sysid`` in its tlog."""
+    from sitl_bridge.swarm.tlogs import iter_frames
+
+    times = np.array([t for t, src, msgid, _ in iter_frames(tlog_path.read_bytes())
+                      if msgid == SETPOINT_MSGID and src != sysid])
+    if times.size < 2:
+        return {"setpoint_rate_hz": 0.0, "setpoint_max_gap_ms": float("inf"), "setpoints": int(times.size),
+                "stream_s": 0.0}
+    span = float(times[-1] - times[0])
+    return {"setpoint_rate_hz": (times.size - 1) / span, "setpoint_max_gap_ms": float(np.diff(times).max() * 1e3),
+            "setpoints": int(times.size), "stream_s": span}
+
+
+def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    from sitl_bridge.agent.eventlog import read_events
+    from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
+
+    config = SwarmConfig(scenario=args.scenario, vehicles=1, policy=args.policy, speed=1.0, out_dir=out,
+                         plots=False, progress_tty=False, timeout_s=args.seconds + 120.0,
+                         agent_extra_args=("--max-mission-s", f"{args.seconds:g}"))
+    run_swarm(config)
+    summary = next(r for r in reversed(read_events(out / "agent0.jsonl")) if r.get("kind") == "summary")
+    return {"latency_ms_p50": summary["latency_ms_p50"], "latency_ms_p99": summary["latency_ms_p99"],
+            "rss_mb": summary["rss_peak_mb"], "torch_imported": summary["torch_imported"],
+            "decisions": summary["steps"], "watchdog_stops": summary.get("watchdog_stops", 0),
+            **setpoint_stream(out / "tlogs" / "vehicle1.tlog", 1)}
+
+
+def _env_steps_to_find_all(scenario_name: str, policy: str | None, episodes: int) -> float:
+    from policy.evaluate import evaluate
+    from policy.policy_controller import RuntimeController
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario(scenario_name)
+    result = evaluate(scenario, lambda: RuntimeController.from_file(policy or scenario.name, scenario),
+                      episodes=episodes, seed=0)
+    return float(result.summary["mean_steps_to_find_all"]) * scenario.space.step_s
+
+
+def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
+
+    times, successes, collisions, latencies = [], [], [], []
+    for seed in range(args.gap_runs):
+        report = run_swarm(SwarmConfig(scenario=args.scenario, policy=args.policy, speed=args.speed, seed=seed,
+                                       out_dir=out / f"gap{seed}", plots=False, progress_tty=False))
+        successes.append(bool(report["success"]))
+        collisions.append(int(report["collisions"]))
+        if report.get("search_time_to_find_all_s") is not None:
+            times.append(float(report["search_time_to_find_all_s"]))
+        if report.get("latency_ms_p99_max") is not None:
+            latencies.append(float(report["latency_ms_p99_max"]))
+        log.info("gap run %d: success=%s time=%s", seed, report["success"], report.get("search_time_to_find_all_s"))
+    env_s = _env_steps_to_find_all(args.scenario, args.policy, episodes=1000)
+    sitl_s = float(np.mean(times)) if times else float("nan")
+    return {"runs": args.gap_runs, "success_rate": float(np.mean(successes)), "collisions": int(sum(collisions)),
+            "sitl_mean_time_to_find_all_s": sitl_s, "env_mean_time_to_find_all_s": env_s,
+            "time_ratio": sitl_s / env_s, "agents_latency_ms_p99_max": max(latencies) if latencies else None}
+
+
+def run(args: argparse.Namespace) -> int:
+    from sitl_bridge.tools.bench.tracking_bench import tracking_bench
+
+    # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
+    with tempfile.TemporaryDirectory(prefix="bench-agent-") as tmp, contextlib.redirect_stdout(sys.stderr):
+        out = args.out or Path(tmp)
+        result: dict[str, Any] = {"scenario": args.scenario, "stream_seconds_requested": args.seconds}
+        result.update(_stream_run(args, out / "stream"))
+        if args.tracking_runs > 0:
+            result["tracking"] = tracking_bench(args.scenario, n_runs=args.tracking_runs, seed=0)
+        if args.gap_runs > 0:
+            result["gap"] = _gap_runs(args, out)
+    if args.json:
+        print(json.dumps(result, default=float))  # noqa: T201
+    else:
+        for key, value in result.items():
+            print(f"{key:28s} {value}")  # noqa: T201
+    return 0

@@ -1,0 +1,1 @@
+"""Test-only harnesses: simulated autopilots, swarms that can be faulted, zenoh PKI, hostile peers."""

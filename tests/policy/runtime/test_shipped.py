@@ -1,0 +1,51 @@
+"""The policies shipped in policy/artifacts load, pass every check against their scenario,
+and fly it: a short seeded evaluation, in the mode the artifacts README reports them in,
+succeeds without collision."""
+
+import numpy as np
+import pytest
+
+from policy.evaluate import evaluate
+from policy.policy_controller import RuntimeController
+from policy.runtime.artifact import load_artifact, resolve_policy_path, shipped_policy_names
+from sim.actions import action_set_for
+from sim.env import SearchEnv
+from sim.scenario import load_scenario
+
+REQUIRED = ("paper", "paper-random")
+# The mode each policy's figures are reported in (policy/artifacts/README.md): memoryless
+# policies on random layouts find every target more often when they sample.
+MODES = {"paper": "greedy", "paper-random": "sampled", "large": "sampled"}
+
+
+def test_required_policies_are_shipped():
+    assert set(REQUIRED) <= set(shipped_policy_names())
+
+
+@pytest.mark.parametrize("name", REQUIRED)
+def test_shipped_policy_loads_strictly_and_acts(name):
+    scenario = load_scenario(name)
+    art = load_artifact(resolve_policy_path(name), scenario=scenario, strict_scenario=True,
+                        action_set=action_set_for(scenario.uav.action_set))
+    assert art.header["training"]["seed"] is not None and art.header["training"]["command"].startswith("swarmsearch")
+    assert art.evaluation["episodes"] == 1000
+    controller = RuntimeController.from_file(name, scenario, greedy=MODES[name] == "greedy")
+    env = SearchEnv(scenario, n_envs=3, seed=0)
+    actions = controller.act(env, env.reset())
+    assert actions.shape == (3, scenario.n_uav) and actions.dtype == np.int64
+    result = evaluate(scenario, lambda: controller, episodes=20, seed=0)
+    assert result.summary["success_rate"] >= 0.9
+    assert result.summary["collisions_per_episode"] == 0.0
+
+
+@pytest.mark.parametrize("name", [n for n in shipped_policy_names() if n not in REQUIRED])
+def test_every_other_shipped_policy_loads_strictly_and_searches(name):
+    """Policies shipped beyond the required ones (``large``) load against their scenario and
+    find targets on a few seeded episodes (a loose bar: their figures are in the artifacts README)."""
+    scenario = load_scenario(name)
+    load_artifact(resolve_policy_path(name), scenario=scenario, strict_scenario=True,
+                  action_set=action_set_for(scenario.uav.action_set))
+    controller = RuntimeController.from_file(name, scenario, greedy=MODES.get(name, "greedy") == "greedy")
+    result = evaluate(scenario, lambda: controller, episodes=8, seed=0, n_envs=8)
+    assert result.summary["success_rate"] >= 0.5
+    assert result.summary["collisions_per_episode"] <= 0.25

@@ -1,0 +1,35 @@
+"""The agent bench's setpoint-stream figure, on a tlog with known arrival times."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_bridge.mavlink.tlog import TlogWriter
+from sitl_bridge.tools.bench.agent_bench import setpoint_stream
+
+
+def _frame(sysid: int, msg: mavlink.MAVLink_message) -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    return bytes(msg.pack(mav))
+
+
+def test_rate_and_longest_gap_count_only_setpoints_sent_to_the_vehicle(tmp_path: Path) -> None:
+    setpoint = mavlink.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, 2503, 0, 0, 0, 1, 0, 0,
+                                                                     0, 0, 0, 0, 0)
+    telemetry = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
+    times = [0.0, 0.05, 0.10, 0.15, 0.45, 0.50]  # one 300 ms gap
+    path = tmp_path / "vehicle1.tlog"
+    with TlogWriter(path) as tlog:
+        for t in times:
+            tlog.write(_frame(255, setpoint), int((1_000_000 + t) * 1e6))
+            tlog.write(_frame(1, telemetry), int((1_000_000 + t) * 1e6) + 10)  # the vehicle's own: ignored
+        tlog.write(_frame(1, setpoint), int((1_000_000 + 0.7) * 1e6))  # sent by the vehicle: ignored
+    stream = setpoint_stream(path, sysid=1)
+    assert stream["setpoints"] == 6
+    assert abs(stream["setpoint_rate_hz"] - 5 / 0.5) < 1e-6
+    assert abs(stream["setpoint_max_gap_ms"] - 300.0) < 1e-3
