@@ -26,10 +26,13 @@ import torch
 from policy.atomic import atomic_write
 from policy.rollout import evaluate_policy_file
 from policy.runtime.artifact import save_artifact
+from policy.train.budget import Budget
 from policy.train.checkpoint import CHECKPOINT_NAME, load_checkpoint, save_checkpoint
 from policy.train.episode_stats import BlockAverager, summarize
 from policy.train.metrics_log import BLOCK_FIELDS, METRICS_FIELDS, CsvLog
 from sim.scenario import Scenario
+
+__all__ = ["Budget", "RunSetup", "run_training"]
 
 log = logging.getLogger(__name__)
 Clock = Callable[[], float]
@@ -37,21 +40,12 @@ MILESTONE_EPISODES = 1000
 
 
 @dataclass
-class Budget:
-    """When to stop: whichever limit comes first (None = no limit). ``stop_at_success``
-    stops once the last 1000 training episodes reached that success rate with no collision;
-    ``use_stopping_rule`` honours a trainer's own rule (the paper's variance rule)."""
-
-    max_iterations: int | None = None
-    max_episodes: int | None = None
-    max_uav_steps: int | None = None
-    max_seconds: float | None = None
-    stop_at_success: float | None = None
-    use_stopping_rule: bool = True
-
-
-@dataclass
 class RunSetup:
+    """Where a run writes (``run_dir``), what it trains on, and how it records and evaluates:
+    ``command`` goes into run.json and the artifact, ``eval_episodes`` greedy episodes from
+    ``eval_seed`` score the final policy, a checkpoint is written every ``checkpoint_every_s``
+    seconds of the injected clock."""
+
     run_dir: Path
     scenario: Scenario
     command: str

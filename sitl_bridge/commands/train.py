@@ -8,6 +8,11 @@ import logging
 import shlex
 import sys
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from policy.train.budget import Budget
+    from policy.train.config import TrainConfig
 
 HELP = "train a search policy on a scenario (PPO, or --algo paper for Algorithm 1)"
 DESCRIPTION = """Train a search policy and write it, with its logs, to a run folder.
@@ -44,109 +49,96 @@ def _hidden(text: str) -> tuple[int, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of :class:`policy.train.config.TrainConfig`, each under its field name (``dest``);
+    an option not given is left out of the namespace, so the defaults live in TrainConfig only."""
+    from policy.train.config import ALGOS, DEFAULT_EPISODES, DEFAULT_UAV_STEPS, TrainConfig
+
+    add = _adder(parser)
     parser.add_argument("--scenario", required=True, help="shipped scenario name or path to a .toml file")
-    parser.add_argument("--algo", choices=("ppo", "paper"), default="ppo", help="training algorithm (default ppo)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the environments and networks")
+    add("--algo", choices=ALGOS, help=f"training algorithm (default {TrainConfig.algo})")
+    add("--seed", type=int, help=f"seed of the environments and networks (default {TrainConfig.seed})")
     parser.add_argument("--out", required=True, help="run folder (created)")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    parser.add_argument("--device", default="auto", help="auto (CUDA if present), cpu or cuda[:N]")
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: the env "
-                        "and the small networks interleave best on one thread)")
-    budget = parser.add_argument_group("budget (first limit reached ends training)")
-    budget.add_argument("--episodes", type=int, help="episode budget (paper default: 1000000)")
-    budget.add_argument("--uav-steps", type=int, help="UAV-step budget (ppo default: 20000000)")
-    budget.add_argument("--max-seconds", type=float, help="wall-clock budget for training, seconds")
-    budget.add_argument("--stop-at-success", type=float, metavar="RATE",
-                        help="stop once the last 1000 training episodes reach RATE success, no collision")
-    budget.add_argument("--no-stopping-rule", action="store_true", help="ignore the paper's variance rule")
-    hyper = parser.add_argument_group("hyper-parameters (defaults per algorithm)")
-    hyper.add_argument("--n-envs", type=int, help="worlds stepped together (ppo 64, paper 16)")
-    hyper.add_argument("--lr", type=float, help="learning rate (ppo Adam 3e-4, paper eta of eq. 22: 1e-4)")
-    hyper.add_argument("--hidden", type=_hidden, help="hidden layer sizes, e.g. 64,64")
-    hyper.add_argument("--gamma", type=float, help="discount (default: the scenario's, 0.99)")
-    hyper.add_argument("--n-steps", type=int, help="ppo: steps per rollout (64)")
-    hyper.add_argument("--epochs", type=int, help="ppo: passes over each rollout (4)")
-    hyper.add_argument("--minibatches", type=int, help="ppo: minibatches per pass (4)")
-    hyper.add_argument("--ent-coef", type=float, help="ppo: entropy bonus coefficient (0.01)")
-    hyper.add_argument("--ent-coef-final", type=float, help="ppo: entropy coefficient at the end of --anneal")
-    hyper.add_argument("--anneal", type=int, metavar="UAV_STEPS",
-                       help="ppo: anneal lr (to 5%%) and entropy coefficient over this many UAV-steps")
-    hyper.add_argument("--central-critic", action="store_true", help="ppo: critic sees every UAV's observation")
-    hyper.add_argument("--team-reward", type=float, metavar="SHARE",
-                       help="ppo: share (0-1) of each UAV's training reward that is its team's mean reward (0)")
-    hyper.add_argument("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
-    hyper.add_argument("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
-    hyper.add_argument("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
-    parser.add_argument("--ablate-avoidance", action="store_true",
-                        help="drop the avoidance and collision rewards (r3, r4) and the reflex (Figure 8)")
-    parser.add_argument("--eval-episodes", type=int, default=1000, help="greedy evaluation episodes at the end")
-    parser.add_argument("--checkpoint-every", type=float, default=30.0, help="seconds between checkpoints")
+    add("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    add("--device", help=f"auto (CUDA if present), cpu or cuda[:N] (default {TrainConfig.device})")
+    add("--threads", type=int, help=f"torch CPU threads (default {TrainConfig.threads}: the env "
+        "and the small networks interleave best on one thread)")
+    budget = _adder(parser.add_argument_group("budget (first limit reached ends training)"))
+    budget("--episodes", type=int, help=f"episode budget (paper default: {DEFAULT_EPISODES['paper']})")
+    budget("--uav-steps", type=int, help=f"UAV-step budget (ppo default: {DEFAULT_UAV_STEPS['ppo']})")
+    budget("--max-seconds", type=float, help="wall-clock budget for training, seconds")
+    budget("--stop-at-success", type=float, metavar="RATE",
+           help="stop once the last 1000 training episodes reach RATE success, no collision")
+    budget("--no-stopping-rule", action="store_false", dest="use_stopping_rule",
+           help="ignore the paper's variance rule")
+    hyper = _adder(parser.add_argument_group("hyper-parameters (defaults per algorithm)"))
+    hyper("--n-envs", type=int, help="worlds stepped together (ppo 64, paper 16)")
+    hyper("--lr", type=float, help="learning rate (ppo Adam 3e-4, paper eta of eq. 22: 1e-4)")
+    hyper("--hidden", type=_hidden, help="hidden layer sizes, e.g. 64,64")
+    hyper("--gamma", type=float, help="discount (default: the scenario's, 0.99)")
+    hyper("--n-steps", type=int, help="ppo: steps per rollout (64)")
+    hyper("--epochs", type=int, help="ppo: passes over each rollout (4)")
+    hyper("--minibatches", type=int, help="ppo: minibatches per pass (4)")
+    hyper("--ent-coef", type=float, help="ppo: entropy bonus coefficient (0.01)")
+    hyper("--ent-coef-final", type=float, help="ppo: entropy coefficient at the end of --anneal")
+    hyper("--anneal", type=int, metavar="UAV_STEPS", dest="anneal_uav_steps",
+          help="ppo: anneal lr (to 5%%) and entropy coefficient over this many UAV-steps")
+    hyper("--central-critic", action="store_true", help="ppo: critic sees every UAV's observation")
+    hyper("--team-reward", type=float, metavar="SHARE",
+          help="ppo: share (0-1) of each UAV's training reward that is its team's mean reward (0)")
+    hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
+    hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
+    hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
+    add("--ablate-avoidance", action="store_true",
+        help="drop the avoidance and collision rewards (r3, r4) and the reflex (Figure 8)")
+    add("--eval-episodes", type=int,
+        help=f"greedy evaluation episodes at the end (default {TrainConfig.eval_episodes})")
+    add("--checkpoint-every", type=float, dest="checkpoint_every_s",
+        help=f"seconds between checkpoints (default {TrainConfig.checkpoint_every_s:g})")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _config(args: argparse.Namespace):
-    from policy.train.paper_algorithm import PaperConfig
-    from policy.train.ppo import PPOConfig
+def _adder(group: argparse.ArgumentParser | argparse._ArgumentGroup):  # type: ignore[no-untyped-def]
+    """``group.add_argument`` with no default: an option not given stays out of the namespace."""
 
-    common = {"n_envs": args.n_envs, "lr": args.lr, "hidden": args.hidden, "gamma": args.gamma,
-              "ablate_avoidance": args.ablate_avoidance}
-    if args.algo == "paper":
-        extra = {"epsilon_decay_episodes": args.epsilon_decay_episodes, "stop_threshold": args.stop_threshold,
-                 "stop_window": args.stop_window}
-        cls = PaperConfig
-    else:
-        extra = {"n_steps": args.n_steps, "epochs": args.epochs, "minibatches": args.minibatches,
-                 "ent_coef": args.ent_coef, "ent_coef_final": args.ent_coef_final,
-                 "anneal_uav_steps": args.anneal, "central_critic": args.central_critic or None,
-                 "team_reward": args.team_reward}
-        cls = PPOConfig
-    given = {k: v for k, v in {**common, **extra}.items() if v is not None}
-    return cls(**given)
+    def add(*flags: str, **kwargs: object) -> None:
+        group.add_argument(*flags, default=argparse.SUPPRESS, **kwargs)  # type: ignore[arg-type]
+
+    return add
+
+
+def train_config(args: argparse.Namespace, command: str | None = None) -> TrainConfig:
+    """The :class:`TrainConfig` the parsed ``args`` describe (ValueError naming a bad option)."""
+    from policy.train.config import TrainConfig
+
+    given = {name: getattr(args, name) for name in TrainConfig.field_names()
+             if name != "command" and hasattr(args, name)}
+    return TrainConfig(**given, command=command)
+
+
+def _command_line() -> str | None:
+    """``swarmsearch train ...`` as typed, when this process is that command (for run.json)."""
+    if sys.argv[1:2] == ["train"]:
+        return "swarmsearch " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
-    summary = train(args)
-    print(json.dumps({"stopped_because": summary["stopped_because"], "policy": summary["policy"],  # noqa: T201
-                      "training": {k: summary["training"][k] for k in
+    from policy.train.api import train
+
+    config = train_config(args, command=_command_line())
+    with _progress_bar(config.budget(), disabled=args.no_progress) as on_progress:
+        result = train(config, clock=time.perf_counter, progress=on_progress)
+    print(json.dumps({"stopped_because": result.stopped_because, "policy": str(result.artifact_path),  # noqa: T201
+                      "training": {k: result.training[k] for k in
                                    ("episodes", "uav_steps", "wall_s", "uav_steps_per_s", "reached_0.99_in_training")},
-                      "evaluation": summary["evaluation"]}, indent=2))
+                      "evaluation": result.evaluation}, indent=2))
     return 0
-
-
-def train(args: argparse.Namespace) -> dict:
-    """Run the training the parsed ``args`` describe; returns the run's summary.json dict."""
-    import torch
-
-    from policy.train.base import resolve_device
-    from policy.train.loop import Budget, RunSetup, run_training
-    from policy.train.paper_algorithm import PaperTrainer
-    from policy.train.ppo import PPOTrainer
-    from sim.scenario import load_scenario
-
-    torch.set_num_threads(max(1, args.threads))
-    scenario = load_scenario(args.scenario)
-    device = resolve_device(args.device)
-    config = _config(args)
-    trainer_cls = PaperTrainer if args.algo == "paper" else PPOTrainer
-    trainer = trainer_cls(scenario, config, seed=args.seed, device=device)
-    budget = Budget(
-        max_episodes=args.episodes if args.episodes is not None else (1_000_000 if args.algo == "paper" else None),
-        max_uav_steps=args.uav_steps if args.uav_steps is not None else (None if args.algo == "paper" else 20_000_000),
-        max_seconds=args.max_seconds, stop_at_success=args.stop_at_success,
-        use_stopping_rule=not args.no_stopping_rule)
-    command = "swarmsearch " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["train"] \
-        else f"swarmsearch train {args.scenario} (API)"
-    setup = RunSetup(run_dir=args.out, scenario=scenario, command=command, seed=args.seed, device=str(device),
-                     eval_episodes=args.eval_episodes, checkpoint_every_s=args.checkpoint_every)
-    with _progress_bar(budget, disabled=args.no_progress) as on_progress:
-        return run_training(trainer, setup, budget, clock=time.perf_counter, resume=args.resume,
-                            on_progress=on_progress)
 
 
 class _progress_bar:  # noqa: N801 - used as a context manager like open()
     """tqdm over the budget's main unit, with the run's figures as postfix."""
 
-    def __init__(self, budget, disabled: bool) -> None:
+    def __init__(self, budget: Budget, disabled: bool) -> None:
         from tqdm import tqdm
 
         if budget.max_episodes is not None:

@@ -1,4 +1,5 @@
-"""``swarmsearch bench train --json``: the shape of the result (keys and types, not speed)."""
+"""``swarmsearch bench train --json``: what it reports is what the runs did, under a budget in
+UAV-steps (one iteration each), so the outcome does not depend on the machine's speed."""
 
 from __future__ import annotations
 
@@ -7,20 +8,40 @@ from pathlib import Path
 
 import pytest
 
+from policy.rollout import evaluate_policy_file
+from policy.train.loop import RunSetup
+from policy.train.metrics_log import read_csv
+from sim.scenario import load_scenario
 from sitl_bridge.cli import main
+
+PAPER = load_scenario("paper")
+PPO_ITERATION_UAV_STEPS = 64 * 64 * PAPER.n_uav  # PPOConfig's n_envs x n_steps x the scenario's UAVs
+PAPER_N_ENVS = 16  # PaperConfig's n_envs: one episode per world per iteration
 
 
 def test_bench_train_reports_each_algorithm_with_its_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["bench", "train", "--scenario", "paper", "--algo", "ppo", "--algo", "paper", "--max-seconds", "2",
+    rc = main(["bench", "train", "--scenario", "paper", "--algo", "ppo", "--algo", "paper", "--uav-steps", "1",
                "--eval-episodes", "8", "--out", str(tmp_path), "--json"])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["scenario"] == "paper" and sorted(report["algos"]) == ["paper", "ppo"]
+    assert report["uav_steps"] == 1 and report["machine"]["cpus"] >= 1
     for algo, fig in report["algos"].items():
-        assert fig["stopped_because"] == "time budget", "2 s reaches neither 99 % nor the variance rule"
-        assert fig["wall_s"] >= 2.0 and fig["uav_steps"] > 0 and fig["uav_steps_per_s"] > 0
+        run_dir = tmp_path / algo
+        assert fig["run_dir"] == str(run_dir)
+        # one iteration: 1000 training episodes (the 99 % milestone, the variance rule) are out of reach
+        assert fig["stopped_because"] == "uav-step budget"
         assert fig["reached_0.99_in_training"] is None
+        rows = read_csv(run_dir / "metrics.csv")
+        assert [int(r["iteration"]) for r in rows] == [1]
+        assert fig["episodes"] == int(rows[0]["episodes"]) and fig["uav_steps"] == int(rows[0]["uav_steps"])
+        assert fig["wall_s"] > 0 and fig["uav_steps_per_s"] > 0
+        # the greedy evaluation reported is the artifact's own, on the train command's seeded episodes
+        again = evaluate_policy_file(run_dir / "policy.npz", PAPER, 8, RunSetup.eval_seed)
+        assert fig["greedy_evaluation"] == {k: again[k] for k in fig["greedy_evaluation"]}
         assert fig["greedy_evaluation"]["episodes"] == 8
-        assert 0.0 <= fig["greedy_evaluation"]["success_rate"] <= 1.0
-        assert (tmp_path / algo / "policy.npz").is_file() and (tmp_path / algo / "metrics.csv").is_file()
-    assert report["machine"]["cpus"] >= 1
+    assert report["algos"]["ppo"]["uav_steps"] == PPO_ITERATION_UAV_STEPS
+    paper = report["algos"]["paper"]
+    assert paper["episodes"] == PAPER_N_ENVS
+    assert paper["uav_steps"] % (PAPER_N_ENVS * PAPER.n_uav) == 0
+    assert paper["uav_steps"] <= PAPER.episode.max_steps * PAPER_N_ENVS * PAPER.n_uav

@@ -1,0 +1,80 @@
+"""Train a policy from a :class:`~policy.train.config.TrainConfig`: the one function the
+``swarmsearch train`` command, ``swarmsearch bench train`` and scripts call.
+
+    from policy.train.api import train
+    from policy.train.config import TrainConfig
+
+    result = train(TrainConfig(scenario="paper", out=Path("runs/paper"), uav_steps=5_000_000),
+                   clock=time.perf_counter)
+    result.artifact_path          # runs/paper/policy.npz, evaluated on result.evaluation
+
+The run folder's files are those of :mod:`policy.train.loop`. Time comes from the injected
+``clock`` (monotonic seconds); this module never reads the wall clock itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from policy.train.base import resolve_device
+from policy.train.config import TrainConfig
+from policy.train.loop import RunSetup, run_training
+from policy.train.paper_algorithm import PaperConfig, PaperTrainer
+from policy.train.ppo import PPOConfig, PPOTrainer
+from sim.scenario import load_scenario
+
+Progress = Callable[[dict], None]
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """How a run ended: its folder, the artifact, and the figures of its summary.json.
+
+    ``training``: iterations, episodes, uav_steps, wall_s, uav_steps_per_s, stopped_because,
+    ``reached_0.99_in_training`` (null when never) and the versions; ``evaluation``: the greedy
+    evaluation of the artifact (success_rate, success_ci95, collisions_per_episode, ...;
+    empty with ``eval_episodes = 0``).
+    """
+
+    run_dir: Path
+    artifact_path: Path
+    stopped_because: str
+    training: dict[str, Any]
+    evaluation: dict[str, Any]
+
+    @classmethod
+    def from_summary(cls, run_dir: Path, summary: dict[str, Any]) -> TrainResult:
+        return cls(run_dir=Path(run_dir), artifact_path=Path(summary["policy"]),
+                   stopped_because=summary["stopped_because"], training=summary["training"],
+                   evaluation=summary["evaluation"])
+
+    def summary(self) -> dict[str, Any]:
+        """The content of summary.json."""
+        return {"stopped_because": self.stopped_because, "training": self.training,
+                "evaluation": self.evaluation, "policy": str(self.artifact_path)}
+
+
+def trainer_config(config: TrainConfig) -> PPOConfig | PaperConfig:
+    """The algorithm's hyper-parameters: its own defaults, replaced by those ``config`` gives."""
+    cls = PaperConfig if config.algo == "paper" else PPOConfig
+    return cls(**config.hyper_parameters())
+
+
+def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress | None = None) -> TrainResult:
+    """Run the training ``config`` describes in ``config.out`` (resuming it with
+    ``config.resume``); ``progress`` gets each iteration's metrics.csv row (a dict)."""
+    torch.set_num_threads(config.threads)
+    scenario = load_scenario(config.scenario)
+    device = resolve_device(config.device)
+    trainer_cls = PaperTrainer if config.algo == "paper" else PPOTrainer
+    trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)
+    command = config.command if config.command is not None else f"swarmsearch train {config.scenario} (API)"
+    setup = RunSetup(run_dir=config.out, scenario=scenario, command=command, seed=config.seed, device=str(device),
+                     eval_episodes=config.eval_episodes, checkpoint_every_s=config.checkpoint_every_s)
+    summary = run_training(trainer, setup, config.budget(), clock=clock, resume=config.resume, on_progress=progress)
+    return TrainResult.from_summary(config.out, summary)

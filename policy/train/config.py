@@ -1,0 +1,187 @@
+"""What one training run is asked to do: :class:`TrainConfig`, every option of ``swarmsearch
+train`` as a typed, frozen value with its default, checked when it is made.
+
+Torch-free: the command line builds and validates one before anything heavy is imported;
+:func:`policy.train.api.train` runs it. ``None`` in a hyper-parameter means "the algorithm's
+own default" (:class:`policy.train.ppo.PPOConfig`, :class:`policy.train.paper_algorithm.PaperConfig`);
+the budget defaults per algorithm are :data:`DEFAULT_EPISODES` and :data:`DEFAULT_UAV_STEPS`.
+A value out of range, or an option of the other algorithm, is a ``ValueError`` that names the
+option as the command line spells it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from policy.train.budget import Budget
+
+ALGOS = ("ppo", "paper")
+#: The episode budget when none is given: the paper's 10^6 for Algorithm 1, none for PPO.
+DEFAULT_EPISODES = {"paper": 1_000_000, "ppo": None}
+#: The UAV-step budget when none is given: none for Algorithm 1, 20 M for PPO.
+DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
+
+#: Hyper-parameters only one algorithm reads (giving one to the other is an error).
+PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
+            "central_critic", "team_reward")
+PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
+
+#: field name -> the command-line option, for error messages.
+OPTION_NAMES = {"anneal_uav_steps": "--anneal", "checkpoint_every_s": "--checkpoint-every",
+                "use_stopping_rule": "--no-stopping-rule"}
+
+
+def option_name(field_name: str) -> str:
+    """The ``swarmsearch train`` option of a :class:`TrainConfig` field (``n_envs`` -> ``--n-envs``)."""
+    return OPTION_NAMES.get(field_name, "--" + field_name.replace("_", "-"))
+
+
+def _positive(value: float) -> bool:
+    return value > 0
+
+
+def _non_negative(value: float) -> bool:
+    return value >= 0
+
+
+def _unit_interval(value: float) -> bool:
+    return 0 <= value <= 1
+
+
+def _rate(value: float) -> bool:
+    return 0 < value <= 1
+
+
+#: field -> (check, what the check requires), for every numeric option that has a range.
+_RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
+    "seed": (_non_negative, ">= 0"),
+    "threads": (_positive, ">= 1"),
+    "episodes": (_positive, ">= 1"),
+    "uav_steps": (_positive, ">= 1"),
+    "max_seconds": (_positive, "> 0"),
+    "stop_at_success": (_rate, "in (0, 1]"),
+    "n_envs": (_positive, ">= 1"),
+    "lr": (_positive, "> 0"),
+    "gamma": (_rate, "in (0, 1]"),
+    "n_steps": (_positive, ">= 1"),
+    "epochs": (_positive, ">= 1"),
+    "minibatches": (_positive, ">= 1"),
+    "ent_coef": (_non_negative, ">= 0"),
+    "ent_coef_final": (_non_negative, ">= 0"),
+    "anneal_uav_steps": (_positive, ">= 1"),
+    "team_reward": (_unit_interval, "in [0, 1]"),
+    "epsilon_decay_episodes": (_positive, "> 0"),
+    "stop_threshold": (_positive, "> 0"),
+    "stop_window": (_positive, ">= 1"),
+    "eval_episodes": (_non_negative, ">= 0"),
+    "checkpoint_every_s": (_non_negative, ">= 0"),
+}
+_INTEGERS = ("seed", "threads", "episodes", "uav_steps", "n_envs", "n_steps", "epochs", "minibatches",
+             "anneal_uav_steps", "stop_window", "eval_episodes")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run (every option of ``swarmsearch train``; see its ``--help``).
+
+    scenario: a shipped scenario name or the path of a .toml file. out: the run folder.
+    Budgets (the first reached ends training): ``episodes``, ``uav_steps`` (UAV-steps are
+    envs x UAVs x steps), ``max_seconds`` (wall clock, s), ``stop_at_success`` (the last 1000
+    training episodes reach this success rate without a collision), and the paper's variance
+    rule unless ``use_stopping_rule`` is False. ``hidden`` is the hidden layer sizes.
+    ``command`` is what run.json records as the command (None: ``swarmsearch train SCENARIO
+    (API)``). ``checkpoint_every_s`` is seconds of wall clock between checkpoints.
+    """
+
+    scenario: str
+    out: Path
+    algo: str = "ppo"
+    seed: int = 0
+    resume: bool = False
+    device: str = "auto"
+    threads: int = 1
+    # budget
+    episodes: int | None = None
+    uav_steps: int | None = None
+    max_seconds: float | None = None
+    stop_at_success: float | None = None
+    use_stopping_rule: bool = True
+    # hyper-parameters shared by both algorithms (None: the algorithm's default)
+    n_envs: int | None = None
+    lr: float | None = None
+    hidden: tuple[int, ...] | None = None
+    gamma: float | None = None
+    # PPO only
+    n_steps: int | None = None
+    epochs: int | None = None
+    minibatches: int | None = None
+    ent_coef: float | None = None
+    ent_coef_final: float | None = None
+    anneal_uav_steps: int | None = None
+    central_critic: bool = False
+    team_reward: float | None = None
+    # Algorithm 1 only
+    epsilon_decay_episodes: float | None = None
+    stop_threshold: float | None = None
+    stop_window: int | None = None
+    # the run
+    ablate_avoidance: bool = False
+    eval_episodes: int = 1000
+    checkpoint_every_s: float = 30.0
+    command: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "scenario", str(self.scenario))
+        object.__setattr__(self, "out", Path(self.out))
+        if self.hidden is not None:
+            object.__setattr__(self, "hidden", tuple(self.hidden))
+        _validate(self)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def budget(self) -> Budget:
+        """The stopping budget, with the algorithm's defaults where none was given."""
+        return Budget(
+            max_episodes=self.episodes if self.episodes is not None else DEFAULT_EPISODES[self.algo],
+            max_uav_steps=self.uav_steps if self.uav_steps is not None else DEFAULT_UAV_STEPS[self.algo],
+            max_seconds=self.max_seconds, stop_at_success=self.stop_at_success,
+            use_stopping_rule=self.use_stopping_rule)
+
+    def hyper_parameters(self) -> dict[str, Any]:
+        """The hyper-parameters given (not None) for this algorithm, by the trainer config's
+        field names (``PPOConfig`` or ``PaperConfig``)."""
+        names = ("n_envs", "lr", "hidden", "gamma", "ablate_avoidance")
+        names += PPO_ONLY if self.algo == "ppo" else PAPER_ONLY
+        return {name: getattr(self, name) for name in names if getattr(self, name) is not None}
+
+
+def _validate(config: TrainConfig) -> None:
+    if config.algo not in ALGOS:
+        raise ValueError(f"--algo must be one of {', '.join(ALGOS)}, got {config.algo!r}")
+    if not config.scenario:
+        raise ValueError("--scenario is required")
+    for name in _INTEGERS:
+        value = getattr(config, name)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int)):
+            raise ValueError(f"{option_name(name)} takes a whole number, got {value!r}")
+    for name, (check, requirement) in _RANGES.items():
+        value = getattr(config, name)
+        if value is None:
+            continue
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) \
+                or not check(value):
+            raise ValueError(f"{option_name(name)} must be {requirement}, got {value!r}")
+    if config.hidden is not None and (not config.hidden or any(
+            isinstance(size, bool) or not isinstance(size, int) or size < 1 for size in config.hidden)):
+        raise ValueError(f"--hidden sizes must be positive whole numbers, got {config.hidden!r}")
+    other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY
+    given = [name for name in other if getattr(config, name) not in (None, False)]
+    if given:
+        owner = "paper" if config.algo == "ppo" else "ppo"
+        raise ValueError(f"{option_name(given[0])} is an option of --algo {owner}, not --algo {config.algo}")
