@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -109,13 +108,6 @@ class FleetHarness:
         assert self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, i=i) == mavlink.MAV_RESULT_ACCEPTED
         assert self.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), i=i) == mavlink.MAV_RESULT_ACCEPTED
         self.run_until(lambda: int(self.ap(i).state.mode) == PX4_HOLD and self.ap(i).in_air, 30.0)
-
-
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 that is free right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @contextlib.contextmanager

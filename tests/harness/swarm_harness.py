@@ -8,9 +8,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import psutil
 
@@ -45,17 +43,6 @@ def start(argv: list[str], log_path: Path) -> subprocess.Popen:
                             stderr=open(log_path.with_suffix(".err"), "wb"),
                             start_new_session=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
-
-
-def wait_for(condition: Callable[[], Any], timeout_s: float, what: str, interval_s: float = 0.1) -> Any:
-    """Poll ``condition`` until truthy (returned); AssertionError naming ``what`` on timeout."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = condition()
-        if value:
-            return value
-        time.sleep(interval_s)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
 
 
 def descendants(pid: int) -> list[psutil.Process]:

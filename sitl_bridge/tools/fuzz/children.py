@@ -8,7 +8,6 @@ import logging
 import os
 import random
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -16,6 +15,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from sitl_bridge.swarm.ports import free_udp_block
 
 log = logging.getLogger(__name__)
 
@@ -33,23 +34,9 @@ def _terminate(proc: subprocess.Popen, timeout_s: float) -> None:
         proc.wait(timeout=timeout_s)
 
 
-def free_udp_ports(n: int, tries: int = 200) -> int:
+def free_udp_ports(n: int) -> int:
     """A base port b with b..b+n-1 all free on 127.0.0.1 right now (PX4's i-th port layout)."""
-    for _ in range(tries):
-        base = _PORTS.randint(20000, 60000 - n)
-        socks = []
-        try:
-            for port in range(base, base + n):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-    raise OSError(f"no {n} consecutive free UDP ports found")
+    return free_udp_block(n, "127.0.0.1", rng=_PORTS)
 
 
 class JsonChild:

@@ -13,8 +13,9 @@ import zenoh
 
 from sitl_bridge.bus.config import zenoh_config
 from sitl_bridge.commands.router import router_config
-from sitl_bridge.swarm.ports import free_tcp_port
-from tests.harness.swarm_harness import REPO, kill_tree, start, swarm_cli, wait_for
+from tests.harness.ports import free_tcp_port
+from tests.harness.swarm_harness import REPO, kill_tree, start, swarm_cli
+from tests.harness.waiting import wait_until
 
 CONFIGS = REPO / "sitl_bridge" / "configs"
 
@@ -42,7 +43,7 @@ def test_two_clients_talk_through_the_router(tmp_path: Path) -> None:
     router = start(swarm_cli("-v", "router", "--listen", endpoint), tmp_path / "router.out")
     sessions = []
     try:
-        wait_for(lambda: "listening" in (tmp_path / "router.out").read_text(), 30, "the router")
+        wait_until(lambda: "listening" in (tmp_path / "router.out").read_text(), 30, "the router")
         got: list[bytes] = []
         for _ in range(2):
             sessions.append(zenoh.open(zenoh_config(CONFIGS / "agent-via-router.json5", connect=[endpoint])))

@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 
 from sitl_bridge.swarm.report import read_world_log
-from tests.harness.swarm_harness import REPO, kill_tree, paper_policy, start, swarm_cli, wait_for
+from tests.harness.swarm_harness import REPO, kill_tree, paper_policy, start, swarm_cli
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(300)]
 CLIENT_CONFIG = str(REPO / "sitl_bridge" / "configs" / "agent-via-router.json5")
@@ -92,7 +93,7 @@ def test_agents_on_two_hosts_share_knowledge_through_the_router(namespaces: dict
         router = start(_in(namespaces["hub"], swarm_cli("router", "--listen", "tcp/0.0.0.0:7447")),
                        tmp_path / "router.out")
         procs.append(router)
-        wait_for(lambda: "listening" in (tmp_path / "router.out").read_text(), 30, "the router")
+        wait_until(lambda: "listening" in (tmp_path / "router.out").read_text(), 30, "the router")
         procs.append(start(_in(namespaces["hub"], swarm_cli(
             "view", "--swarm-id", swarm_id, "--zenoh-config", CLIENT_CONFIG, "--zenoh-connect", hub_zenoh,
             "--record", str(tmp_path / "world.jsonl"), "--quiet")), tmp_path / "view.out"))

@@ -5,10 +5,8 @@ publications under its own keys. Certificates are made at test time (openssl).""
 from __future__ import annotations
 
 import json
-import socket
 import time
 import uuid
-from collections.abc import Callable
 from contextlib import ExitStack
 from typing import Any
 
@@ -18,6 +16,8 @@ from sitl_bridge.bus.messages import RadarDetection, RadarMessage, TeamMessage, 
 from sitl_bridge.bus.security import access_control, shipped_config, with_access_control, with_tls_identity
 from sitl_bridge.bus.session import BusError, SwarmBus, SwarmFeed, zenoh_config
 from sitl_bridge.bus.topics import liveliness_key, radar_key, team_key
+from tests.harness.ports import free_tcp_port
+from tests.harness.waiting import wait_until
 from tests.harness.zenoh_pki import Identity, make_ca, make_identity
 
 NEGATIVE_WAIT_S = 2.0  # how long something that must not happen is given to happen
@@ -32,21 +32,6 @@ def pki(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Identity]:
     rogue_dir.mkdir()
     ids["rogue"] = make_identity(rogue_dir, "uav1", rogue_ca)  # claims uav1, from another CA
     return ids
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_until(predicate: Callable[[], object], timeout_s: float = 10.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def secured(example: str, who: Identity, listen: int | None = None, connect: int | None = None) -> Any:
@@ -93,7 +78,7 @@ def test_shipped_examples_load_and_the_acl_is_the_generated_one() -> None:
 def test_peer_without_a_swarm_certificate_gets_no_session(pki: dict[str, Identity], intruder: str) -> None:
     import zenoh
 
-    port = free_port()
+    port = free_tcp_port()
     swarm = sid()
     with ExitStack() as stack:
         bus = stack.enter_context(SwarmBus(swarm, 0, config=secured("tls-peer.json5", pki["uav0"], listen=port)))
@@ -130,7 +115,7 @@ def test_peer_without_a_swarm_certificate_gets_no_session(pki: dict[str, Identit
 def test_acl_lets_each_agent_publish_only_under_its_own_key(pki: dict[str, Identity]) -> None:
     import zenoh
 
-    port = free_port()
+    port = free_tcp_port()
     swarm = sid()
     with ExitStack() as stack:
         bus = stack.enter_context(SwarmBus(swarm, 0, config=secured("acl-peer.json5", pki["uav0"], listen=port)))
@@ -201,7 +186,7 @@ def test_without_access_control_a_member_can_speak_for_another_uav(pki: dict[str
     """The control case of the test above: TLS alone authenticates, it does not authorise."""
     import zenoh
 
-    port = free_port()
+    port = free_tcp_port()
     swarm = sid()
     with SwarmBus(swarm, 0, config=secured("tls-peer.json5", pki["uav0"], listen=port)) as bus, \
             zenoh.open(secured("tls-peer.json5", pki["uav1"], connect=port)) as uav1:

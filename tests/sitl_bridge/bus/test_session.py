@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -20,27 +19,14 @@ import pytest
 from sitl_bridge.bus.messages import MessageLimits, RadarDetection, RadarMessage, TeamMessage, encode
 from sitl_bridge.bus.session import BusError, SwarmBus, SwarmFeed, zenoh_config
 from sitl_bridge.bus.topics import radar_key, team_key
+from tests.harness.ports import free_tcp_port
+from tests.harness.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
-
-
-def wait_until(predicate: Callable[[], object], timeout_s: float = 10.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
 
 
 def swarm_id() -> str:
@@ -55,7 +41,7 @@ def config(listen_port: int | None = None, connect: tuple[int, ...] = (), **kw) 
 @contextmanager
 def mesh(sid: str, n: int, **bus_kw) -> Iterator[list[SwarmBus]]:
     """n buses on loopback, bus k listening on its own port and connecting to all before it."""
-    ports = [free_port() for _ in range(n)]
+    ports = [free_tcp_port() for _ in range(n)]
     with ExitStack() as stack:
         buses = [stack.enter_context(SwarmBus(sid, k, config=config(ports[k], tuple(ports[:k])), **bus_kw))
                  for k in range(n)]
@@ -99,7 +85,7 @@ def test_three_buses_exchange_team_messages():
 @pytest.mark.network
 def test_liveliness_shows_peers_appear_and_leave():
     sid = swarm_id()
-    port = free_port()
+    port = free_tcp_port()
     with SwarmBus(sid, 0, config=config(port)) as a:
         b = SwarmBus(sid, 1, config=config(None, (port,))).open()
         try:
@@ -118,7 +104,7 @@ def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass():
     import zenoh
 
     sid = swarm_id()
-    port = free_port()
+    port = free_tcp_port()
     limits = MessageLimits(max_bytes=4096, max_age_s=2.0, max_future_s=0.5)
     with SwarmBus(sid, 0, config=config(port), limits=limits) as bus, \
             zenoh.open(config(None, (port,))) as raw:
@@ -163,7 +149,7 @@ def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass():
 @pytest.mark.network
 def test_radar_reaches_only_its_uav_and_spoofed_radar_is_dropped():
     sid = swarm_id()
-    port = free_port()
+    port = free_tcp_port()
     with SwarmBus(sid, 0, config=config(port)) as bus, SwarmFeed(sid, config=config(None, (port,))) as feed:
         def scan(uav: int, n: int) -> RadarMessage:
             return RadarMessage(stamp_s=time.time(), uav=uav,
@@ -189,7 +175,7 @@ def test_radar_reaches_only_its_uav_and_spoofed_radar_is_dropped():
 @pytest.mark.network
 def test_stale_check_uses_the_injected_clock_and_queues_are_bounded():
     sid = swarm_id()
-    port = free_port()
+    port = free_tcp_port()
     sim_time = [1000.0]
     with SwarmBus(sid, 0, config=config(port), clock=lambda: sim_time[0], queue_size=2) as a, \
             SwarmBus(sid, 1, config=config(None, (port,))) as b:
@@ -259,7 +245,7 @@ def test_a_killed_or_frozen_peer_is_seen_gone(sig, within_s):
     """kill -9: the kernel closes its sockets, so the peer is gone at once. SIGSTOP (a hung
     process, or a link that went silent): gone when the 1 s transport lease runs out."""
     sid = swarm_id()
-    port = free_port()
+    port = free_tcp_port()
     with SwarmBus(sid, 0, config=config(port, lease_s=1.0)) as a, child_peer(sid, port) as child:
         wait_until(lambda: a.alive_peers() == {1}, timeout_s=30, what="child peer alive")
         child.send_signal(sig)

@@ -30,8 +30,9 @@ from tests.harness.fault_checks import (
     summary,
 )
 from tests.harness.fault_swarm import FaultSwarm, FaultSwarmConfig
-from tests.harness.swarm_harness import paper_policy, wait_for
+from tests.harness.swarm_harness import paper_policy
 from tests.harness.tlog_observer import TlogTail
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(480)]
 log = logging.getLogger(__name__)
@@ -53,19 +54,19 @@ def test_killed_agent_vehicle_holds_peers_notice_and_restart_rejoins(tmp_path: P
         swarm.open()
         swarm.start_all()
         tail = TlogTail(swarm.tlog_path(0, VICTIM), VICTIM + 1)
-        wait_for(lambda: len(decisions(swarm.agent_records(VICTIM, 0))) >= 3, 150, "the victim's first decisions")
-        wait_for(lambda: _mode_after(tail, 0, "OFFBOARD"), 30, "the victim's vehicle in OFFBOARD")
+        wait_until(lambda: len(decisions(swarm.agent_records(VICTIM, 0))) >= 3, 150, "the victim's first decisions")
+        wait_until(lambda: _mode_after(tail, 0, "OFFBOARD"), 30, "the victim's vehicle in OFFBOARD")
         seen = processes_of(swarm)
         kill_unix = time.time()
         kill_wall = swarm.kill(swarm.agent(VICTIM, 0))
         tail.poll()
         at_kill = len(tail.events)
         last_setpoint_s = tail.last_client_frame_s()
-        hold = wait_for(lambda: _mode_after(tail, at_kill, "HOLD"), 30, "Hold after the kill")
-        gone_wall = wait_for(lambda: swarm.liveliness.first(VICTIM, False, kill_wall), 30, "the token gone")
+        hold = wait_until(lambda: _mode_after(tail, at_kill, "HOLD"), 30, "Hold after the kill")
+        gone_wall = wait_until(lambda: swarm.liveliness.first(VICTIM, False, kill_wall), 30, "the token gone")
         swarm.start_agent(VICTIM)  # the very same arguments
         seen += processes_of(swarm)
-        wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
+        wait_until(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         tail.poll()
         failsafe = next(e for e in tail.events[at_kill:] if e.kind == "text" and e.value.startswith("Failsafe: offb"))
         results = {

@@ -18,7 +18,8 @@ import pytest
 
 from policy.runtime.artifact import resolve_policy_path
 from sitl_bridge.swarm.tlogs import read_tlog
-from tests.harness.sitl_harness import free_udp_port, running_sitl
+from tests.harness.ports import free_udp_port
+from tests.harness.sitl_harness import running_sitl
 from tests.harness.swarm_harness import REPO
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(180)]

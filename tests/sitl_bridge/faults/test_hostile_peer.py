@@ -39,7 +39,8 @@ from tests.harness.hostile_peer import (
     radar_attack,
     team_attack,
 )
-from tests.harness.swarm_harness import paper_policy, wait_for
+from tests.harness.swarm_harness import paper_policy
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(480)]
 SPEED = 4.0
@@ -79,17 +80,17 @@ def test_hostile_peer_messages_are_dropped_counted_and_change_nothing(tmp_path: 
         swarm.open()
         swarm.start_all()
         for uav in range(swarm.n):
-            wait_for(lambda u=uav: len(decisions(swarm.agent_records(u, 0))) >= 2, 150, f"uav {uav} deciding")
+            wait_until(lambda u=uav: len(decisions(swarm.agent_records(u, 0))) >= 2, 150, f"uav {uav} deciding")
         seen = processes_of(swarm)
         session = zenoh.open(zenoh_config(connect=[swarm.hub], listen=["tcp/127.0.0.1:0"], multicast_scouting=False))
         # the hub, the server and four agents: linked to all of them, so nothing needs routing
-        wait_for(lambda: len(list(session.info.peers_zid())) >= swarm.n + 2, 30, "the hostile peer in the mesh")
+        wait_until(lambda: len(list(session.info.peers_zid())) >= swarm.n + 2, 30, "the hostile peer in the mesh")
         rng = np.random.default_rng(66)
         # One warm-up round first: the mesh links exist, but a subscriber's route can still be
         # settling for the very first puts; the counted rounds follow it.
         warm_up = _attack(swarm, session, rng, rounds=1)
         expected = _attack(swarm, session, rng)
-        wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
+        wait_until(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         assert_team_knowledge_right(swarm)
         hub_dropped = swarm.watcher.snapshot().dropped
     finally:

@@ -26,7 +26,8 @@ from tests.harness.fault_checks import (
     summary,
 )
 from tests.harness.fault_swarm import FaultSwarm, FaultSwarmConfig
-from tests.harness.swarm_harness import paper_policy, wait_for
+from tests.harness.swarm_harness import paper_policy
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(480)]
 SPEED = 2.0
@@ -40,9 +41,9 @@ def test_mission_completes_through_20_percent_loss_and_50_ms_jitter(tmp_path: Pa
     try:
         swarm.open()
         swarm.start_all()
-        wait_for(lambda: len(decisions(swarm.agent_records(0, 0))) >= 3, 120, "uav 0 deciding")
+        wait_until(lambda: len(decisions(swarm.agent_records(0, 0))) >= 3, 120, "uav 0 deciding")
         seen = processes_of(swarm)
-        wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
+        wait_until(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         summaries = [summary(swarm.agent_records(uav, 0)) for uav in range(swarm.n)]
         assert_team_knowledge_right(swarm)
     finally:

@@ -29,8 +29,9 @@ from tests.harness.fault_checks import (
     targets_ever_found,
 )
 from tests.harness.fault_swarm import FaultSwarm, FaultSwarmConfig
-from tests.harness.swarm_harness import paper_policy, wait_for
+from tests.harness.swarm_harness import paper_policy
 from tests.harness.tlog_observer import TlogTail
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(480)]
 SPEED = 2.0
@@ -50,7 +51,7 @@ def test_server_restart_agents_stop_then_relaunch_and_complete(tmp_path: Path) -
         swarm.open()
         swarm.start_all()
         for uav in range(swarm.n):
-            wait_for(lambda u=uav: len(decisions(swarm.agent_records(u, 0))) >= 3, 150, f"uav {uav} deciding")
+            wait_until(lambda u=uav: len(decisions(swarm.agent_records(u, 0))) >= 3, 150, f"uav {uav} deciding")
         seen = processes_of(swarm)
         kill_wall = swarm.kill(swarm.starts.server[0])
         detected: dict[int, float] = {}
@@ -62,12 +63,12 @@ def test_server_restart_agents_stop_then_relaunch_and_complete(tmp_path: Path) -
                     detected[uav] = now - kill_wall
             return len(detected) == swarm.n
 
-        wait_for(all_detected, 30, "every agent to log the lost link", interval_s=0.05)
+        wait_until(all_detected, 30, "every agent to log the lost link", interval_s=0.05)
         down_for_s = 2.0  # the server stays down a moment after the last agent noticed
         time.sleep(down_for_s)
         swarm.start_server()
         seen += processes_of(swarm)
-        wait_for(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
+        wait_until(lambda: all(c.poll() is not None for c in swarm.all_agents()), 300, "every agent to finish")
         print("link loss detected after the kill (wall s):", {u: round(t, 3) for u, t in detected.items()})  # noqa: T201
         for uav in range(swarm.n):
             assert detected[uav] <= 3.0, detected  # the link monitor: 3 s without HEARTBEAT

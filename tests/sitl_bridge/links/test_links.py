@@ -6,11 +6,10 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,8 @@ import pytest
 from sim.scenario import load_scenario
 from sitl_bridge.links import AutopilotLink, LinkError, ensure_airborne, open_link
 from sitl_bridge.mavlink.signing import generate_key, write_key_file
+from tests.harness.ports import free_udp_port
+from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
 
@@ -28,12 +29,6 @@ SPEED = 4.0  # simulated seconds per wall second: keeps takeoff and landing shor
 PAPER = load_scenario("paper")
 ALTITUDE_M = PAPER.uav.starts[0][2] * PAPER.space.meters_per_unit  # the scenario's flight altitude (20 m)
 GCS_SYSID = 245
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 class Sitl:
@@ -92,15 +87,6 @@ def connect(links: list[AutopilotLink], backend: str, port: int, **kwargs: objec
     link = open_link(backend, f"udpin://127.0.0.1:{port}", connect_timeout_s=30.0, **kwargs)  # type: ignore[arg-type]
     links.append(link)
     return link
-
-
-def wait_until(predicate: Callable[[], object], timeout_s: float, what: str | Callable[[], str]) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            text = what if isinstance(what, str) else what()
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {text}")
-        time.sleep(0.02)
 
 
 def fly_and_check_velocity(link: AutopilotLink) -> None:

@@ -3,8 +3,6 @@ over loopback UDP: connect, health, arm, takeoff, offboard velocity, hold, land,
 and several vehicles at once on their own ports."""
 
 import math
-import time
-from collections.abc import Callable
 
 import pytest
 
@@ -14,18 +12,12 @@ from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
-from tests.harness.sitl_harness import free_udp_port, running_sitl  # noqa: E402
+from tests.harness.ports import free_udp_port  # noqa: E402
+from tests.harness.sitl_harness import running_sitl  # noqa: E402
+from tests.harness.waiting import wait_until  # noqa: E402
 
 pytestmark = pytest.mark.network
 SPEED = 4.0
-
-
-def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
 
 
 class Drone:
@@ -67,29 +59,29 @@ def test_mavsdk_full_flight(drones):
     with running_sitl([drone.port], speed=SPEED) as server:
         drone.connect()
         tel, action, offboard = drone.telemetry, drone.action, drone.offboard
-        wait_for(tel.health_all_ok, 10, "health_all_ok")
+        wait_until(tel.health_all_ok, 10, "health_all_ok")
         assert tel.health().is_armable
         assert not tel.armed() and not tel.in_air()
         action.set_takeoff_altitude(4.0)
         assert action.get_takeoff_altitude() == pytest.approx(4.0)
         action.arm()
-        wait_for(tel.armed, 5, "armed telemetry")
+        wait_until(tel.armed, 5, "armed telemetry")
         action.takeoff()
-        wait_for(lambda: tel.flight_mode() == FlightMode.TAKEOFF, 5, "TAKEOFF mode")
-        wait_for(tel.in_air, 10, "in air")
-        wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 20, "HOLD after takeoff")
+        wait_until(lambda: tel.flight_mode() == FlightMode.TAKEOFF, 5, "TAKEOFF mode")
+        wait_until(tel.in_air, 10, "in air")
+        wait_until(lambda: tel.flight_mode() == FlightMode.HOLD, 20, "HOLD after takeoff")
         assert tel.position().relative_altitude_m == pytest.approx(4.0, abs=0.35)
 
         start = tel.position_velocity_ned().position
         offboard.set_velocity_ned(VelocityNedYaw(2.0, 1.0, 0.0, 0.0))
         offboard.start()  # at once after the first setpoint, as MAVSDK's examples do
         t0 = server.sim_time_s
-        wait_for(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "OFFBOARD")
+        wait_until(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5, "OFFBOARD")
         assert offboard.is_active()
-        wait_for(lambda: server.sim_time_s - t0 >= 5.0, 10, "5 simulated seconds")
+        wait_until(lambda: server.sim_time_s - t0 >= 5.0, 10, "5 simulated seconds")
         offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
         flown_s = server.sim_time_s - t0
-        wait_for(lambda: math.hypot(tel.velocity_ned().north_m_s, tel.velocity_ned().east_m_s) < 0.02
+        wait_until(lambda: math.hypot(tel.velocity_ned().north_m_s, tel.velocity_ned().east_m_s) < 0.02
                  and server.sim_time_s - t0 > flown_s + 2.0, 10, "stopped")
         end = tel.position_velocity_ned().position
         assert end.north_m - start.north_m == pytest.approx(2.0 * flown_s, rel=0.10)
@@ -97,12 +89,12 @@ def test_mavsdk_full_flight(drones):
         assert tel.flight_mode() == FlightMode.OFFBOARD and tel.in_air() and tel.armed()
 
         action.hold()
-        wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD")
+        wait_until(lambda: tel.flight_mode() == FlightMode.HOLD, 5, "HOLD")
         action.land()
-        wait_for(lambda: tel.flight_mode() == FlightMode.LAND, 5, "LAND")
-        wait_for(lambda: not tel.in_air(), 30, "landed")
+        wait_until(lambda: tel.flight_mode() == FlightMode.LAND, 5, "LAND")
+        wait_until(lambda: not tel.in_air(), 30, "landed")
         action.disarm()  # before the 2 s auto-disarm, or after it: accepted either way
-        wait_for(lambda: not tel.armed(), 5, "disarmed")
+        wait_until(lambda: not tel.armed(), 5, "disarmed")
         assert server.rejects().total() == 0
 
 
@@ -112,11 +104,11 @@ def test_several_vehicles_on_their_own_ports(drones):
         for d in fleet:
             d.connect()
         for d in fleet:
-            wait_for(d.telemetry.health_all_ok, 10, "health_all_ok")
+            wait_until(d.telemetry.health_all_ok, 10, "health_all_ok")
         fleet[1].action.arm()
-        wait_for(fleet[1].telemetry.armed, 5, "vehicle 2 armed")
+        wait_until(fleet[1].telemetry.armed, 5, "vehicle 2 armed")
         fleet[1].action.takeoff()
-        wait_for(fleet[1].telemetry.in_air, 10, "vehicle 2 in air")
+        wait_until(fleet[1].telemetry.in_air, 10, "vehicle 2 in air")
         # only vehicle 2 flies; each client sees its own vehicle
         assert not fleet[0].telemetry.armed() and not fleet[2].telemetry.armed()
         assert not fleet[0].telemetry.in_air()

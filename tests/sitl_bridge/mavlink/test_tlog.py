@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -15,8 +14,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.mavlink.tlog import TlogWriter
 from tests.harness.sitl_harness import PX4_HOLD, MavClient, running_sitl
+from tests.harness.waiting import wait_until
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]  # the repository root (python -m sitl_bridge runs there)
 
 
 def read_tlog(path: Path) -> tuple[list, int]:
@@ -83,13 +83,6 @@ def _spawn_sitl(tmp_path: Path, client_port: int) -> subprocess.Popen:
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
-def _wait_for_records(path: Path, min_bytes: int, timeout_s: float = 20.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not (path.exists() and path.stat().st_size >= min_bytes):
-        assert time.monotonic() < deadline, f"{path} did not grow to {min_bytes} bytes"
-        time.sleep(0.05)
-
-
 @pytest.mark.network
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_tlog_survives_the_process_ending(tmp_path, sig):
@@ -97,7 +90,8 @@ def test_tlog_survives_the_process_ending(tmp_path, sig):
     proc = _spawn_sitl(tmp_path, client.port)
     try:
         client.conn.wait_heartbeat(timeout=20)
-        _wait_for_records(tmp_path / "vehicle1.tlog", 20_000)
+        tlog = tmp_path / "vehicle1.tlog"
+        wait_until(lambda: tlog.exists() and tlog.stat().st_size >= 20_000, 20.0, f"{tlog} to grow to 20000 bytes")
         proc.send_signal(sig)
         rc = proc.wait(timeout=15)
     finally:

@@ -5,10 +5,9 @@ after a restart with the same state file; a signed pymavlink agent link arms and
 from __future__ import annotations
 
 import math
-import socket
 import stat
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -19,20 +18,14 @@ from sitl_bridge.links import AutopilotLink, LinkError, open_link
 from sitl_bridge.mavlink.signing import generate_key, write_key_file
 from sitl_bridge.mavlink.signing_session import timestamp_at
 from sitl_bridge.sitl.server import SitlServer
+from tests.harness.ports import free_udp_port
 from tests.harness.sitl_harness import PX4_HOLD, VELOCITY_MASK, MavClient, running_sitl
+from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
 
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 OFFBOARD_MAIN_MODE = 6
-
-
-def wait_until(predicate: Callable[[], object], timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.01)
 
 
 def frame(msg: mavlink.MAVLink_message, key: bytes | None, *, timestamp: int | None = None) -> bytes:
@@ -187,7 +180,7 @@ def test_restart_with_the_same_state_still_refuses_a_replay(client: SignedClient
 
 def test_sitl_command_checks_the_key_and_writes_its_state_next_to_it(key_file: Path, tmp_path: Path,
                                                                     capsys: pytest.CaptureFixture[str]) -> None:
-    port = _free_port()
+    port = free_udp_port()
     args = ["sitl", "--vehicles", "1", "--no-obstacles", "--bind-host", "127.0.0.1", "--bind-base-port", "0",
             "--gcs-bind-base-port", "0", "--base-port", str(port), "--duration", "0.3"]
     assert main([*args, "--signing-key", str(key_file)]) == 0
@@ -199,12 +192,6 @@ def test_sitl_command_checks_the_key_and_writes_its_state_next_to_it(key_file: P
     assert "chmod 600" in capsys.readouterr().err
     assert main([*args, "--signing-state", str(tmp_path / "s")]) == 2
     assert "--signing-state needs --signing-key" in capsys.readouterr().err
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @pytest.fixture
@@ -221,7 +208,7 @@ def test_signed_pymavlink_link_arms_and_flies_and_an_unsigned_one_cannot(key_fil
                                                                         links: list[AutopilotLink]) -> None:
     from sitl_bridge.mavlink.signing import read_key_file
 
-    port = _free_port()
+    port = free_udp_port()
     with running_sitl([port], speed=4.0, signing_key=read_key_file(key_file),
                       signing_state_path=key_file.with_name("sitl.state"), ready_after_s=0.2) as server:
         unsigned = open_link("pymavlink", f"udpin://127.0.0.1:{port}", connect_timeout_s=10.0)

@@ -3,7 +3,6 @@ steps), flying into an obstacle crashes, the simulated radar sees what the scena
 sensing says, and radar and world truth arrive over real zenoh sessions."""
 
 import math
-import socket
 import threading
 import time
 import uuid
@@ -21,6 +20,7 @@ from sitl_bridge.sitl.fleet import FleetConfig
 from sitl_bridge.sitl.radar import WorldPublisher, scan, world_message
 from sitl_bridge.sitl.server import ServerConfig, SitlServer
 from sitl_bridge.sitl.world_truth import ScenarioWorld
+from tests.harness.ports import free_tcp_port
 from tests.harness.sitl_harness import FleetHarness
 
 PAPER = load_scenario("paper")
@@ -107,12 +107,6 @@ def test_radar_detection_probability_is_the_scenarios(make_scenario):
     np.testing.assert_allclose(seen / 2000, [0.6, 0.3], atol=0.04)
 
 
-def _free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.network
 def test_radar_and_world_truth_over_zenoh():
     import zenoh
@@ -120,7 +114,7 @@ def test_radar_and_world_truth_over_zenoh():
     from sitl_bridge.bus.session import SwarmFeed, zenoh_config
 
     sid = f"test-{uuid.uuid4().hex[:12]}"
-    port = _free_tcp_port()
+    port = free_tcp_port()
     got: dict[str, list] = {"radar": [], "world": []}
     lock = threading.Lock()
 
@@ -138,7 +132,7 @@ def test_radar_and_world_truth_over_zenoh():
         with feed:
             publisher = WorldPublisher(feed, world, np.random.default_rng(1), radar_hz=10.0, world_hz=10.0)
             config = ServerConfig(FleetConfig(PAPER, 2), speed=2.0, bind_host="127.0.0.1", bind_base_port=0,
-                                  target_ports=(_free_tcp_port(), _free_tcp_port()))
+                                  target_ports=(free_tcp_port(), free_tcp_port()))
             server = SitlServer(config, world=world, publisher=publisher)
             thread = threading.Thread(target=server.serve, daemon=True)
             thread.start()

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.swarm.tlogs import read_tlog
+from tests.harness.ports import free_udp_block
 from tests.harness.swarm_harness import (
     REPO,
     decisions_logged,
@@ -20,8 +20,8 @@ from tests.harness.swarm_harness import (
     paper_policy,
     start,
     swarm_cli,
-    wait_for,
 )
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(180)]
 
@@ -44,7 +44,7 @@ def test_dry_run_sends_no_arming_and_no_setpoints(tmp_path: Path, launcher: str,
     argv = swarm_cli("agent", "--dry-run", *options) if launcher == "cli" else ["bash", HIL_AGENT, *options]
     agent = start(argv, tmp_path / "agent.out")
     try:
-        wait_for(lambda: decisions_logged(log) >= 10, 90, "ten dry-run decisions")
+        wait_until(lambda: decisions_logged(log) >= 10, 90, "ten dry-run decisions")
         agent.send_signal(signal.SIGINT)
         assert agent.wait(30) == 0
         server.send_signal(signal.SIGINT)

@@ -21,9 +21,9 @@ from tests.harness.swarm_harness import (
     paper_policy,
     start,
     swarm_cli,
-    wait_for,
     wait_recording_descendants,
 )
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(400)]
 SPEED = 4.0
@@ -40,10 +40,10 @@ def paper_run(tmp_path_factory: pytest.TempPathFactory) -> dict:
     seen: dict[int, object] = {}
     view = None
     try:
-        first = wait_for(lambda: (out / "launcher.out").read_text().strip(), 30, "the launcher's first line")
+        first = wait_until(lambda: (out / "launcher.out").read_text().strip(), 30, "the launcher's first line")
         swarm_id = re.search(r"swarm id (\S+);", first).group(1)
         hub = re.search(r"--zenoh-connect (\S+)", first).group(1)
-        wait_for(lambda: all(decisions_logged(out / "run" / f"agent{i}.jsonl") >= 2 for i in range(4)), 90,
+        wait_until(lambda: all(decisions_logged(out / "run" / f"agent{i}.jsonl") >= 2 for i in range(4)), 90,
                  "every agent's first decisions (each has published team messages by then)")
         view = subprocess.run(swarm_cli("view", "--swarm-id", swarm_id, "--zenoh-connect", hub, "--no-multicast",
                                         "--once", "--scenario", "paper"),

@@ -19,9 +19,9 @@ from tests.harness.swarm_harness import (
     paper_policy,
     start,
     swarm_cli,
-    wait_for,
     wait_recording_descendants,
 )
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network, pytest.mark.timeout(300)]
 
@@ -45,7 +45,7 @@ def _fly_until(tmp_path: Path, policy: str, action) -> tuple[int, dict, list[psu
                  tmp_path / "launcher.out")
     seen: dict[int, psutil.Process] = {}
     try:
-        wait_for(lambda: decisions_logged(out / "agent1.jsonl") >= 5
+        wait_until(lambda: decisions_logged(out / "agent1.jsonl") >= 5
                  and all(decisions_logged(out / f"agent{i}.jsonl") >= 2 for i in range(4)), 90,
                  "every agent's first decisions")
         for p in descendants(proc.pid):
