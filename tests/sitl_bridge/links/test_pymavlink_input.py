@@ -14,16 +14,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_bridge.links import LinkError
 from sitl_bridge.links.pymavlink_link import PymavlinkLink
+from tests.harness.ports import free_udp_port
+from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
 
 PX4_HOLD = (4 << 16) | (3 << 24)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 class Vehicle:
@@ -78,14 +74,6 @@ def connect_in_background(link: PymavlinkLink, timeout_s: float) -> tuple[thread
     thread = threading.Thread(target=run, daemon=True)
     thread.start()
     return thread, errors
-
-
-def wait_until(predicate, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-        time.sleep(0.01)
 
 
 def test_truncated_frame_does_not_swallow_the_next_datagram(port_and_link: tuple[int, PymavlinkLink]) -> None:
