@@ -22,7 +22,7 @@ from sitl_bridge.bus.topics import radar_key, team_key
 from tests.harness.ports import free_tcp_port
 from tests.harness.waiting import wait_until
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 def endpoint(port: int) -> str:

@@ -23,7 +23,7 @@ from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 BACKENDS = ("mavsdk", "pymavlink")
 SPEED = 4.0  # simulated seconds per wall second: keeps takeoff and landing short
 PAPER = load_scenario("paper")
