@@ -84,6 +84,12 @@ def _in(ns: str, argv: list[str]) -> list[str]:
     return ["ip", "netns", "exec", ns, *argv]
 
 
+def _every_target_found(world_log: Path) -> bool:
+    """The last world message recorded so far has every target found."""
+    world, _ = read_world_log(world_log)
+    return bool(world) and all(t.found for t in world[-1].targets)
+
+
 def test_agents_on_two_hosts_share_knowledge_through_the_router(namespaces: dict, tmp_path: Path) -> None:
     policy = paper_policy(tmp_path.parent)
     swarm_id, epoch, speed = f"netns-{uuid.uuid4().hex[:8]}", repr(time.time()), "4"
@@ -114,7 +120,8 @@ def test_agents_on_two_hosts_share_knowledge_through_the_router(namespaces: dict
                 tmp_path / f"agent{uav}.out")
             procs.append(agents[uav])
         codes = {uav: p.wait(150) for uav, p in agents.items()}
-        time.sleep(1.0)  # the last world messages reach the recorder
+        wait_until(lambda: _every_target_found(tmp_path / "world.jsonl"), 15.0,
+                   "the recorder on the hub to log a world message with every target found")
         for proc in (procs[1], server, router):
             proc.send_signal(signal.SIGINT)
             proc.wait(30)

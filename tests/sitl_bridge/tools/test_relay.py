@@ -13,8 +13,9 @@ import time
 import numpy as np
 import pytest
 
-from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.tools.relay import FaultModel, LossyRelay
+from tests.harness.ports import free_udp_block
+from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -71,12 +72,10 @@ class _Echo(threading.Thread):
 
 
 def _settled(relay: LossyRelay, what: str, expected: int) -> None:
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        if relay.stats()["links"][0][what]["received"] >= expected and not relay._queue:
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"relay {what} did not settle")
+    """Wait until the relay has received ``expected`` datagrams in direction ``what`` and sent
+    every one it kept (its delay queue is empty)."""
+    wait_until(lambda: relay.stats()["links"][0][what]["received"] >= expected and not relay._queue, 10.0,
+               lambda: f"the relay's {what} to settle at {expected} received ({relay.stats()['links'][0][what]})")
 
 
 @pytest.mark.network
@@ -97,7 +96,8 @@ def test_relay_drops_delays_and_answers_back_over_real_udp() -> None:
         _settled(relay, "to_far", n)
         sent_far = relay.stats()["links"][0]["to_far"]["sent"]
         _settled(relay, "to_near", sent_far)
-        time.sleep(0.6)  # the last answers reach the server's reader
+        sent_near = relay.stats()["links"][0]["to_near"]["sent"]
+        wait_until(lambda: len(back.got) >= sent_near, 10.0, f"the server's reader to get the {sent_near} answers")
     finally:
         relay.stop()
         echo.stop.set()
