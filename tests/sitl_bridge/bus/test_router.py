@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import signal
-import time
 from pathlib import Path
 
 import pytest
@@ -50,11 +49,9 @@ def test_two_clients_talk_through_the_router(tmp_path: Path) -> None:
         sub = sessions[1].declare_subscriber("swarmsearch/t/uav/*/team", lambda s: got.append(s.payload.to_bytes()))
         assert sessions[0].info.routers_zid() and sessions[1].info.routers_zid()
         assert sessions[0].info.peers_zid() == []  # clients: no direct link between them
-        deadline = time.monotonic() + 10
-        while not got and time.monotonic() < deadline:
-            sessions[0].put("swarmsearch/t/uav/0/team", b"hello")
-            time.sleep(0.1)
-        assert got and got[0] == b"hello"
+        wait_until(lambda: sessions[0].put("swarmsearch/t/uav/0/team", b"hello") or got, 10.0,
+                   "the client's put to reach the other client through the router", interval_s=0.1)
+        assert got[0] == b"hello"
         sub.undeclare()
         router.send_signal(signal.SIGINT)
         assert router.wait(20) == 0
