@@ -44,224 +44,167 @@ Optional fields (``vel_ned_m_s``, ``vel_sigma_m_s``, ``radius_m``, ``sensor_id``
 ``id``) may be left out or null. Unknown fields, missing fields, wrong types, NaN or infinite
 numbers and values out of range are refused: ``decode_*`` raise :class:`MessageError` naming
 the field, with a ``reason`` the bus counts drops by.
+
+Each message below is declared once (:mod:`sitl_bridge.bus.schema`): its fields with their
+kind, range, unit and optionality, its schema string and its topic. Encoding, decoding and
+validation come from that declaration. To add a message: declare it here (a frozen
+dataclass under ``@wire_message``, its nested entries under ``@wire_struct``) and give its
+topic a row in :data:`sitl_bridge.bus.topics.TOPICS`.
 """
 
+# wire_field returns a dataclasses.Field (as dataclasses.field does), not a shared default value:
+# ruff: noqa: RUF009
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
-from sitl_bridge.bus.topics import (
-    SwarmKeyError,
-    liveliness_key,
-    parse_uav_key,
-    radar_key,
-    team_key,
-    validate_swarm_id,
-    world_key,
+from sitl_bridge.bus.schema import (
+    Boolean,
+    Choice,
+    Constant,
+    Identifier,
+    Integer,
+    Items,
+    Number,
+    Vector3,
+    VisitCells,
+    WireObject,
+    decode_message,
+    encode,
+    layout_of,
+    wire_field,
+    wire_message,
+    wire_struct,
 )
-from sitl_bridge.bus.wire import DEFAULT_LIMITS, Fields, MessageError, MessageLimits, dumps, parse_json_object
+from sitl_bridge.bus.topics import liveliness_key, radar_key, team_key, validate_swarm_id, world_key
+from sitl_bridge.bus.wire import DEFAULT_LIMITS, MessageError, MessageLimits
 
-SCHEMA_RADAR = "swarmsearch.radar/1"
-SCHEMA_TEAM = "swarmsearch.team/1"
-SCHEMA_WORLD = "swarmsearch.world/1"
 FRAME = "local_ned"
 DETECTION_KINDS = ("obstacle", "target")
 #: starting: arming / taking off; searching: flying the policy; holding: paused in place
 #: (e.g. waiting for peers); done: all targets found, holding; landing; failsafe: link or
 #: safety failure, not commanding.
 TEAM_STATUSES = ("starting", "searching", "holding", "done", "landing", "failsafe")
-_MAX_COUNT = 2**31 - 1
 
 Vec3 = tuple[float, float, float]
 SensorId = int | str | None
 
+# Field kinds shared by the messages (ranges name MessageLimits attributes).
+_STAMP = Number(0.0, 1.0e12)
+_POSITION = Vector3("max_abs_pos_m")
+_VELOCITY = Vector3("max_speed_m_s")
+_UAV = Integer(0, "max_uav_index")
 
+
+def _frame() -> str:
+    return wire_field(Constant(FRAME), doc="frame of every position and velocity")
+
+
+def _stamp() -> float:
+    return wire_field(_STAMP, unit="s", doc="swarm time base (UNIX time by default)")
+
+
+@wire_struct
 @dataclass(frozen=True)
-class RadarDetection:
+class RadarDetection(WireObject):
     """One radar return. kind: obstacle | target. pos_ned_m: (3,) local NED metres.
     pos_sigma_m: 1-sigma position noise per axis. vel_ned_m_s / vel_sigma_m_s: measured
     velocity and its noise, if the sensor gives one. radius_m: the object's size if known.
     sensor_id: the sensor's own track id if it has one (the tracker associates either way)."""
 
-    kind: str
-    pos_ned_m: Vec3
-    pos_sigma_m: float
-    vel_ned_m_s: Vec3 | None = None
-    vel_sigma_m_s: float | None = None
-    radius_m: float | None = None
-    sensor_id: SensorId = None
-
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"kind": self.kind, "pos_ned_m": list(self.pos_ned_m),
-                               "pos_sigma_m": self.pos_sigma_m}
-        for name in ("vel_ned_m_s", "vel_sigma_m_s", "radius_m", "sensor_id"):
-            value = getattr(self, name)
-            if value is not None:
-                out[name] = list(value) if isinstance(value, tuple) else value
-        return out
+    kind: str = wire_field(Choice(DETECTION_KINDS))
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    pos_sigma_m: float = wire_field(Number(0.0, "max_sigma_m", lo_open=True), unit="m")
+    vel_ned_m_s: Vec3 | None = wire_field(_VELOCITY, unit="m/s", optional=True)
+    vel_sigma_m_s: float | None = wire_field(Number(0.0, "max_sigma_m", lo_open=True), unit="m/s", optional=True)
+    radius_m: float | None = wire_field(Number(0.0, "max_abs_pos_m"), unit="m", optional=True)
+    sensor_id: SensorId = wire_field(Identifier(), optional=True)
 
 
+@wire_message("swarmsearch.radar/1", topic="radar")
 @dataclass(frozen=True)
-class RadarMessage:
+class RadarMessage(WireObject):
     """The detections of one radar scan of UAV ``uav`` measured at ``stamp_s``."""
 
-    stamp_s: float
-    uav: int
-    detections: tuple[RadarDetection, ...] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        return {"schema": SCHEMA_RADAR, "stamp_s": self.stamp_s, "uav": self.uav, "frame": FRAME,
-                "detections": [d.to_json() for d in self.detections]}
+    stamp_s: float = _stamp()
+    uav: int = wire_field(_UAV)
+    frame: str = _frame()
+    detections: tuple[RadarDetection, ...] = wire_field(Items(RadarDetection), default=())
 
 
+@wire_struct
 @dataclass(frozen=True)
-class TargetReport:
+class TargetReport(WireObject):
     """A found target: pos_ned_m (3,) local NED metres; id if the finder has one."""
 
-    pos_ned_m: Vec3
-    id: SensorId = None
-
-    def to_json(self) -> dict[str, Any]:
-        return {"pos_ned_m": list(self.pos_ned_m), "id": self.id}
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    id: SensorId = wire_field(Identifier(), optional=True, none_as_null=True)
 
 
+@wire_message("swarmsearch.team/1", topic="team")
 @dataclass(frozen=True)
-class TeamMessage:
+class TeamMessage(WireObject):
     """What UAV ``uav`` tells its team. seq increases by one per message from one process
     (it restarts at 0 when the process restarts). explored: (ix, iy, iz, count) new visits
     in the scenario's visit grid since the sender's previous message."""
 
-    uav: int
-    seq: int
-    stamp_s: float
-    pos_ned_m: Vec3
-    vel_ned_m_s: Vec3
-    status: str
-    mission_complete: bool = False
-    targets_found: tuple[TargetReport, ...] = ()
-    explored: tuple[tuple[int, int, int, int], ...] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        return {"schema": SCHEMA_TEAM, "uav": self.uav, "seq": self.seq, "stamp_s": self.stamp_s,
-                "frame": FRAME, "pos_ned_m": list(self.pos_ned_m), "vel_ned_m_s": list(self.vel_ned_m_s),
-                "status": self.status, "mission_complete": self.mission_complete,
-                "targets_found": [t.to_json() for t in self.targets_found],
-                "explored": [list(c) for c in self.explored]}
+    uav: int = wire_field(_UAV)
+    seq: int = wire_field(Integer(0, "max_seq"))
+    stamp_s: float = _stamp()
+    frame: str = _frame()
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    vel_ned_m_s: Vec3 = wire_field(_VELOCITY, unit="m/s")
+    status: str = wire_field(Choice(TEAM_STATUSES))
+    mission_complete: bool = wire_field(Boolean(), default=False)
+    targets_found: tuple[TargetReport, ...] = wire_field(Items(TargetReport), default=())
+    explored: tuple[tuple[int, int, int, int], ...] = wire_field(VisitCells(), default=())
 
 
+@wire_struct
 @dataclass(frozen=True)
-class VehicleTruth:
-    uav: int
-    pos_ned_m: Vec3
-    vel_ned_m_s: Vec3
+class VehicleTruth(WireObject):
+    """Where UAV ``uav`` truly is (local NED metres) and how fast it flies (m/s)."""
+
+    uav: int = wire_field(_UAV)
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    vel_ned_m_s: Vec3 = wire_field(_VELOCITY, unit="m/s")
 
 
+@wire_struct
 @dataclass(frozen=True)
-class ObstacleTruth:
-    pos_ned_m: Vec3
-    vel_ned_m_s: Vec3
-    radius_m: float
+class ObstacleTruth(WireObject):
+    """An obstacle's true centre (local NED m), velocity (m/s) and radius (m)."""
+
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    vel_ned_m_s: Vec3 = wire_field(_VELOCITY, unit="m/s")
+    radius_m: float = wire_field(Number(0.0, "max_abs_pos_m"), unit="m")
 
 
+@wire_struct
 @dataclass(frozen=True)
-class TargetTruth:
-    pos_ned_m: Vec3
-    found: bool
+class TargetTruth(WireObject):
+    """A target's true position (local NED m) and whether the team has found it."""
+
+    pos_ned_m: Vec3 = wire_field(_POSITION, unit="m")
+    found: bool = wire_field(Boolean())
 
 
+@wire_message("swarmsearch.world/1", topic="world")
 @dataclass(frozen=True)
-class WorldMessage:
+class WorldMessage(WireObject):
     """Ground truth of the simulated world at ``stamp_s`` (local NED metres)."""
 
-    stamp_s: float
-    vehicles: tuple[VehicleTruth, ...] = ()
-    obstacles: tuple[ObstacleTruth, ...] = ()
-    targets: tuple[TargetTruth, ...] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        return {"schema": SCHEMA_WORLD, "stamp_s": self.stamp_s, "frame": FRAME,
-                "vehicles": [{"uav": v.uav, "pos_ned_m": list(v.pos_ned_m),
-                              "vel_ned_m_s": list(v.vel_ned_m_s)} for v in self.vehicles],
-                "obstacles": [{"pos_ned_m": list(o.pos_ned_m), "vel_ned_m_s": list(o.vel_ned_m_s),
-                               "radius_m": o.radius_m} for o in self.obstacles],
-                "targets": [{"pos_ned_m": list(t.pos_ned_m), "found": t.found} for t in self.targets]}
+    stamp_s: float = _stamp()
+    frame: str = _frame()
+    vehicles: tuple[VehicleTruth, ...] = wire_field(Items(VehicleTruth), default=())
+    obstacles: tuple[ObstacleTruth, ...] = wire_field(Items(ObstacleTruth), default=())
+    targets: tuple[TargetTruth, ...] = wire_field(Items(TargetTruth), default=())
 
 
 Message = RadarMessage | TeamMessage | WorldMessage
-
-# ----------------------------------------------------------------------------- decoding
-
-
-def _check_schema(f: Fields, expected: str) -> None:
-    value = f.raw("schema", optional=True)
-    if not isinstance(value, str):
-        raise MessageError("schema", "schema", f"must be a string like {expected!r}, got {value!r}")
-    name, _, version = value.partition("/")
-    want_name, _, want_version = expected.partition("/")
-    if name != want_name:
-        raise MessageError("schema", "schema", f"expected {expected!r}, got {value[:60]!r}")
-    if version != want_version:
-        raise MessageError("schema", "schema", f"version {version[:20]!r} of {name} is not supported "
-                                               f"(this build reads {want_version})")
-
-
-def _header(f: Fields, expected: str) -> float:
-    _check_schema(f, expected)
-    f.choice("frame", (FRAME,))
-    return f.number("stamp_s", 0.0, 1.0e12)  # type: ignore[return-value]
-
-
-def _sensor_id(f: Fields, field: str, limits: MessageLimits) -> SensorId:
-    value = f.raw(field, optional=True)
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, str)):
-        raise f.fail(field, f"must be an integer, a string or null, got {type(value).__name__}")
-    if isinstance(value, int) and abs(value) > limits.max_seq:
-        raise f.fail(field, f"magnitude must be <= {limits.max_seq}")
-    if isinstance(value, str) and not 0 < len(value) <= limits.max_id_len:
-        raise f.fail(field, f"must be 1-{limits.max_id_len} characters long")
-    return value
-
-
-def _check_freshness(stamp_s: float, now_s: float | None, limits: MessageLimits) -> None:
-    if now_s is None:
-        return
-    age_s = now_s - stamp_s
-    if age_s > limits.max_age_s:
-        raise MessageError("stale", "stamp_s", f"{age_s:.3f} s old, more than {limits.max_age_s:g} s")
-    if -age_s > limits.max_future_s:
-        raise MessageError("future", "stamp_s", f"{-age_s:.3f} s in the future, more than "
-                                                f"{limits.max_future_s:g} s")
-
-
-def _check_key(key: str | None, topic: str, uav: int) -> None:
-    if key is None:
-        return
-    try:
-        _, key_uav, key_topic = parse_uav_key(key)
-    except SwarmKeyError as exc:
-        raise MessageError("bad_key", "key", str(exc)) from None
-    if key_topic != topic:
-        raise MessageError("bad_key", "key", f"a {topic} message arrived on {key!r}")
-    if key_uav != uav:
-        raise MessageError("spoofed", "uav", f"claims uav {uav} but arrived on {key!r}")
-
-
-def _detection(f: Fields, limits: MessageLimits) -> RadarDetection:
-    det = RadarDetection(
-        kind=f.choice("kind", DETECTION_KINDS),
-        pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-        pos_sigma_m=f.number("pos_sigma_m", 0.0, limits.max_sigma_m, lo_open=True),  # type: ignore[arg-type]
-        vel_ned_m_s=f.vector("vel_ned_m_s", limits.max_speed_m_s, optional=True),
-        vel_sigma_m_s=f.number("vel_sigma_m_s", 0.0, limits.max_sigma_m, optional=True, lo_open=True),
-        radius_m=f.number("radius_m", 0.0, limits.max_abs_pos_m, optional=True),
-        sensor_id=_sensor_id(f, "sensor_id", limits),
-    )
-    f.done()
-    return det
+SCHEMA_RADAR = layout_of(RadarMessage).schema
+SCHEMA_TEAM = layout_of(TeamMessage).schema
+SCHEMA_WORLD = layout_of(WorldMessage).schema
 
 
 def decode_radar(payload: bytes | str, *, now_s: float | None = None, key: str | None = None,
@@ -272,46 +215,7 @@ def decode_radar(payload: bytes | str, *, now_s: float | None = None, key: str |
     key: the key the sample arrived on; if given, it must be a radar key of the same UAV.
     Raises MessageError.
     """
-    f = Fields(parse_json_object(payload, limits), "")
-    stamp_s = _header(f, SCHEMA_RADAR)
-    msg = RadarMessage(stamp_s=stamp_s, uav=f.integer("uav", 0, limits.max_uav - 1),  # type: ignore[arg-type]
-                       detections=f.items("detections", limits.max_items, lambda d: _detection(d, limits)))
-    f.done()
-    _check_key(key, "radar", msg.uav)
-    _check_freshness(stamp_s, now_s, limits)
-    return msg
-
-
-def _target_report(f: Fields, limits: MessageLimits) -> TargetReport:
-    report = TargetReport(pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-                          id=_sensor_id(f, "id", limits))
-    f.done()
-    return report
-
-
-def _explored(f: Fields, limits: MessageLimits) -> tuple[tuple[int, int, int, int], ...]:
-    value = f.raw("explored")
-    name = f.name("explored")
-    if not isinstance(value, list):
-        raise MessageError("invalid", name, f"must be a list, got {type(value).__name__}")
-    if len(value) > limits.max_cells:
-        raise MessageError("invalid", name, f"holds {len(value)} entries, more than the limit of "
-                                            f"{limits.max_cells}")
-    grid = limits.grid_shape
-    out = []
-    for i, entry in enumerate(value):
-        if (not isinstance(entry, list) or len(entry) != 4
-                or any(isinstance(v, bool) or not isinstance(v, int) for v in entry)):
-            shown = repr(entry)[:60]
-            raise MessageError("invalid", f"{name}[{i}]", f"must be [ix, iy, iz, count] ints, got {shown}")
-        ix, iy, iz, count = entry
-        if not 1 <= count <= _MAX_COUNT:
-            raise MessageError("invalid", f"{name}[{i}]", f"count must be in [1, {_MAX_COUNT}], got {count}")
-        if min(ix, iy, iz) < 0 or (grid is not None and not (ix < grid[0] and iy < grid[1] and iz < grid[2])):
-            raise MessageError("invalid", f"{name}[{i}]", f"cell {(ix, iy, iz)} lies outside the grid "
-                                                          f"{grid if grid is not None else '(>= 0)'}")
-        out.append((ix, iy, iz, count))
-    return tuple(out)
+    return decode_message(RadarMessage, payload, now_s=now_s, key=key, limits=limits)
 
 
 def decode_team(payload: bytes | str, *, now_s: float | None = None, key: str | None = None,
@@ -319,78 +223,20 @@ def decode_team(payload: bytes | str, *, now_s: float | None = None, key: str | 
     """Parse and validate a ``swarmsearch.team/1`` payload (see :func:`decode_radar` for
     ``now_s`` and ``key``; the key's UAV index must equal the ``uav`` field, else the
     MessageError's reason is ``spoofed``)."""
-    f = Fields(parse_json_object(payload, limits), "")
-    stamp_s = _header(f, SCHEMA_TEAM)
-    msg = TeamMessage(
-        uav=f.integer("uav", 0, limits.max_uav - 1),  # type: ignore[arg-type]
-        seq=f.integer("seq", 0, limits.max_seq),  # type: ignore[arg-type]
-        stamp_s=stamp_s,
-        pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-        vel_ned_m_s=f.vector("vel_ned_m_s", limits.max_speed_m_s),  # type: ignore[arg-type]
-        status=f.choice("status", TEAM_STATUSES),
-        mission_complete=f.boolean("mission_complete"),
-        targets_found=f.items("targets_found", limits.max_items, lambda t: _target_report(t, limits)),
-        explored=_explored(f, limits),
-    )
-    f.done()
-    _check_key(key, "team", msg.uav)
-    _check_freshness(stamp_s, now_s, limits)
-    return msg
-
-
-def _vehicle(f: Fields, limits: MessageLimits) -> VehicleTruth:
-    v = VehicleTruth(uav=f.integer("uav", 0, limits.max_uav - 1),  # type: ignore[arg-type]
-                     pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-                     vel_ned_m_s=f.vector("vel_ned_m_s", limits.max_speed_m_s))  # type: ignore[arg-type]
-    f.done()
-    return v
-
-
-def _obstacle(f: Fields, limits: MessageLimits) -> ObstacleTruth:
-    o = ObstacleTruth(pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-                      vel_ned_m_s=f.vector("vel_ned_m_s", limits.max_speed_m_s),  # type: ignore[arg-type]
-                      radius_m=f.number("radius_m", 0.0, limits.max_abs_pos_m))  # type: ignore[arg-type]
-    f.done()
-    return o
-
-
-def _target_truth(f: Fields, limits: MessageLimits) -> TargetTruth:
-    t = TargetTruth(pos_ned_m=f.vector("pos_ned_m", limits.max_abs_pos_m),  # type: ignore[arg-type]
-                    found=f.boolean("found"))
-    f.done()
-    return t
+    return decode_message(TeamMessage, payload, now_s=now_s, key=key, limits=limits)
 
 
 def decode_world(payload: bytes | str, *, now_s: float | None = None,
                  limits: MessageLimits = DEFAULT_LIMITS) -> WorldMessage:
     """Parse and validate a ``swarmsearch.world/1`` payload."""
-    f = Fields(parse_json_object(payload, limits), "")
-    stamp_s = _header(f, SCHEMA_WORLD)
-    msg = WorldMessage(stamp_s=stamp_s,
-                       vehicles=f.items("vehicles", limits.max_items, lambda v: _vehicle(v, limits)),
-                       obstacles=f.items("obstacles", limits.max_items, lambda o: _obstacle(o, limits)),
-                       targets=f.items("targets", limits.max_items, lambda t: _target_truth(t, limits)))
-    f.done()
-    _check_freshness(stamp_s, now_s, limits)
-    return msg
-
-
-_DECODERS = {SCHEMA_RADAR: decode_radar, SCHEMA_TEAM: decode_team, SCHEMA_WORLD: decode_world}
-
-
-def encode(msg: Message, limits: MessageLimits = DEFAULT_LIMITS) -> bytes:
-    """UTF-8 JSON bytes of ``msg``, checked by the same decoder receivers use (so a sender
-    learns of an invalid or oversized message at once: MessageError)."""
-    obj: Mapping[str, Any] = msg.to_json()
-    payload = dumps(obj)
-    _DECODERS[obj["schema"]](payload, limits=limits)  # type: ignore[operator]
-    return payload
+    return decode_message(WorldMessage, payload, now_s=now_s, limits=limits)
 
 
 # Re-exported so callers need one import for the message layer.
 __all__ = [
-    "DETECTION_KINDS", "FRAME", "SCHEMA_RADAR", "SCHEMA_TEAM", "SCHEMA_WORLD", "TEAM_STATUSES",
-    "MessageError", "MessageLimits", "ObstacleTruth", "RadarDetection", "RadarMessage", "TargetReport",
-    "TargetTruth", "TeamMessage", "VehicleTruth", "WorldMessage", "decode_radar", "decode_team",
-    "decode_world", "encode", "liveliness_key", "radar_key", "team_key", "validate_swarm_id", "world_key",
+    "DEFAULT_LIMITS", "DETECTION_KINDS", "FRAME", "SCHEMA_RADAR", "SCHEMA_TEAM", "SCHEMA_WORLD", "TEAM_STATUSES",
+    "Message", "MessageError", "MessageLimits", "ObstacleTruth", "RadarDetection", "RadarMessage", "SensorId",
+    "TargetReport", "TargetTruth", "TeamMessage", "Vec3", "VehicleTruth", "WorldMessage", "decode_message",
+    "decode_radar", "decode_team", "decode_world", "encode", "liveliness_key", "radar_key", "team_key",
+    "validate_swarm_id", "world_key",
 ]

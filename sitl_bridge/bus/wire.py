@@ -1,6 +1,6 @@
 """Strict JSON reading for the swarm bus: limits, errors and a field reader.
 
-:mod:`sitl_bridge.bus.messages` builds the message types on top of this. Everything that can go
+:mod:`sitl_bridge.bus.schema` builds the message types on top of this. Everything that can go
 wrong with an incoming payload becomes a :class:`MessageError` whose ``reason`` is one of
 :data:`DROP_REASONS` (what the bus counts drops by) and whose ``field`` names the offending
 field as a dotted path (``detections[2].pos_ned_m``).
@@ -69,6 +69,11 @@ class MessageLimits:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"MessageLimits.{name} must be a finite number >= 0, got {value!r}")
+
+    @property
+    def max_uav_index(self) -> int:
+        """The largest accepted UAV index (``max_uav - 1``)."""
+        return self.max_uav - 1
 
 
 DEFAULT_LIMITS = MessageLimits()
