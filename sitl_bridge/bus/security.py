@@ -13,6 +13,11 @@ Shipped examples (package data, :func:`shipped_config`):
   subscribe. The file covers UAVs 0-3 (the paper's team); :func:`access_control` writes the
   same rules for any team size.
 
+The publication rules follow the topic table (:data:`sitl_bridge.bus.topics.TOPICS`): the
+feed may put on the keys of the topics whose publisher is ``feed`` (any swarm, any UAV), an
+agent on its own subtree, which holds every topic whose publisher is ``agent``. The file's
+``access_control`` block is written from them (:mod:`sitl_bridge.bus.acl_example`).
+
 Each party needs its own certificate and key: :func:`with_tls_identity` writes their paths
 (and the CA's) into a loaded configuration, so one shipped file serves every agent.
 """
@@ -25,13 +30,16 @@ from pathlib import Path
 from typing import Any
 
 from sitl_bridge.bus.config import BusError, first_line
+from sitl_bridge.bus.topics import AGENT, AGENT_SUBTREE, FEED, LIVELINESS, PREFIX, published_by
 
-CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"  # sitl_bridge/configs (package data)
 FEED_NAME = "sitl"
 #: Declarations everyone may exchange (subscribing reads; it publishes nothing).
 READ_MESSAGES = ("declare_subscriber", "declare_liveliness_subscriber", "liveliness_query")
 #: What a party publishes: receivers accept these only on the sender's own keys.
 PUBLISH_MESSAGES = ("put", "delete", "liveliness_token", "reply")
+#: The zenoh ACL message of each topic kind of the table (the feed is granted only these).
+_KIND_MESSAGE = {"put": "put", LIVELINESS: "liveliness_token"}
 
 
 def shipped_config(name: str) -> Path:
@@ -48,19 +56,37 @@ def uav_name(uav: int) -> str:
     return f"uav{uav}"
 
 
+def agent_publish_keys(uav: int) -> list[str]:
+    """Where agent ``uav`` may publish: its subtree ``swarmsearch/*/uav/<uav>/**``, which
+    holds every topic the table gives the agent role (checked by each :class:`Topic`)."""
+    assert published_by(AGENT), "the topic table gives agents nothing to publish"
+    return [f"{PREFIX}/*/{AGENT_SUBTREE.replace('{uav}', str(uav))}**"]
+
+
+def feed_publish_rule() -> tuple[list[str], list[str]]:
+    """(messages, key expressions) the feed may publish: the table's feed topics, any swarm
+    and any UAV."""
+    rows = published_by(FEED)
+    messages = list(dict.fromkeys(_KIND_MESSAGE[row.kind] for row in rows))
+    return messages, [row.acl_key() for row in rows]
+
+
 def access_control(n_uav: int, feed_name: str = FEED_NAME) -> dict[str, Any]:
     """zenoh ``access_control`` for a team of ``n_uav`` agents and one radar/world feed,
-    subjects matched by certificate common name (see the module docstring)."""
+    subjects matched by certificate common name (see the module docstring). Publication
+    rules come from the topic table (:data:`sitl_bridge.bus.topics.TOPICS`)."""
     if not 1 <= n_uav <= 1000:
         raise ValueError(f"n_uav must be in [1, 1000], got {n_uav}")
     members = [uav_name(i) for i in range(n_uav)] + [feed_name]
+    everything = [f"{PREFIX}/**"]
+    feed_messages, feed_keys = feed_publish_rule()
     rules: list[dict[str, Any]] = [
         {"id": "swarm-reads", "permission": "allow", "flows": ["ingress", "egress"],
-         "messages": list(READ_MESSAGES), "key_exprs": ["swarmsearch/**"]},
+         "messages": list(READ_MESSAGES), "key_exprs": everything},
         {"id": "own-publications-out", "permission": "allow", "flows": ["egress"],
-         "messages": list(PUBLISH_MESSAGES), "key_exprs": ["swarmsearch/**"]},
-        {"id": "feed-publishes", "permission": "allow", "flows": ["ingress"], "messages": ["put"],
-         "key_exprs": ["swarmsearch/*/uav/*/radar", "swarmsearch/*/world"]},
+         "messages": list(PUBLISH_MESSAGES), "key_exprs": list(everything)},
+        {"id": "feed-publishes", "permission": "allow", "flows": ["ingress"], "messages": feed_messages,
+         "key_exprs": feed_keys},
     ]
     subjects: list[dict[str, Any]] = [{"id": "swarm", "cert_common_names": members},
                                       {"id": feed_name, "cert_common_names": [feed_name]}]
@@ -71,7 +97,7 @@ def access_control(n_uav: int, feed_name: str = FEED_NAME) -> dict[str, Any]:
     for i in range(n_uav):
         name = uav_name(i)
         rules.append({"id": f"{name}-publishes", "permission": "allow", "flows": ["ingress"],
-                      "messages": list(PUBLISH_MESSAGES), "key_exprs": [f"swarmsearch/*/uav/{i}/**"]})
+                      "messages": list(PUBLISH_MESSAGES), "key_exprs": agent_publish_keys(i)})
         subjects.append({"id": name, "cert_common_names": [name]})
         policies.append({"id": name, "rules": [f"{name}-publishes"], "subjects": [name]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,

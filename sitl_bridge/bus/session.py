@@ -1,13 +1,17 @@
 """The zenoh swarm bus of one agent: team messages in and out, radar in, peers' liveliness.
 
-A :class:`SwarmBus` is a context manager around one zenoh session. On open it
+A :class:`SwarmBus` is a context manager around one zenoh session. What it declares on open
+comes from the topic table (:data:`sitl_bridge.bus.topics.TOPICS`), today:
 
-- declares a publisher on its own team key ``swarmsearch/<id>/uav/<i>/team``;
-- subscribes to the team wildcard ``swarmsearch/<id>/uav/*/team`` and to its own radar key
-  ``swarmsearch/<id>/uav/<i>/radar``;
-- declares its liveliness token ``swarmsearch/<id>/uav/<i>/alive`` and a liveliness
-  subscriber (with history, so peers already up are reported at once) on
-  ``swarmsearch/<id>/uav/*/alive``.
+- a publisher on its own team key ``swarmsearch/<id>/uav/<i>/team`` (topics the agent
+  publishes);
+- subscribers on the team wildcard ``swarmsearch/<id>/uav/*/team`` (subscriber role
+  ``agent:all``) and on its own radar key ``swarmsearch/<id>/uav/<i>/radar`` (``agent:own``);
+- a liveliness subscriber (with history, so peers already up are reported at once) on
+  ``swarmsearch/<id>/uav/*/alive``, then its liveliness token ``swarmsearch/<id>/uav/<i>/alive``.
+
+A :class:`SwarmFeed` publishes the topics the table gives the ``feed`` role (radar for any
+UAV, world truth).
 
 Every incoming sample is validated (:mod:`sitl_bridge.bus.messages`) against the bus clock; a
 refused one is dropped and counted by reason (``oversized``, ``decode``, ``schema``,
@@ -46,6 +50,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from sitl_bridge.bus import topics
 from sitl_bridge.bus.config import BusError, first_line, zenoh_config
 from sitl_bridge.bus.messages import (
     DEFAULT_LIMITS,
@@ -54,18 +59,20 @@ from sitl_bridge.bus.messages import (
     RadarMessage,
     TeamMessage,
     WorldMessage,
-    decode_radar,
-    decode_team,
+    decode_message,
     encode,
 )
+from sitl_bridge.bus.schema import WireObject, layout_of, message_for_topic
 from sitl_bridge.bus.topics import (
-    liveliness_key,
+    AGENT,
+    AGENT_ALL,
+    AGENT_OWN,
+    FEED,
+    LIVELINESS,
+    PUT,
+    Topic,
     parse_uav_key,
-    radar_key,
-    team_key,
-    uav_wildcard,
     validate_swarm_id,
-    world_key,
 )
 from sitl_bridge.bus.wire import DROP_REASONS
 
@@ -91,7 +98,7 @@ class _Counters:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self.dropped = dict.fromkeys(BUS_DROP_REASONS, 0)
-        self.accepted = {"team": 0, "radar": 0}
+        self.accepted = dict.fromkeys(_agent_message_topics(), 0)
         self.published = 0
 
     def drop(self, reason: str) -> None:
@@ -109,6 +116,20 @@ class _Counters:
     def snapshot(self) -> dict[str, Any]:
         with self._lock:
             return {"dropped": dict(self.dropped), "accepted": dict(self.accepted), "published": self.published}
+
+
+def _agent_subscription(row: Topic) -> str | None:
+    """How an agent subscribes to ``row``: ``"all"``, ``"own"`` or None (not at all)."""
+    if AGENT_ALL in row.subscribers:
+        return "all"
+    if AGENT_OWN in row.subscribers:
+        return "own"
+    return None
+
+
+def _agent_message_topics() -> tuple[str, ...]:
+    """The message (put) topics an agent subscribes to, in table order."""
+    return tuple(t.name for t in topics.TOPICS if t.kind == PUT and _agent_subscription(t) is not None)
 
 
 class _Inbox:
@@ -162,23 +183,38 @@ class SwarmBus:
         self.clock = clock
         self._config = config
         self._subscribe_radar = subscribe_radar
-        self._on_team, self._on_radar, self._on_peer = on_team, on_radar, on_peer
+        self._on_message: dict[str, Callable[[Any, float], None] | None] = {"team": on_team, "radar": on_radar}
+        self._on_peer = on_peer
         self.counters = _Counters()
-        self._team_in = _Inbox(queue_size, self.counters)
-        self._radar_in = _Inbox(queue_size, self.counters)
+        self._inboxes = {name: _Inbox(queue_size, self.counters) for name in _agent_message_topics()}
         self._peer_in = _Inbox(queue_size, self.counters)
         self._alive: set[int] = set()
         self._alive_lock = threading.Lock()
-        self._own_team_key = team_key(swarm_id, uav)
-        self._own_radar_key = radar_key(swarm_id, uav)
+        self._own_keys = {row.name: row.key(swarm_id, uav) for row in topics.published_by(AGENT)}
         self._session: Any = None
         self._entities: list[Any] = []
-        self._publisher: Any = None
+        self._publishers: dict[str, Any] = {}
+
+    def subscriptions(self) -> list[tuple[Topic, str]]:
+        """(topic, key expression) of every topic this agent subscribes to, in table order:
+        every UAV's key for role ``agent:all``, its own for ``agent:own``."""
+        out = []
+        for row in topics.TOPICS:
+            scope = _agent_subscription(row)
+            if scope is None or (row.name == "radar" and not self._subscribe_radar):
+                continue
+            out.append((row, row.wildcard(self.swarm_id) if scope == "all" else row.key(self.swarm_id, self.uav)))
+        return out
+
+    def own_keys(self) -> dict[str, str]:
+        """Topic name -> this UAV's key, for every topic the table lets an agent publish."""
+        return dict(self._own_keys)
 
     # ------------------------------------------------------------------ lifecycle
 
     def open(self) -> SwarmBus:
-        """Open the zenoh session and declare everything. Raises BusError."""
+        """Open the zenoh session and declare everything (publishers, subscribers, then
+        liveliness subscribers and last the own liveliness tokens). Raises BusError."""
         import zenoh
 
         if self._session is not None:
@@ -189,14 +225,21 @@ class SwarmBus:
             raise BusError(f"cannot open the zenoh session: {first_line(exc)}") from None
         try:
             s = self._session
-            self._publisher = s.declare_publisher(self._own_team_key, encoding=zenoh.Encoding(JSON_ENCODING))
-            self._entities.append(s.declare_subscriber(uav_wildcard(self.swarm_id, "team"), self._team_sample))
-            if self._subscribe_radar:
-                self._entities.append(s.declare_subscriber(self._own_radar_key, self._radar_sample))
+            for row in topics.published_by(AGENT):
+                if row.kind == PUT:
+                    self._publishers[row.name] = s.declare_publisher(
+                        self._own_keys[row.name], encoding=zenoh.Encoding(JSON_ENCODING))
+            subscriptions = self.subscriptions()
+            for row, key_expr in subscriptions:
+                if row.kind == PUT:
+                    self._entities.append(s.declare_subscriber(key_expr, self._message_handler(row.name)))
             live = s.liveliness()
-            self._entities.append(live.declare_subscriber(uav_wildcard(self.swarm_id, "alive"),
-                                                          self._liveliness_sample, history=True))
-            self._entities.append(live.declare_token(liveliness_key(self.swarm_id, self.uav)))
+            for row, key_expr in subscriptions:
+                if row.kind == LIVELINESS:
+                    self._entities.append(live.declare_subscriber(key_expr, self._liveliness_sample, history=True))
+            for row in topics.published_by(AGENT):
+                if row.kind == LIVELINESS:
+                    self._entities.append(live.declare_token(self._own_keys[row.name]))
         except zenoh.ZError as exc:
             self.close()
             raise BusError(f"cannot declare the swarm bus entities: {first_line(exc)}") from None
@@ -214,7 +257,7 @@ class SwarmBus:
             except Exception:  # closing must go on whatever one entity says
                 log.debug("undeclare failed", exc_info=True)
         self._entities.clear()
-        self._publisher = None
+        self._publishers.clear()
         session.close()
 
     def __enter__(self) -> SwarmBus:
@@ -233,26 +276,40 @@ class SwarmBus:
 
     # ------------------------------------------------------------------ out
 
-    def publish_team(self, msg: TeamMessage) -> int:
-        """Validate, encode and publish the own team message; returns the payload size."""
-        if self._publisher is None:
-            raise BusError("the swarm bus is not open")
-        if msg.uav != self.uav:
-            raise ValueError(f"this bus speaks for uav {self.uav}, the message claims uav {msg.uav}")
+    def publish(self, msg: WireObject) -> int:
+        """Validate, encode and publish one of the own messages (a topic the table lets the
+        agent publish, on this UAV's key); returns the payload size."""
+        name = layout_of(type(msg)).topic.name
+        publisher = self._publishers.get(name)
+        if publisher is None:
+            if self._session is None:
+                raise BusError("the swarm bus is not open")
+            raise ValueError(f"an agent does not publish {name} messages (see the topic table)")
+        claimed = getattr(msg, "uav", None)
+        if claimed != self.uav:
+            raise ValueError(f"this bus speaks for uav {self.uav}, the message claims uav {claimed}")
         payload = encode(msg, self.limits)
-        self._publisher.put(payload)
+        publisher.put(payload)
         self.counters.count_published()
         return len(payload)
 
+    def publish_team(self, msg: TeamMessage) -> int:
+        """Validate, encode and publish the own team message; returns the payload size."""
+        return self.publish(msg)
+
     # ------------------------------------------------------------------ in (drained by the agent)
+
+    def poll(self, topic: str) -> list[tuple[Any, float]]:
+        """Valid messages of ``topic`` since the last call, with the bus time they arrived."""
+        return self._inboxes[topic].drain()
 
     def poll_team(self) -> list[tuple[TeamMessage, float]]:
         """Valid peers' team messages since the last call, with the bus time they arrived."""
-        return self._team_in.drain()
+        return self.poll("team")
 
     def poll_radar(self) -> list[tuple[RadarMessage, float]]:
         """Valid radar messages for this UAV since the last call, with arrival time."""
-        return self._radar_in.drain()
+        return self.poll("radar")
 
     def poll_peer_events(self) -> list[PeerEvent]:
         """Peers' liveliness changes since the last call, in arrival order."""
@@ -269,11 +326,8 @@ class SwarmBus:
 
     # ------------------------------------------------------------------ zenoh threads
 
-    def _team_sample(self, sample: Any) -> None:
-        self._guarded(self._handle_team, sample)
-
-    def _radar_sample(self, sample: Any) -> None:
-        self._guarded(self._handle_radar, sample)
+    def _message_handler(self, topic: str) -> Callable[[Any], None]:
+        return lambda sample: self._guarded(lambda smp: self._handle_message(topic, smp), sample)
 
     def _liveliness_sample(self, sample: Any) -> None:
         self._guarded(self._handle_liveliness, sample)
@@ -297,26 +351,19 @@ class SwarmBus:
             raise MessageError("oversized", "payload", f"{len(sample.payload)} bytes")
         return sample.payload.to_bytes()
 
-    def _handle_team(self, sample: Any) -> None:
+    def _handle_message(self, topic: str, sample: Any) -> None:
         key = str(sample.key_expr)
-        if key == self._own_team_key:
-            raise MessageError("own_echo", "key", "our own team message")
+        if key == self._own_keys.get(topic):
+            raise MessageError("own_echo", "key", f"our own {topic} message")
         now_s = self.clock()
-        msg = decode_team(self._payload(sample), now_s=now_s, key=key, limits=self.limits)
-        self.counters.accept("team")
-        if self._on_team is not None:
-            self._on_team(msg, now_s)
+        msg = decode_message(message_for_topic(topic), self._payload(sample), now_s=now_s, key=key,
+                             limits=self.limits)
+        self.counters.accept(topic)
+        callback = self._on_message.get(topic)
+        if callback is not None:
+            callback(msg, now_s)
         else:
-            self._team_in.put((msg, now_s))
-
-    def _handle_radar(self, sample: Any) -> None:
-        now_s = self.clock()
-        msg = decode_radar(self._payload(sample), now_s=now_s, key=str(sample.key_expr), limits=self.limits)
-        self.counters.accept("radar")
-        if self._on_radar is not None:
-            self._on_radar(msg, now_s)
-        else:
-            self._radar_in.put((msg, now_s))
+            self._inboxes[topic].put((msg, now_s))
 
     def _handle_liveliness(self, sample: Any) -> None:
         import zenoh
@@ -388,14 +435,20 @@ class SwarmFeed:
             pub = self._publishers[key] = self._session.declare_publisher(key, encoding=zenoh.Encoding(JSON_ENCODING))
         pub.put(payload)
 
+    def publish(self, msg: WireObject) -> int:
+        """Publish a message of a topic the table gives the feed, on its key (a per-UAV
+        topic: the key of ``msg.uav``); returns the payload size."""
+        row = layout_of(type(msg)).topic
+        if FEED not in row.publishers:
+            raise ValueError(f"the feed does not publish {row.name} messages (see the topic table)")
+        payload = encode(msg, self.limits)
+        self._put(row.key(self.swarm_id, getattr(msg, "uav", None)) if row.per_uav else row.key(self.swarm_id), payload)
+        return len(payload)
+
     def publish_radar(self, msg: RadarMessage) -> int:
         """Publish a radar scan on UAV ``msg.uav``'s radar key; returns the payload size."""
-        payload = encode(msg, self.limits)
-        self._put(radar_key(self.swarm_id, msg.uav), payload)
-        return len(payload)
+        return self.publish(msg)
 
     def publish_world(self, msg: WorldMessage) -> int:
         """Publish ground truth on the world key; returns the payload size."""
-        payload = encode(msg, self.limits)
-        self._put(world_key(self.swarm_id), payload)
-        return len(payload)
+        return self.publish(msg)
