@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -227,5 +228,14 @@ def test_pymavlink_signing_refuses_unsigned_vehicle_frames(sitl: Sitl, tmp_path:
     key_file = write_key_file(tmp_path / "mavlink.key", generate_key())
     port = free_udp_port()
     sitl.start(port)  # sends unsigned
+    _wait_until_sending(port)  # the refusal, not the simulator's start-up, must fill the 2.5 s
     with pytest.raises(LinkError, match=r"waiting for an autopilot HEARTBEAT.*bad_signature"):
         open_link("pymavlink", f"udpin://127.0.0.1:{port}", connect_timeout_s=2.5, signing_key_file=key_file)
+
+
+def _wait_until_sending(port: int, timeout_s: float = 60.0) -> None:
+    """Block until a datagram arrives on loopback ``port`` (the simulated vehicle is up), then free the port."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", port))
+        sock.settimeout(timeout_s)
+        sock.recvfrom(65535)
