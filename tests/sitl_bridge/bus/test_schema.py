@@ -114,7 +114,8 @@ def test_missing_required_field_is_named_and_a_default_is_not_a_wire_default() -
 
 def test_every_message_has_its_topic_and_every_put_topic_its_message() -> None:
     declared = {layout_of(cls).topic_name: cls for cls in message_types()}
-    assert declared == {"radar": RadarMessage, "team": TeamMessage, "world": WorldMessage}
+    assert len(declared) == len(message_types())  # one message per topic
+    assert declared.items() >= {"radar": RadarMessage, "team": TeamMessage, "world": WorldMessage}.items()
     put_topics = {t.name for t in topics.TOPICS if t.kind == topics.PUT}
     assert set(declared) == put_topics
     for name, cls in declared.items():

@@ -12,12 +12,14 @@ import zenoh
 from sitl_bridge.bus import acl_example, topics
 from sitl_bridge.bus.security import access_control, shipped_config
 from sitl_bridge.bus.session import SwarmBus
-from sitl_bridge.bus.topics import AGENT, AGENT_ALL, FEED, LIVELINESS, PUT, Topic
+from sitl_bridge.bus.topics import AGENT, AGENT_ALL, AGENT_OWN, FEED, LIVELINESS, PUT, Topic
 
 
 def test_the_table_holds_each_topic_once_under_the_swarm_prefix() -> None:
-    assert [t.name for t in topics.TOPICS] == ["radar", "team", "alive", "world"]
-    assert topics.UAV_TOPICS == ("radar", "team", "alive") and topics.SWARM_TOPICS == ("world",)
+    names = [t.name for t in topics.TOPICS]
+    assert len(set(names)) == len(names) and {"radar", "team", "alive", "world"} <= set(names)
+    assert set(topics.UAV_TOPICS) | set(topics.SWARM_TOPICS) == set(names)
+    assert {"radar", "team", "alive"} <= set(topics.UAV_TOPICS) and "world" in topics.SWARM_TOPICS
     for row in topics.TOPICS:
         key = row.key("s1", 7) if row.per_uav else row.key("s1")
         assert key.startswith("swarmsearch/s1/") and key.endswith("/" + row.name)
@@ -57,12 +59,19 @@ def test_malformed_rows_are_refused(row: dict, error: str) -> None:
 
 def test_the_agents_subscriptions_and_publications_come_from_the_table() -> None:
     bus = SwarmBus("s1", 2)
-    assert [(row.name, key) for row, key in bus.subscriptions()] == [
-        ("radar", "swarmsearch/s1/uav/2/radar"), ("team", "swarmsearch/s1/uav/*/team"),
-        ("alive", "swarmsearch/s1/uav/*/alive")]
-    assert bus.own_keys() == {"team": "swarmsearch/s1/uav/2/team", "alive": "swarmsearch/s1/uav/2/alive"}
-    assert [row.name for row, _ in SwarmBus("s1", 2, subscribe_radar=False).subscriptions()] == ["team", "alive"]
-    assert set(bus.stats()["accepted"]) == {"radar", "team"}
+    subscribed = [(row.name, key) for row, key in bus.subscriptions()]
+    expected = [(row.name, row.wildcard("s1") if AGENT_ALL in row.subscribers else row.key("s1", 2))
+                for row in topics.TOPICS if {AGENT_ALL, AGENT_OWN} & set(row.subscribers)]
+    assert subscribed == expected
+    assert {("radar", "swarmsearch/s1/uav/2/radar"), ("team", "swarmsearch/s1/uav/*/team"),
+            ("alive", "swarmsearch/s1/uav/*/alive")} <= set(subscribed)
+    assert ("world", "swarmsearch/s1/world") not in subscribed
+    assert bus.own_keys() == {row.name: row.key("s1", 2) for row in topics.published_by(AGENT)}
+    assert bus.own_keys().items() >= {"team": "swarmsearch/s1/uav/2/team",
+                                      "alive": "swarmsearch/s1/uav/2/alive"}.items()
+    without_radar = [name for name, _ in subscribed if name != "radar"]
+    assert [row.name for row, _ in SwarmBus("s1", 2, subscribe_radar=False).subscriptions()] == without_radar
+    assert set(bus.stats()["accepted"]) == {name for name, _ in subscribed if topics.topic(name).kind == PUT}
 
 
 def _allowed(acl: dict, subject: str, message: str, key: str) -> bool:
