@@ -16,8 +16,10 @@ object (a list entry). From that one declaration:
   freshness against ``now_s``. Every refusal is a :class:`MessageError` naming the field as a
   dotted path (``detections[2].pos_ned_m[1]``) with one of the reasons the bus counts.
 
-Ranges are numbers or the names of :class:`MessageLimits` attributes (``"max_abs_pos_m"``),
-so receivers tighten them per scenario without touching a declaration.
+The field kinds (:class:`Number`, :class:`Vector3`, :class:`Items`, ...) live in
+:mod:`sitl_bridge.bus.field_kinds` and are re-exported here. Ranges are numbers or the names
+of :class:`MessageLimits` attributes (``"max_abs_pos_m"``), so receivers tighten them per
+scenario without touching a declaration.
 """
 
 from __future__ import annotations
@@ -27,209 +29,33 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, TypeVar
 
+from sitl_bridge.bus.field_kinds import (
+    Boolean,
+    Bound,
+    Choice,
+    Constant,
+    Identifier,
+    Integer,
+    Items,
+    Kind,
+    Number,
+    Vector3,
+    VisitCells,
+)
 from sitl_bridge.bus.topics import SwarmKeyError, Topic, parse_swarm_key, parse_uav_key, topic
 from sitl_bridge.bus.wire import DEFAULT_LIMITS, Fields, MessageError, MessageLimits, dumps, parse_json_object
 
-#: A range bound: a number, or the name of a MessageLimits attribute read at decode time.
-Bound = int | float | str
 #: Message fields read right after the schema, in this order, when a message has them.
 HEADER_FIELDS = ("frame", "stamp_s")
-#: Largest visit count in one explored-cell entry.
-MAX_CELL_COUNT = 2**31 - 1
 
 T = TypeVar("T")
 W = TypeVar("W", bound="WireObject")
 
-
-def _resolve(bound: Bound, limits: MessageLimits) -> Any:
-    return getattr(limits, bound) if isinstance(bound, str) else bound
-
-
-def _show_bound(bound: Bound) -> str:
-    return str(bound)
-
-
-# ----------------------------------------------------------------------------- field kinds
-# Each kind reads one present, non-null value (``read``), writes one (``write``) and says
-# what it accepts (``describe``). Errors come from :class:`Fields`, so every kind names the
-# field the same way.
-
-
-@dataclass(frozen=True)
-class Number:
-    """A finite JSON number in [lo, hi] (``(lo, hi]`` with lo_open), decoded to float."""
-
-    lo: Bound
-    hi: Bound
-    lo_open: bool = False
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> float:
-        return f.number(name, _resolve(self.lo, limits), _resolve(self.hi, limits),  # type: ignore[return-value]
-                        lo_open=self.lo_open)
-
-    def write(self, value: Any) -> Any:
-        return value
-
-    def describe(self) -> str:
-        return f"number in {'(' if self.lo_open else '['}{_show_bound(self.lo)}, {_show_bound(self.hi)}]"
-
-
-@dataclass(frozen=True)
-class Integer:
-    """A JSON integer (not a bool, not 2.0) in [lo, hi]."""
-
-    lo: Bound
-    hi: Bound
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> int:
-        return f.integer(name, _resolve(self.lo, limits), _resolve(self.hi, limits))  # type: ignore[return-value]
-
-    def write(self, value: Any) -> Any:
-        return value
-
-    def describe(self) -> str:
-        return f"integer in [{_show_bound(self.lo)}, {_show_bound(self.hi)}]"
-
-
-@dataclass(frozen=True)
-class Boolean:
-    """JSON true or false."""
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> bool:
-        return f.boolean(name)
-
-    def write(self, value: Any) -> Any:
-        return value
-
-    def describe(self) -> str:
-        return "true | false"
-
-
-@dataclass(frozen=True)
-class Choice:
-    """One of a fixed set of strings."""
-
-    choices: tuple[str, ...]
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> str:
-        return f.choice(name, self.choices)
-
-    def write(self, value: Any) -> Any:
-        return value
-
-    def describe(self) -> str:
-        return " | ".join(self.choices)
-
-
-@dataclass(frozen=True)
-class Constant:
-    """A string every message carries unchanged (declare with ``init=False``)."""
-
-    value: str
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> str:
-        return f.choice(name, (self.value,))
-
-    def write(self, value: Any) -> Any:
-        return self.value
-
-    def describe(self) -> str:
-        return f"always {self.value!r}"
-
-
-@dataclass(frozen=True)
-class Vector3:
-    """A list of exactly 3 finite numbers, each within [-bound, bound]; decoded to a tuple."""
-
-    bound: Bound
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> tuple[float, float, float]:
-        return f.vector(name, _resolve(self.bound, limits))  # type: ignore[return-value]
-
-    def write(self, value: Any) -> Any:
-        return list(value)
-
-    def describe(self) -> str:
-        return f"[3 numbers], each |v| <= {_show_bound(self.bound)}"
-
-
-@dataclass(frozen=True)
-class Identifier:
-    """A sensor's or finder's own id: an integer (|id| <= ``max_seq``) or a string of 1 to
-    ``max_id_len`` characters. Declare it optional: null means none."""
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> int | str:
-        value = f.raw(name, optional=True)
-        if isinstance(value, bool) or not isinstance(value, (int, str)):
-            raise f.fail(name, f"must be an integer, a string or null, got {type(value).__name__}")
-        if isinstance(value, int) and abs(value) > limits.max_seq:
-            raise f.fail(name, f"magnitude must be <= {limits.max_seq}")
-        if isinstance(value, str) and not 0 < len(value) <= limits.max_id_len:
-            raise f.fail(name, f"must be 1-{limits.max_id_len} characters long")
-        return value
-
-    def write(self, value: Any) -> Any:
-        return value
-
-    def describe(self) -> str:
-        return "integer | string (max_seq, max_id_len)"
-
-
-@dataclass(frozen=True)
-class Items:
-    """A list of at most ``max_len`` objects, each a :func:`wire_struct` ``of``; a tuple."""
-
-    of: type
-    max_len: Bound = "max_items"
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> tuple[Any, ...]:
-        layout = layout_of(self.of)
-        return f.items(name, _resolve(self.max_len, limits), lambda sub: layout.read(sub, limits))
-
-    def write(self, value: Any) -> Any:
-        layout = layout_of(self.of)
-        return [layout.write(item) for item in value]
-
-    def describe(self) -> str:
-        return f"[{self.of.__name__}, ...] (at most {_show_bound(self.max_len)})"
-
-
-@dataclass(frozen=True)
-class VisitCells:
-    """Explored cells: a list of at most ``max_cells`` ``[ix, iy, iz, count]`` integer lists,
-    indices >= 0 (inside ``limits.grid_shape`` when given), count in [1, 2**31 - 1]."""
-
-    def read(self, f: Fields, name: str, limits: MessageLimits) -> tuple[tuple[int, int, int, int], ...]:
-        value = f.raw(name)
-        path = f.name(name)
-        if not isinstance(value, list):
-            raise MessageError("invalid", path, f"must be a list, got {type(value).__name__}")
-        if len(value) > limits.max_cells:
-            raise MessageError("invalid", path, f"holds {len(value)} entries, more than the limit of "
-                                                f"{limits.max_cells}")
-        return tuple(self._cell(f"{path}[{i}]", entry, limits.grid_shape) for i, entry in enumerate(value))
-
-    @staticmethod
-    def _cell(path: str, entry: Any, grid: tuple[int, int, int] | None) -> tuple[int, int, int, int]:
-        if (not isinstance(entry, list) or len(entry) != 4
-                or any(isinstance(v, bool) or not isinstance(v, int) for v in entry)):
-            raise MessageError("invalid", path, f"must be [ix, iy, iz, count] ints, got {repr(entry)[:60]}")
-        ix, iy, iz, count = entry
-        if not 1 <= count <= MAX_CELL_COUNT:
-            raise MessageError("invalid", path, f"count must be in [1, {MAX_CELL_COUNT}], got {count}")
-        if min(ix, iy, iz) < 0 or (grid is not None and not (ix < grid[0] and iy < grid[1] and iz < grid[2])):
-            raise MessageError("invalid", path, f"cell {(ix, iy, iz)} lies outside the grid "
-                                                f"{grid if grid is not None else '(>= 0)'}")
-        return (ix, iy, iz, count)
-
-    def write(self, value: Any) -> Any:
-        return [list(cell) for cell in value]
-
-    def describe(self) -> str:
-        return "[[ix, iy, iz, count], ...] (at most max_cells)"
-
-
-Kind = Number | Integer | Boolean | Choice | Constant | Vector3 | Identifier | Items | VisitCells
+__all__ = [
+    "HEADER_FIELDS", "Boolean", "Bound", "Choice", "Constant", "Identifier", "Integer", "Items", "Kind", "Number",
+    "Vector3", "VisitCells", "WireField", "WireLayout", "WireObject", "WireSpec", "decode_message", "encode",
+    "field_table", "layout_of", "message_for_topic", "message_types", "wire_field", "wire_message", "wire_struct",
+]
 
 
 # ----------------------------------------------------------------------------- declarations
@@ -334,6 +160,8 @@ def _layout(cls: type, schema: str | None, topic_name: str | None) -> WireLayout
         spec = fld.metadata.get(_META)
         if not isinstance(spec, WireSpec):
             raise TypeError(f"{cls.__name__}.{fld.name} has no wire declaration (use wire_field)")
+        if isinstance(spec.kind, Items):
+            layout_of(spec.kind.of)  # a list's entries must be declared (before) with @wire_struct
         fields.append(WireField(fld.name, spec, fld.init))
     return WireLayout(cls, tuple(fields), schema, topic_name)
 

@@ -195,6 +195,18 @@ def test_a_class_that_is_not_a_wire_dataclass_is_refused() -> None:
             x: int = wire_field(Integer(0, 1))
 
 
+def test_a_list_of_undeclared_entries_is_refused() -> None:
+    @dataclass(frozen=True)
+    class Undeclared(WireObject):
+        x: int = wire_field(Integer(0, 1))
+
+    with pytest.raises(TypeError, match="Undeclared is not declared"):
+        @wire_struct
+        @dataclass(frozen=True)
+        class Holder(WireObject):
+            entries: tuple[Undeclared, ...] = wire_field(Items(Undeclared), default=())
+
+
 def test_bad_message_declarations_are_refused_before_registering() -> None:
     before = message_types()
     with pytest.raises(ValueError, match="declared twice"):
