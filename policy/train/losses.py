@@ -1,4 +1,4 @@
-"""Losses: the paper's eq. 20, a plain policy-gradient loss, PPO's clipped surrogate.
+"""Losses: the paper's eq. 20, PPO's clipped surrogate, the value loss and the entropy bonus.
 
 Shapes: every argument is a tensor of one value per sample (any matching shape). ``mask``
 (same shape, bool or 0/1) drops samples that carry no decision, for example a UAV that
@@ -32,12 +32,6 @@ def paper_loss(returns_J: torch.Tensor, trajectory_log_prob: torch.Tensor,
     if reduction == "mean":
         return terms.mean()
     raise ValueError(f"reduction must be 'sum' or 'mean', got {reduction!r}")
-
-
-def policy_gradient_loss(log_prob: torch.Tensor, advantages: torch.Tensor,
-                         mask: torch.Tensor | None = None) -> torch.Tensor:
-    """-mean(A * log pi(a|s)): REINFORCE with a baseline folded into A."""
-    return _masked_mean(-advantages.detach() * log_prob, mask)
 
 
 def ppo_clip_loss(log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,

@@ -22,20 +22,3 @@ class SystemClock:
 
     def unix(self) -> float:
         return time.time()
-
-
-class ManualClock:
-    """A clock that moves only when told to (``advance``); for deterministic tests."""
-
-    def __init__(self, start_unix_s: float = 1_700_000_000.0) -> None:
-        self._mono = 0.0
-        self._unix0 = start_unix_s
-
-    def advance(self, seconds: float) -> None:
-        self._mono += seconds
-
-    def monotonic(self) -> float:
-        return self._mono
-
-    def unix(self) -> float:
-        return self._unix0 + self._mono

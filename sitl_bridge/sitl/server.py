@@ -368,12 +368,3 @@ class SitlServer:
             vio.close()
         self.vehicles = []
         self._selector.close()
-
-
-def run_until_stopped(server: SitlServer, duration_s: float | None = None) -> None:
-    """Serve until interrupted, then log the final counters and close."""
-    try:
-        server.serve(duration_s)
-    finally:
-        server.log_stats(logging.WARNING if server.rejects() else logging.INFO)
-        server.close()

@@ -16,7 +16,7 @@ from filterpy.kalman import IMMEstimator, KalmanFilter
 
 from sitl_bridge.tracking.config import TrackerConfig
 from sitl_bridge.tracking.filters import CVFilter, IMMFilter, TrackFilter
-from sitl_bridge.tracking.models import DIM_X, measurement_model, position_noise
+from sitl_bridge.tracking.models import DIM_X, measurement_model
 
 TENTATIVE = "tentative"
 CONFIRMED = "confirmed"
@@ -134,12 +134,6 @@ def predicted(track: Track, t_s: float) -> TrackEstimate:
     return _estimate(track, x, P, t_s)
 
 
-def innovation(track: Track, z_m: np.ndarray, sigma_m: float) -> tuple[float, np.ndarray]:
-    """Squared Mahalanobis distance of a position measurement from the track's (already
-    predicted) combined state, and its innovation covariance S (3, 3)."""
-    return _position_d2(track.filter.x, track.filter.P, z_m, sigma_m)
-
-
 def gate_distances(track: Track, z_m: np.ndarray, sigmas_m: np.ndarray, per_model: bool = True,
                    gate_psd_m2_s3: float = np.inf) -> np.ndarray:
     """The d^2 (n,) that gate and associate position measurements z_m (n, 3) of 1-sigma
@@ -157,12 +151,6 @@ def gate_distances(track: Track, z_m: np.ndarray, sigmas_m: np.ndarray, per_mode
         d2 = np.einsum("ni,ni->n", y, np.linalg.solve(S, y[:, :, None])[:, :, 0])
         np.minimum(best, d2, out=best)
     return best
-
-
-def _position_d2(x: np.ndarray, P: np.ndarray, z_m: np.ndarray, sigma_m: float) -> tuple[float, np.ndarray]:
-    y = z_m - x[0:3]
-    S = P[0:3, 0:3] + position_noise(sigma_m)
-    return float(y @ np.linalg.solve(S, y)), S
 
 
 def update(track: Track, z_m: np.ndarray, sigma_m: float, vel_m_s: np.ndarray | None = None,

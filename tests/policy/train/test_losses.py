@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from policy.train.losses import paper_loss, policy_gradient_loss, ppo_clip_loss, value_loss
+from policy.train.losses import paper_loss, ppo_clip_loss, value_loss
 
 
 def test_paper_loss_eq20_by_hand_and_its_gradient():
@@ -22,13 +22,6 @@ def test_returns_are_constants_in_the_paper_loss():
     J = torch.tensor([3.0], requires_grad=True)
     paper_loss(J, torch.tensor([-1.0], requires_grad=True)).backward()
     assert J.grad is None
-
-
-def test_policy_gradient_loss_masks_samples():
-    logp = torch.tensor([-1.0, -2.0, -3.0])
-    adv = torch.tensor([1.0, 2.0, 100.0])
-    mask = torch.tensor([True, True, False])
-    assert policy_gradient_loss(logp, adv, mask).item() == pytest.approx((1.0 + 4.0) / 2)
 
 
 def test_ppo_clip_by_hand():
