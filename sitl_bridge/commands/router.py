@@ -14,31 +14,28 @@ DESCRIPTION = """Run a zenoh router: zenoh's own router mode (the session opens 
 same thing zenohd does, in this process. Agents, the simulator and viewers on other machines
 connect to it with --zenoh-connect tcp/HOST:7447 (or the shipped
 sitl_bridge/configs/agent-via-router.json5), and it routes every swarmsearch/... key between
-them; no home-made relay. A JSON5 file (--config, e.g. the shipped
-sitl_bridge/configs/router.json5) gives TLS, access control and more; --listen overrides its
-endpoints. Runs until Ctrl-C / SIGTERM (or --duration).
+them; no home-made relay. A JSON5 file (--zenoh-config, e.g. the shipped
+sitl_bridge/configs/router.json5) gives TLS, access control and more; --zenoh-listen overrides
+its endpoints (default tcp/0.0.0.0:7447 when no file is given). The router's older spellings
+--config, --listen and --connect still work. Runs until Ctrl-C / SIGTERM (or --duration).
 
 examples:
   swarmsearch router
-  swarmsearch router --listen tcp/10.0.0.1:7447
-  swarmsearch router --config sitl_bridge/configs/router.json5"""
+  swarmsearch router --zenoh-listen tcp/10.0.0.1:7447
+  swarmsearch router --zenoh-config sitl_bridge/configs/router.json5"""
 
 log = logging.getLogger(__name__)
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                        help=f"endpoint to listen on (repeatable; default {DEFAULT_LISTEN} unless --config sets one)")
-    parser.add_argument("--config", type=Path, default=None, help="zenoh JSON5 configuration file")
-    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="another router to connect to (repeatable)")
-    parser.add_argument("--multicast-scouting", action="store_true",
-                        help="answer zenoh multicast scouting (off by default: clients name the router)")
+    from sitl_bridge.commands.zenoh_options import add_zenoh_arguments
+
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    add_zenoh_arguments(parser, router=True)  # without --zenoh-listen: DEFAULT_LISTEN unless the file sets one
 
 
-def router_config(config_file: Path | None, listen: list[str], connect: list[str], multicast: bool):  # type: ignore[no-untyped-def]
+def router_config(config_file: str | Path | None, listen: list[str], connect: list[str], multicast: bool):  # type: ignore[no-untyped-def]
     """A ``zenoh.Config`` in router mode (BusError names a bad file or endpoint)."""
     import zenoh
 
@@ -59,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     from sitl_bridge.bus.config import BusError, first_line
 
-    conf = router_config(args.config, args.listen, args.connect, args.multicast_scouting)
+    conf = router_config(args.zenoh_config, args.zenoh_listen, args.zenoh_connect, args.zenoh_multicast_scouting)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -68,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     except zenoh.ZError as exc:
         raise BusError(f"cannot start the zenoh router: {first_line(exc)}") from None
     try:
-        endpoints = args.listen or ([DEFAULT_LISTEN] if args.config is None else ["(from the config file)"])
+        endpoints = args.zenoh_listen or ([DEFAULT_LISTEN] if args.zenoh_config is None else ["(from the config file)"])
         print(f"swarmsearch router: zenoh router {session.zid()} listening on {', '.join(endpoints)}",  # noqa: T201
               flush=True)
         stop.wait(args.duration)

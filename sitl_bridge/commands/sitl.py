@@ -39,6 +39,8 @@ def parse_udp_address(text: str) -> tuple[str, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.zenoh_options import add_zenoh_arguments
+
     parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
     parser.add_argument("--vehicles", type=int, default=None, help="number of vehicles (default: the scenario's)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
@@ -65,10 +67,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--radar-hz", type=float, default=None,
                         help="radar scans per simulated second (default: one per scenario step)")
     parser.add_argument("--world-hz", type=float, default=5.0, help="world-truth messages per simulated second")
-    parser.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 configuration file")
-    parser.add_argument("--zenoh-listen", action="append", default=[], help="zenoh listen endpoint (repeatable)")
-    parser.add_argument("--zenoh-connect", action="append", default=[], help="zenoh connect endpoint (repeatable)")
-    parser.add_argument("--no-multicast-scouting", action="store_true", help="turn zenoh multicast scouting off")
     parser.add_argument("--no-obstacles", action="store_true",
                         help="fly without the scenario's obstacles (no obstacle collisions, no radar)")
     parser.add_argument("--signing-key", type=Path, default=None,
@@ -77,6 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="signing timestamp state file (default: KEY.sitl.state next to the key)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--stats-json", type=Path, default=None, help="write run statistics here on exit")
+    add_zenoh_arguments(parser)
 
 
 def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-untyped-def]
@@ -109,12 +108,11 @@ def _open_feed(args: argparse.Namespace, world, rng):  # type: ignore[no-untyped
     """The zenoh publisher of radar and world truth, or None without --swarm-id."""
     if args.swarm_id is None or world is None:
         return None, None
-    from sitl_bridge.bus.session import SwarmFeed, zenoh_config
+    from sitl_bridge.bus.session import SwarmFeed
+    from sitl_bridge.commands.zenoh_options import zenoh_config_from_args
     from sitl_bridge.sitl.radar import WorldPublisher
 
-    config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
-                          multicast_scouting=False if args.no_multicast_scouting else None)
-    feed = SwarmFeed(args.swarm_id, config=config).open()
+    feed = SwarmFeed(args.swarm_id, config=zenoh_config_from_args(args)).open()
     radar_hz = args.radar_hz if args.radar_hz is not None else 1.0 / world.step_s
     return feed, WorldPublisher(feed, world, rng, radar_hz=radar_hz, world_hz=args.world_hz)
 

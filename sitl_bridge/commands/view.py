@@ -26,6 +26,8 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.zenoh_options import add_zenoh_arguments
+
     parser.add_argument("--swarm-id", required=True, help="the swarm to watch (key prefix swarmsearch/<ID>/)")
     parser.add_argument("--scenario", default=None,
                         help="scenario name or .toml: the map shows its box (default: what the world spans)")
@@ -39,10 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refresh-s", type=float, default=0.5, help="seconds between frames (default 0.5)")
     parser.add_argument("--width", type=int, default=60, help="map width in characters (default 60)")
     parser.add_argument("--height", type=int, default=30, help="map height in characters (default 30)")
-    parser.add_argument("--zenoh-config", type=Path, default=None, help="zenoh JSON5 configuration file")
-    parser.add_argument("--zenoh-connect", action="append", default=[], help="zenoh endpoint to connect to")
-    parser.add_argument("--zenoh-listen", action="append", default=[], help="zenoh endpoint to listen on")
-    parser.add_argument("--no-multicast", action="store_true", help="turn zenoh multicast scouting off")
+    add_zenoh_arguments(parser)
 
 
 def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
@@ -55,15 +54,14 @@ def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sitl_bridge.bus.config import zenoh_config
+    from sitl_bridge.commands.zenoh_options import zenoh_config_from_args
     from sitl_bridge.swarm.asciimap import render_frame
     from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
 
     if args.width < 10 or args.height < 5:
         raise ValueError(f"--width/--height must be at least 10 x 5, got {args.width} x {args.height}")
     space = _space_m(args.scenario)
-    config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
-                          multicast_scouting=False if args.no_multicast else None)
+    config = zenoh_config_from_args(args)
     recorder = WorldRecorder(args.record, append=True) if args.record is not None else None
     try:
         with SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
