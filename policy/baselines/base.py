@@ -16,6 +16,11 @@ the team could know in flight: its own and its peers' positions and last displac
 whose surface lies within ``radar_range`` of some active UAV of the team (position, velocity and
 radius; baselines read them exact, where a deployed agent uses its tracked radar returns).
 :func:`sensed_obstacles` is the one place that applies this rule.
+
+Lost peers (attrition): :func:`lost_uavs` is the one place a baseline learns that a UAV of its
+team is gone, crashed (``uav_active`` False) or failed (``state.uav_failed`` (E,U) bool, the
+field the attrition world provides; absent in worlds without failures). When the world models
+limited radio, this is where "heard of the loss" replaces "the loss happened".
 """
 
 from __future__ import annotations
@@ -62,6 +67,23 @@ def sensed_obstacles(env: SearchEnv) -> SensedObstacles:
     seen_by = (surface <= env.scenario.uav.radar_range) & st.uav_active[..., None]
     return SensedObstacles(predicted_pos=st.obstacle_pos + st.obstacle_vel, radius=st.obstacle_radius,
                            seen_by=seen_by, known=seen_by.any(axis=1))
+
+
+#: The WorldState field of planned UAV failures (attrition worlds): (E,U) bool, True once failed.
+UAV_FAILED_FIELD = "uav_failed"
+
+
+def lost_uavs(env: SearchEnv) -> np.ndarray:
+    """(E,U) bool: UAVs the team has lost, crashed or failed (see the module docstring).
+
+    Reads ``state.uav_failed`` when the world has it (:data:`UAV_FAILED_FIELD`), so baselines
+    written today re-plan in attrition worlds without a change."""
+    st = env.state
+    lost = ~np.asarray(st.uav_active, bool)
+    failed = getattr(st, UAV_FAILED_FIELD, None)
+    if failed is not None:
+        lost = lost | np.asarray(failed, bool)
+    return lost
 
 
 def restarted_rows(env: SearchEnv) -> np.ndarray:

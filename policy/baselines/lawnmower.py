@@ -10,16 +10,28 @@ shadow. When a UAV has not gained along its leg for ``stall_steps`` steps it fli
 along-leg move (detouring as needed) for ``stall_steps`` steps before correcting again.
 Knowledge used: own position, peers' positions and obstacles within radar range (see
 :mod:`policy.baselines.base`).
+
+Dynamic worlds. The plan loops: at the end of its sweep a UAV flies it back in reverse, and so
+on, for as long as the episode lasts (targets that move into swept ground are met again). When
+the team loses a UAV (:func:`policy.baselines.base.lost_uavs`: crashed, or failed in an
+attrition world) the lanes of that world are planned again over the surviving UAVs, from where
+they are now (:func:`policy.baselines.sweep_plan.plan_sweep` with ``members``), so the strip
+of the lost UAV is searched by the others; the new sweep starts at each survivor's nearest
+lane end.
 """
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-from policy.baselines.base import restarted_rows
+from policy.baselines.base import lost_uavs, restarted_rows
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
 from policy.baselines.sweep_plan import SweepPlan, can_fly, plan_sweep
 from sim.env import SearchEnv
+
+logger = logging.getLogger(__name__)
 
 
 class Lawnmower:
@@ -41,29 +53,60 @@ class Lawnmower:
         self.best_remaining = np.full(shape, np.inf)
         self.stalled = np.zeros(shape, np.int64)
         self.forward_only = np.zeros(shape, np.int64)
+        # Per-world plans (E,U,K,3), (E,U), (E,U): every world flies the team plan until it loses a UAV.
+        self.waypoints = np.broadcast_to(self.plan.waypoints, (env.n_envs, *self.plan.waypoints.shape)).copy()
+        self.count = np.broadcast_to(self.plan.count, shape).copy()
+        self.wrap_to = np.broadcast_to(self.plan.wrap_to, shape).copy()
+        self.lost = np.zeros(shape, bool)
 
     def _restart(self, env: SearchEnv, rows: np.ndarray) -> None:
+        assert self.plan is not None
         self.index[rows] = 0
         self.origin[rows] = np.asarray(env.scenario.uav.starts, float)
         self.steering.clear(rows)
         self.best_remaining[rows], self.stalled[rows], self.forward_only[rows] = np.inf, 0, 0
+        K = self.plan.waypoints.shape[1]
+        self.waypoints[rows] = self.plan.waypoints[:, -1:]  # the padding repeats the last waypoint
+        self.waypoints[rows, :, :K] = self.plan.waypoints
+        self.count[rows], self.wrap_to[rows], self.lost[rows] = self.plan.count, self.plan.wrap_to, False
+
+    def _replan_after_losses(self, env: SearchEnv) -> None:
+        """Plan the lanes again over the survivors in worlds that lost a UAV since the last step."""
+        lost = lost_uavs(env)
+        for e in np.flatnonzero((lost & ~self.lost).any(axis=1)):
+            survivors = ~lost[e]
+            plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob,
+                              starts=env.state.uav_pos[e], members=survivors)
+            K = plan.waypoints.shape[1]
+            if self.waypoints.shape[2] < K:  # grow every world's padding with its last waypoint
+                pad = np.repeat(self.waypoints[:, :, -1:], K - self.waypoints.shape[2], axis=2)
+                self.waypoints = np.concatenate([self.waypoints, pad], axis=2)
+            self.waypoints[e, :, :K] = plan.waypoints
+            self.waypoints[e, :, K:] = plan.waypoints[:, -1:]
+            self.count[e], self.wrap_to[e] = plan.count, plan.wrap_to
+            self.index[e] = 0
+            self.origin[e] = env.state.uav_pos[e]
+            self.steering.clear(np.arange(env.n_envs) == e)
+            self.best_remaining[e], self.stalled[e], self.forward_only[e] = np.inf, 0, 0
+            logger.debug("world %d lost UAVs %s: lanes planned again over %d survivors",
+                         e, np.flatnonzero(lost[e]).tolist(), int(survivors.sum()))
+        self.lost = lost
 
     def _advance(self, arrived: np.ndarray) -> None:
         """Move the UAVs where ``arrived`` (E,U) on to their next waypoint, on a fresh leg."""
-        assert self.plan is not None
         e, u = np.nonzero(arrived)
-        self.origin[e, u] = self.plan.waypoints[u, self.index[e, u]]
+        self.origin[e, u] = self.waypoints[e, u, self.index[e, u]]
         nxt = self.index[e, u] + 1
-        self.index[e, u] = np.where(nxt >= self.plan.count[u], self.plan.wrap_to[u], nxt)
+        self.index[e, u] = np.where(nxt >= self.count[e, u], self.wrap_to[e, u], nxt)
         self.steering.clear(arrived)
         self.best_remaining[arrived], self.stalled[arrived], self.forward_only[arrived] = np.inf, 0, 0
 
     def _leg(self, env: SearchEnv) -> LegCommand:
         """The current leg's command, after skipping the legs already flown (they can be short)."""
-        assert self.plan is not None
+        rows = np.arange(env.n_envs)[:, None]
         uav = np.broadcast_to(np.arange(env.n_uav), self.index.shape)
         for _ in range(3):
-            goal = self.plan.waypoints[uav, self.index]
+            goal = self.waypoints[rows, uav, self.index]
             leg = leg_displacement(env.state.uav_pos, self.origin, goal, env.scenario.uav.speed,
                                    env.action_set.is_discrete, self.can_south)
             arrived = leg.arrived | (leg.passed & blocked_points(env, goal))
@@ -88,6 +131,7 @@ class Lawnmower:
         restarted = restarted_rows(env)
         if restarted.any():
             self._restart(env, restarted)
+        self._replan_after_losses(env)
         leg = self._leg(env)
         forward_only = self._watchdog(leg) & np.linalg.norm(leg.forward, axis=-1).astype(bool)
         desired = np.where(forward_only[..., None], leg.forward, leg.desired)

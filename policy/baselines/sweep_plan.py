@@ -86,10 +86,11 @@ def search_region(scenario: Scenario, margin: float | None = None) -> tuple[np.n
 
 
 def choose_geometry(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
-                    miss_prob: float = 1e-3) -> SweepGeometry:
-    """The least-flight (n_x lanes, n_z layers) layout that covers the region (module docstring)."""
+                    miss_prob: float = 1e-3, n_strips: int | None = None) -> SweepGeometry:
+    """The least-flight (n_x lanes, n_z layers) layout that covers the region (module docstring),
+    split into ``n_strips`` strips (default: one per UAV of the scenario)."""
     lo, hi = search_region(scenario, margin)
-    width = (hi[0] - lo[0]) / scenario.n_uav
+    width = (hi[0] - lo[0]) / (scenario.n_uav if n_strips is None else max(int(n_strips), 1))
     height, length = hi[2] - lo[2], hi[1] - lo[1]
     r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed,
                              scenario.sensing.target_detection_prob, miss_prob)
@@ -188,17 +189,26 @@ def _with_transits(start: np.ndarray, lane_points: list[np.ndarray]) -> list[np.
 
 
 def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
-               miss_prob: float = 1e-3) -> SweepPlan:
+               miss_prob: float = 1e-3, starts: np.ndarray | None = None,
+               members: np.ndarray | None = None) -> SweepPlan:
     """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
+
+    ``starts`` (U,3) world units: where the UAVs are (default the scenario's starts);
+    ``members`` (U,) bool: the UAVs that share the region (default all). The region is split
+    into one strip per member, in the order of their x; a non-member's plan is to stay where
+    it is (one waypoint, its start). Re-planning over the surviving UAVs of a team that lost a
+    peer is ``plan_sweep(..., starts=positions_now, members=survivors)``.
     """
-    geo = choose_geometry(scenario, action_set, margin, miss_prob)
-    starts = np.asarray(scenario.uav.starts, float)
-    order = np.argsort(starts[:, 0], kind="stable")
-    width = (geo.region_hi[0] - geo.region_lo[0]) / scenario.n_uav
-    plans: list[list[np.ndarray]] = [[] for _ in range(scenario.n_uav)]
+    starts = np.asarray(scenario.uav.starts if starts is None else starts, float)
+    members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
+    n_members = max(int(members.sum()), 1)
+    geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
+    order = [int(u) for u in np.argsort(starts[:, 0], kind="stable") if members[u]]
+    width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
+    plans: list[list[np.ndarray]] = [[starts[u].copy()] for u in range(scenario.n_uav)]
     wraps = np.zeros(scenario.n_uav, np.int64)
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
