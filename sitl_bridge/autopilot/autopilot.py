@@ -21,6 +21,7 @@ from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
 from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import ParamTable
 from sitl_bridge.autopilot.setpoints import OffboardSetpoint
+from sitl_bridge.mavlink.dialects import PX4, Dialect
 
 NAN = math.nan
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
@@ -36,7 +37,8 @@ LANDED_LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 @dataclass
 class AutopilotConfig:
-    """Fixed facts of one vehicle: MAVLink ids, where it starts, when it is ready."""
+    """Fixed facts of one vehicle: MAVLink ids, where it starts, when it is ready, and the
+    dialect its MAVLink edge speaks (modes on the wire, HEARTBEAT identity)."""
 
     sysid: int
     home_ned_m: tuple[float, float, float]
@@ -45,6 +47,7 @@ class AutopilotConfig:
     compid: int = 1
     fence_min_ned_m: tuple[float, float, float] = (-math.inf, -math.inf, -math.inf)
     fence_max_ned_m: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+    dialect: Dialect = PX4
 
 
 @dataclass
@@ -161,7 +164,7 @@ class Autopilot:
             return self.land(now_s)
         elif mode == FlightMode.RTL:
             return self.return_to_launch(now_s)
-        elif mode == FlightMode.POSCTL:
+        elif mode == FlightMode.POSITION:
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Position mode denied: no manual control")
             return TEMPORARILY_REJECTED
         elif mode == FlightMode.MISSION:

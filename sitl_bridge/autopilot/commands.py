@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_bridge.autopilot.modes import FlightMode, mode_from_set_mode
+from sitl_bridge.autopilot.mode_wire import mode_from_set_mode
+from sitl_bridge.autopilot.modes import FlightMode
 
 if TYPE_CHECKING:
     from sitl_bridge.autopilot.handler import VehicleHandler
@@ -62,7 +63,7 @@ def _takeoff(h: VehicleHandler, c: Command, now_s: float) -> int:
 
 
 def _set_mode(h: VehicleHandler, c: Command, now_s: float) -> int:
-    mode = mode_from_set_mode(c.params[1], c.params[2])
+    mode = mode_from_set_mode(c.params[1], c.params[2], h.ap.config.dialect)
     if mode is None:
         if not _finite(c.params[1], c.params[2]):
             h.rejects["invalid_value"] += 1

@@ -17,14 +17,8 @@ from sim.geo import GeoOrigin
 from sim.vehicle import MulticopterBatch, euler_to_quaternion
 from sitl_bridge.autopilot import telemetry as tm
 from sitl_bridge.autopilot.autopilot import Autopilot
+from sitl_bridge.autopilot.mode_wire import custom_mode_of
 
-#: PX4 v1.15.0, official release: FIRMWARE_VERSION major.minor.patch.type.
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
 SENSORS_PRESENT = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
                    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
                    | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_GEOFENCE)
@@ -146,8 +140,9 @@ class MessageBuilder:
             status = mavlink.MAV_STATE_BOOT
         else:
             status = mavlink.MAV_STATE_ACTIVE if s.armed else mavlink.MAV_STATE_STANDBY
-        return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                                 base, int(s.mode), status, 3)
+        dialect = self.ap.config.dialect
+        return mavlink.MAVLink_heartbeat_message(dialect.vehicle_type, dialect.autopilot, base,
+                                                 custom_mode_of(s.mode, dialect), status, 3)
 
     def sys_status(self, snap: TelemetrySnapshot, now_s: float) -> mavlink.MAVLink_message:
         ready = self.ap.is_ready(now_s)
@@ -218,6 +213,7 @@ class MessageBuilder:
         return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, self.ap.landed_state())
 
     def autopilot_version(self, snap: TelemetrySnapshot, now_s: float) -> mavlink.MAVLink_message:
+        dialect = self.ap.config.dialect
         return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self._uid,
-            list(self._uid.to_bytes(8, "little")) + [0] * 10)
+            dialect.capabilities or 0, dialect.flight_sw_version or 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+            self._uid, list(self._uid.to_bytes(8, "little")) + [0] * 10)

@@ -18,7 +18,7 @@ from sim.geo import GeoOrigin
 from sitl_bridge.autopilot import commands
 from sitl_bridge.autopilot.autopilot import Autopilot
 from sitl_bridge.autopilot.encoders import MessageBuilder
-from sitl_bridge.autopilot.modes import mode_from_custom_mode
+from sitl_bridge.autopilot.mode_wire import mode_from_custom_mode
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.mavlink.framing import RejectCounters
@@ -121,7 +121,7 @@ class VehicleHandler:
         if msg.target_system not in (0, self.sysid):
             self.ignored["other_system"] += 1
             return
-        mode = mode_from_custom_mode(msg.custom_mode)
+        mode = mode_from_custom_mode(msg.custom_mode, self.ap.config.dialect)
         if mode is None or not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             self.rejects["invalid_value"] += 1
             return

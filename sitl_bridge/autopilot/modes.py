@@ -1,72 +1,22 @@
-"""PX4 flight modes as MAVLink HEARTBEAT ``custom_mode`` values.
+"""The flight modes the simulated firmware flies: an internal enum, not a wire encoding.
 
-PX4 packs ``custom_mode = (main_mode << 16) | (sub_mode << 24)`` (``px4_custom_mode.h``);
-DO_SET_MODE carries the main mode in param2 and the sub mode in param3.
+What a mode is called on the wire (HEARTBEAT ``custom_mode``, DO_SET_MODE params, SET_MODE)
+belongs to the vehicle's dialect and is translated at the MAVLink edge only
+(:mod:`sitl_bridge.autopilot.mode_wire`).
 """
 
 from __future__ import annotations
 
-from enum import IntEnum
+import enum
 
 
-class MainMode(IntEnum):
-    """PX4_CUSTOM_MAIN_MODE_*."""
+class FlightMode(enum.Enum):
+    """A mode of the simulated multicopter (PX4's names for what each does, in brackets)."""
 
-    MANUAL = 1
-    ALTCTL = 2
-    POSCTL = 3
-    AUTO = 4
-    ACRO = 5
-    OFFBOARD = 6
-    STABILIZED = 7
-
-
-class AutoSubMode(IntEnum):
-    """PX4_CUSTOM_SUB_MODE_AUTO_*."""
-
-    READY = 1
-    TAKEOFF = 2
-    LOITER = 3
-    MISSION = 4
-    RTL = 5
-    LAND = 6
-
-
-class FlightMode(IntEnum):
-    """The modes this autopilot flies, valued by their PX4 ``custom_mode``."""
-
-    POSCTL = (MainMode.POSCTL << 16)
-    OFFBOARD = (MainMode.OFFBOARD << 16)
-    TAKEOFF = (MainMode.AUTO << 16) | (AutoSubMode.TAKEOFF << 24)
-    HOLD = (MainMode.AUTO << 16) | (AutoSubMode.LOITER << 24)
-    MISSION = (MainMode.AUTO << 16) | (AutoSubMode.MISSION << 24)
-    RTL = (MainMode.AUTO << 16) | (AutoSubMode.RTL << 24)
-    LAND = (MainMode.AUTO << 16) | (AutoSubMode.LAND << 24)
-
-
-def custom_mode(main_mode: int, sub_mode: int = 0) -> int:
-    """PX4 ``custom_mode`` from a main and a sub mode."""
-    return (int(main_mode) << 16) | (int(sub_mode) << 24)
-
-
-def mode_from_set_mode(main_mode: float, sub_mode: float) -> FlightMode | None:
-    """The flight mode DO_SET_MODE asks for (param2 main, param3 sub), or None if this
-    autopilot does not fly it. Non-integral or non-finite values give None."""
-    try:
-        main_i, sub_i = int(main_mode), int(sub_mode)
-    except (ValueError, OverflowError):
-        return None
-    if main_i != main_mode or sub_i != sub_mode or not (0 <= main_i < 256 and 0 <= sub_i < 256):
-        return None
-    if main_i != MainMode.AUTO:
-        sub_i = 0
-    try:
-        return FlightMode(custom_mode(main_i, sub_i))
-    except ValueError:
-        return None
-
-
-def mode_from_custom_mode(value: int) -> FlightMode | None:
-    """Decode a SET_MODE ``custom_mode`` (uint32) into a flown mode, or None."""
-    main_i, sub_i = (value >> 16) & 0xFF, (value >> 24) & 0xFF
-    return mode_from_set_mode(main_i, sub_i)
+    POSITION = enum.auto()  # pilot position control [POSCTL]: refused, no manual control
+    OFFBOARD = enum.auto()  # follow streamed setpoints [OFFBOARD]
+    TAKEOFF = enum.auto()  # climb to the takeoff altitude, then HOLD [AUTO.TAKEOFF]
+    HOLD = enum.auto()  # hover at the braking point [AUTO.LOITER]
+    MISSION = enum.auto()  # fly the mission [AUTO.MISSION]: refused, no mission
+    RTL = enum.auto()  # climb, fly home, land [AUTO.RTL]
+    LAND = enum.auto()  # land in place [AUTO.LAND]

@@ -30,13 +30,17 @@ from sitl_bridge.links.base import (
     validate_velocity,
 )
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
+from sitl_bridge.mavlink.dialects import ARDUPILOT, PX4
 from sitl_bridge.mavlink.urls import parse_link_url
 
 log = logging.getLogger(__name__)
 COMMAND_ATTEMPTS = 3  # calls of one action or offboard command that ends in TIMEOUT
 core_log = logging.getLogger("mavsdk.core")
 
-_AUTOPILOT_NAMES = {0: "unknown", 1: "px4", 2: "ardupilot", 3: "generic"}
+#: MAVSDK's ``Autopilot`` enum (System.autopilot_type) -> the dialect name the links report.
+_AUTOPILOT_NAMES = {0: "unknown", 1: PX4.name, 2: ARDUPILOT.name, 3: "generic"}
+#: MAVSDK reports every autopilot's mode by its own ``FlightMode`` names, the PX4 dialect's names.
+OFFBOARD_MODE, HOLD_MODE = PX4.offboard_mode, PX4.hold_mode
 
 
 class MavsdkLink(AutopilotLink):
@@ -218,7 +222,7 @@ class MavsdkLink(AutopilotLink):
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
         self.set_velocity_ned(*initial_velocity_ned_m_s, yaw_deg=yaw_deg)
         self._call("offboard start", self._offboard and self._offboard.start)
-        self._store.wait_for(lambda t: t.flight_mode == "OFFBOARD", timeout_s, "OFFBOARD mode")
+        self._store.wait_for(lambda t: t.flight_mode == OFFBOARD_MODE, timeout_s, f"{OFFBOARD_MODE} mode")
 
     def set_velocity_ned(self, v_north_m_s: float, v_east_m_s: float, v_down_m_s: float,
                          yaw_deg: float | None = None) -> None:
@@ -234,7 +238,7 @@ class MavsdkLink(AutopilotLink):
     def offboard_active(self) -> bool:
         if self._offboard is None:
             return False
-        return bool(self._offboard.is_active()) and self.telemetry().flight_mode == "OFFBOARD"
+        return bool(self._offboard.is_active()) and self.telemetry().flight_mode == OFFBOARD_MODE
 
     def _stop_offboard(self) -> bool:
         """Stop MAVSDK's setpoint stream; True if it was streaming (stop also selects Hold)."""
@@ -246,7 +250,7 @@ class MavsdkLink(AutopilotLink):
     def hold(self, timeout_s: float = 10.0) -> None:
         if not self._stop_offboard():
             self._call("hold", self._action and self._action.hold)
-        self._store.wait_for(lambda t: t.flight_mode == "HOLD", timeout_s, "HOLD mode")
+        self._store.wait_for(lambda t: t.flight_mode == HOLD_MODE, timeout_s, f"{HOLD_MODE} mode")
 
     def land(self, timeout_s: float | None = None) -> None:
         self._stop_offboard()

@@ -13,15 +13,17 @@ import math
 import threading
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from sitl_bridge.links.base import Clock, CommandRejectedError, LinkError
 from sitl_bridge.links.pymavlink_io import MavlinkIO
 
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
-MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
-                    5: "IN_PROGRESS", 6: "CANCELLED", 7: "COMMAND_LONG_ONLY", 8: "COMMAND_INT_ONLY",
-                    9: "COMMAND_UNSUPPORTED_MAV_FRAME"}
-MAV_PARAM_TYPE_REAL32 = 9
+#: MAV_RESULT names, without the prefix, as pymavlink's common dialect ships them, plus the two
+#: results MAVLink defines that pymavlink 2.4's ``MAV_RESULT`` enum lacks (its 9 is ENUM_END).
+MAV_RESULT_NAMES = {value: entry.name.removeprefix("MAV_RESULT_")
+                    for value, entry in mavlink.enums["MAV_RESULT"].items() if not entry.name.endswith("ENUM_END")}
+MAV_RESULT_NAMES.setdefault(6, "CANCELLED")
+MAV_RESULT_NAMES.setdefault(9, "COMMAND_UNSUPPORTED_MAV_FRAME")
 IN_PROGRESS_WAIT_S = 5.0
 
 
@@ -67,7 +69,7 @@ class CommandChannel:
             result = self._wait_ack(command)
             if result is None:
                 continue
-            if result == MAV_RESULT_ACCEPTED:
+            if result == mavlink.MAV_RESULT_ACCEPTED:
                 return
             name = MAV_RESULT_NAMES.get(result, str(result))
             raise CommandRejectedError(f"pymavlink link: {what} (MAV_CMD {command}) refused by the vehicle: {name}")
@@ -79,7 +81,7 @@ class CommandChannel:
         with self._cond:
             while True:
                 result = self._acks.get(command)
-                if result == MAV_RESULT_IN_PROGRESS:
+                if result == mavlink.MAV_RESULT_IN_PROGRESS:
                     self._acks.pop(command, None)
                     deadline = self._clock() + IN_PROGRESS_WAIT_S
                 elif result is not None:
@@ -95,7 +97,7 @@ class CommandChannel:
         for _ in range(self._tries):
             with self._cond:
                 self._params.pop(name, None)
-            self._io.send(lambda m: m.param_set_encode(self._sysid, 1, encoded, value, MAV_PARAM_TYPE_REAL32))
+            self._io.send(lambda m: m.param_set_encode(self._sysid, 1, encoded, value, mavlink.MAV_PARAM_TYPE_REAL32))
             deadline = self._clock() + self._ack_timeout_s
             with self._cond:
                 while name not in self._params and self._clock() < deadline:

@@ -5,7 +5,8 @@ LOCAL_POSITION_NED, GLOBAL_POSITION_INT, ATTITUDE, EXTENDED_SYS_STATE, SYS_STATU
 HOME_POSITION, COMMAND_ACK, PARAM_VALUE and STATUSTEXT from the vehicle (the first system
 whose HEARTBEAT names an autopilot, or ``system_id``). Commands are COMMAND_LONG, re-sent up
 to 3 times until a COMMAND_ACK (IN_PROGRESS extends the wait). Modes change with DO_SET_MODE
-using the personality chosen by the HEARTBEAT's autopilot field (PX4 or ArduCopter).
+using the dialect chosen by the HEARTBEAT's autopilot field (:mod:`sitl_bridge.mavlink.dialects`:
+PX4 or ArduCopter), which also says how to take off, land and which streams to ask for.
 Offboard velocity is SET_POSITION_TARGET_LOCAL_NED (frame LOCAL_NED, type_mask 2503 with yaw,
 3527 holding heading), re-sent by a streaming thread at 20 Hz.
 
@@ -24,6 +25,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from sitl_bridge.links.base import (
     LANDED_STATES,
     SETPOINT_RATE_HZ,
@@ -38,24 +41,19 @@ from sitl_bridge.links.base import (
 from sitl_bridge.links.pymavlink_commands import CommandChannel
 from sitl_bridge.links.pymavlink_io import MavlinkIO
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
-from sitl_bridge.mavlink.dialect import PX4, Personality, personality_for
+from sitl_bridge.mavlink.dialects import PX4, AltitudeReference, Dialect, ParamRole, dialect_for
 from sitl_bridge.mavlink.urls import parse_link_url
 
 log = logging.getLogger(__name__)
 
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_NAV_LAND = 21
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
-MAV_FRAME_LOCAL_NED = 1
-TYPE_MASK_VELOCITY_YAW = 2503
-TYPE_MASK_VELOCITY = 2503 | 1024
-PREARM_CHECK = 268435456
-MSG_HOME_POSITION = 242
-#: streams ArduPilot sends only when asked: msgid -> rate Hz
-ARDUPILOT_STREAMS = {32: 20.0, 33: 20.0, 30: 20.0, 245: 5.0, 1: 2.0}
+#: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity and yaw used (2503), or velocity only.
+TYPE_MASK_VELOCITY_YAW = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                          | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                          | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                          | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+TYPE_MASK_VELOCITY = TYPE_MASK_VELOCITY_YAW | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+#: EXTENDED_SYS_STATE is asked for at this rate if a dialect does not list it and it has not come.
+EXTENDED_SYS_STATE_HZ = 5.0
 PREARM_SETPOINT_S = 0.5
 
 
@@ -76,7 +74,7 @@ class PymavlinkLink(AutopilotLink):
         self._monitor = LinkMonitor(self._store, f"pymavlink-{self.url.port or self.url.device}")
         self._io: MavlinkIO | None = None
         self._commands: CommandChannel | None = None
-        self._personality: Personality = PX4
+        self._dialect: Dialect = PX4
         self._sysid = 0
         self._seen: set[str] = set()
         self._prearm_ok = True
@@ -104,7 +102,7 @@ class PymavlinkLink(AutopilotLink):
         self._monitor.start()
         self._streamer.start()
         self._request_streams()
-        log.info("pymavlink link: connected to %s system %d on %s%s", self._personality.name, self._sysid,
+        log.info("pymavlink link: connected to %s system %d on %s%s", self._dialect.name, self._sysid,
                  self.url, " (signed)" if self._signing_key else "")
 
     def _heard_text(self) -> str:
@@ -118,12 +116,13 @@ class PymavlinkLink(AutopilotLink):
 
     def _request_streams(self) -> None:
         commands = self._require_commands()
-        commands.send_long(MAV_CMD_REQUEST_MESSAGE, MSG_HOME_POSITION)
-        if self._personality.name == "ardupilot":
-            for msgid, rate_hz in ARDUPILOT_STREAMS.items():
-                commands.send_long(MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / rate_hz)
-        elif "EXTENDED_SYS_STATE" not in self._seen:
-            commands.send_long(MAV_CMD_SET_MESSAGE_INTERVAL, 245, 1e6 / 5.0)
+        commands.send_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+        rates_hz = self._dialect.stream_rates_hz
+        for msgid, rate_hz in rates_hz.items():
+            commands.send_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / rate_hz)
+        if mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE not in rates_hz and "EXTENDED_SYS_STATE" not in self._seen:
+            commands.send_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                               1e6 / EXTENDED_SYS_STATE_HZ)
 
     def wait_healthy(self, timeout_s: float = 30.0) -> None:
         needed = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "HOME_POSITION", "EXTENDED_SYS_STATE")
@@ -196,16 +195,16 @@ class PymavlinkLink(AutopilotLink):
         if msg.get_srcComponent() != 1:
             return
         if self._sysid == 0:
-            personality = personality_for(msg.autopilot)
-            if personality is None or (self._expected_sysid is not None and src != self._expected_sysid):
+            dialect = dialect_for(msg.autopilot)
+            if dialect is None or (self._expected_sysid is not None and src != self._expected_sysid):
                 return
-            self._personality, self._sysid = personality, src
-            self._store.update(system_id=src, autopilot=personality.name)
+            self._dialect, self._sysid = dialect, src
+            self._store.update(system_id=src, autopilot=dialect.name)
         if src != self._sysid:
             return
         self._custom_mode = msg.custom_mode
-        self._store.update(heartbeat=True, armed=bool(msg.base_mode & 128),
-                           flight_mode=self._personality.mode_name(msg.custom_mode))
+        self._store.update(heartbeat=True, armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
+                           flight_mode=self._dialect.mode_name(msg.custom_mode))
 
     def _on_local_position(self, msg: Any) -> None:
         self._store.update(position_ned_m=(msg.x, msg.y, msg.z), velocity_ned_m_s=(msg.vx, msg.vy, msg.vz))
@@ -227,8 +226,8 @@ class PymavlinkLink(AutopilotLink):
     def _on_sys_status(self, msg: Any) -> None:
         # The latest SYS_STATUS decides: one that does not report pre-arm checks clears an
         # earlier failure (else a single forged SYS_STATUS would block arming for good).
-        present = msg.onboard_control_sensors_present & PREARM_CHECK
-        self._prearm_ok = not present or bool(msg.onboard_control_sensors_health & PREARM_CHECK)
+        present = msg.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        self._prearm_ok = not present or bool(msg.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
     def _on_statustext(self, msg: Any) -> None:
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
@@ -242,16 +241,17 @@ class PymavlinkLink(AutopilotLink):
         return self._commands
 
     def _set_mode(self, mode: str, timeout_s: float) -> None:
-        params = self._personality.set_mode_params(mode, self.telemetry().armed)
-        self._require_commands().command(f"set mode {mode}", MAV_CMD_DO_SET_MODE, *params)
+        params = self._dialect.set_mode_params(mode, self.telemetry().armed)
+        self._require_commands().command(f"set mode {mode}", mavlink.MAV_CMD_DO_SET_MODE, *params)
         self._store.wait_for(lambda t: t.flight_mode == mode, timeout_s, f"{mode} mode")
 
     def arm(self, timeout_s: float = 10.0) -> None:
         if self.telemetry().armed:
             return
-        if self._personality.name == "ardupilot" and self.telemetry().flight_mode != "GUIDED":
-            self._set_mode("GUIDED", timeout_s)
-        self._require_commands().command("arm", MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        arm_mode = self._dialect.arm_in_mode
+        if arm_mode is not None and self.telemetry().flight_mode != arm_mode:
+            self._set_mode(arm_mode, timeout_s)
+        self._require_commands().command("arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         self._store.wait_for(lambda t: t.armed, timeout_s, "armed")
 
     def takeoff(self, altitude_m: float, timeout_s: float = 60.0) -> None:
@@ -259,11 +259,12 @@ class PymavlinkLink(AutopilotLink):
             raise LinkError(f"pymavlink link: takeoff altitude must be a positive number of metres, got {altitude_m}")
         commands = self._require_commands()
         nan = math.nan
-        if self._personality.name == "px4":
-            commands.set_param_float("MIS_TAKEOFF_ALT", float(altitude_m))
-            commands.command("takeoff", MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
-        else:
-            commands.command("takeoff", MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, 0, 0, float(altitude_m))
+        if self._dialect.takeoff_altitude is AltitudeReference.HOME:
+            commands.command("takeoff", mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, 0, 0, float(altitude_m))
+        else:  # param7 is AMSL: set the default takeoff height above home and send NaN for it
+            takeoff_alt = self._dialect.param(ParamRole.TAKEOFF_ALTITUDE)
+            commands.set_param_float(takeoff_alt.name, takeoff_alt.from_si(float(altitude_m)))
+            commands.command("takeoff", mavlink.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
         self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
@@ -271,7 +272,7 @@ class PymavlinkLink(AutopilotLink):
         self.set_velocity_ned(*initial_velocity_ned_m_s, yaw_deg=yaw_deg)
         self._streaming.set()
         self._stop.wait(PREARM_SETPOINT_S)  # PX4 needs a live setpoint stream before OFFBOARD
-        self._set_mode(self._personality.offboard_mode, timeout_s)
+        self._set_mode(self._dialect.offboard_mode, timeout_s)
 
     def set_velocity_ned(self, v_north_m_s: float, v_east_m_s: float, v_down_m_s: float,
                          yaw_deg: float | None = None) -> None:
@@ -283,7 +284,7 @@ class PymavlinkLink(AutopilotLink):
             self._send_setpoint()
 
     def offboard_active(self) -> bool:
-        return self._streaming.is_set() and self.telemetry().flight_mode == self._personality.offboard_mode
+        return self._streaming.is_set() and self.telemetry().flight_mode == self._dialect.offboard_mode
 
     def _send_setpoint(self) -> None:
         setpoint, io = self._setpoint, self._io
@@ -294,7 +295,7 @@ class PymavlinkLink(AutopilotLink):
         yaw_rad = 0.0 if yaw_deg is None else math.radians(yaw_deg)
         boot_ms = int((self._store.clock() - self._t0) * 1000) & 0xFFFFFFFF
         io.send(lambda m: m.set_position_target_local_ned_encode(
-            boot_ms, self._sysid, 1, MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn, ve, vd, 0, 0, 0, yaw_rad, 0))
+            boot_ms, self._sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0, vn, ve, vd, 0, 0, 0, yaw_rad, 0))
 
     def _stream_loop(self) -> None:
         period = 1.0 / SETPOINT_RATE_HZ
@@ -307,21 +308,21 @@ class PymavlinkLink(AutopilotLink):
 
     def hold(self, timeout_s: float = 10.0) -> None:
         self._streaming.clear()
-        self._set_mode(self._personality.hold_mode, timeout_s)
+        self._set_mode(self._dialect.hold_mode, timeout_s)
 
     def land(self, timeout_s: float | None = None) -> None:
         self._streaming.clear()
-        if self._personality.name == "px4":
+        if self._dialect.land_by_command:
             nan = math.nan
-            self._require_commands().command("land", MAV_CMD_NAV_LAND, nan, nan, nan, nan, nan, nan, nan)
+            self._require_commands().command("land", mavlink.MAV_CMD_NAV_LAND, nan, nan, nan, nan, nan, nan, nan)
         else:
-            self._set_mode(self._personality.land_mode, 10.0)
+            self._set_mode(self._dialect.land_mode, 10.0)
         if timeout_s is not None:
             self._store.wait_for(lambda t: t.landed_state == "ON_GROUND", timeout_s, "landed")
 
     def return_to_launch(self) -> None:
         self._streaming.clear()
-        self._set_mode(self._personality.rtl_mode, 10.0)
+        self._set_mode(self._dialect.rtl_mode, 10.0)
 
 
 _HANDLERS = {

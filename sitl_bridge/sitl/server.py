@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot.encoders import HOT_CLASSES, MessageBuilder, TelemetrySnapshot
 from sitl_bridge.autopilot.handler import VehicleHandler
+from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.mavlink.fastframe import frame_v2
 from sitl_bridge.mavlink.framing import FrameDecoder, RejectCounters
@@ -108,7 +109,7 @@ class VehicleIO:
         self.decoders: dict[int, FrameDecoder] = {}
         self.tlog: TlogWriter | None = None
         self.sent_by_msgid: Counter[int] = Counter()
-        self.announced: tuple[int, bool] | None = None  # (mode, armed) of the last heartbeat
+        self.announced: tuple[FlightMode, bool] | None = None  # (mode, armed) of the last heartbeat
         self.boots_seen = ap.boots
         bind_port = config.bind_base_port + index if config.bind_base_port else 0
         target_port = config.target_ports[index] if config.target_ports else config.base_port + index
@@ -219,7 +220,7 @@ class SitlServer:
         handler = vio.handler
         out = list(handler.outbox)
         handler.outbox.clear()
-        state = (int(vio.ap.state.mode), vio.ap.state.armed)
+        state = (vio.ap.state.mode, vio.ap.state.armed)
         # isinstance, not the msg's ``id``: STATUSTEXT has a field called ``id`` (0)
         if state != vio.announced and not any(isinstance(m, mavlink.MAVLink_heartbeat_message) for m in out):
             out.append(vio.builder.heartbeat(self._snapshot, self.sim_time_s))

@@ -17,19 +17,27 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.scenario import Scenario, load_scenario
+from sitl_bridge.autopilot.autopilot import Autopilot
 from sitl_bridge.autopilot.encoders import MessageBuilder
 from sitl_bridge.autopilot.handler import VehicleHandler
+from sitl_bridge.autopilot.mode_wire import custom_mode_of
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.mavlink.framing import FrameDecoder
 from sitl_bridge.sitl.fleet import Fleet, FleetConfig, WorldTruth
 from sitl_bridge.sitl.server import ServerConfig, SitlServer
 
+#: PX4 HEARTBEAT custom_mode values (main mode << 16 | sub mode << 24), as a client sees them.
 PX4_HOLD = (4 << 16) | (3 << 24)
 PX4_OFFBOARD = 6 << 16
 PX4_TAKEOFF = (4 << 16) | (2 << 24)
 PX4_LAND = (4 << 16) | (6 << 24)
 PX4_RTL = (4 << 16) | (5 << 24)
 VELOCITY_MASK = 2503  # MAVSDK set_velocity_ned: velocity and yaw used
+
+
+def wire_mode(ap: Autopilot) -> int:
+    """The HEARTBEAT ``custom_mode`` vehicle ``ap`` announces for its mode now (its dialect's)."""
+    return custom_mode_of(ap.state.mode, ap.config.dialect)
 
 
 class FleetHarness:
@@ -47,8 +55,12 @@ class FleetHarness:
         self.client = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self.decoder = FrameDecoder()
 
-    def ap(self, i: int = 0):  # type: ignore[no-untyped-def]
+    def ap(self, i: int = 0) -> Autopilot:
         return self.fleet.autopilots[i]
+
+    def custom_mode(self, i: int = 0) -> int:
+        """Vehicle i's mode as its HEARTBEAT ``custom_mode`` (compare with ``PX4_HOLD`` etc.)."""
+        return wire_mode(self.ap(i))
 
     def send(self, msg: mavlink.MAVLink_message, i: int = 0) -> list[mavlink.MAVLink_message]:
         """Deliver ``msg`` to vehicle i; returns (and clears) what it queued in reply."""
@@ -107,7 +119,7 @@ class FleetHarness:
         self.run_until(lambda: self.ap(i).is_ready(self.now_s), 10.0)
         assert self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, i=i) == mavlink.MAV_RESULT_ACCEPTED
         assert self.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), i=i) == mavlink.MAV_RESULT_ACCEPTED
-        self.run_until(lambda: int(self.ap(i).state.mode) == PX4_HOLD and self.ap(i).in_air, 30.0)
+        self.run_until(lambda: self.custom_mode(i) == PX4_HOLD and self.ap(i).in_air, 30.0)
 
 
 @contextlib.contextmanager

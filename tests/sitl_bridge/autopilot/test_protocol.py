@@ -3,16 +3,19 @@ modes, parameters (bytewise integers), setpoint type_mask/frames, stream schedul
 REQUEST_MESSAGE / SET_MESSAGE_INTERVAL, missions, time sync."""
 
 import math
+import re
 import struct
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot import telemetry as tm
-from sitl_bridge.autopilot.modes import FlightMode, mode_from_custom_mode, mode_from_set_mode
+from sitl_bridge.autopilot.mode_wire import custom_mode_of, mode_from_custom_mode, mode_from_set_mode
+from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import INT32, REAL32, ParamTable, default_specs, int_to_wire, wire_to_int
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
+from sitl_bridge.mavlink.dialects import PX4
 from sitl_bridge.mavlink.framing import FrameDecoder
 from tests.harness.sitl_harness import FleetHarness
 
@@ -27,16 +30,35 @@ HB = frame(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
 
 
 def test_px4_custom_modes():
-    assert int(FlightMode.HOLD) == 50593792
-    assert int(FlightMode.OFFBOARD) == 393216
-    assert int(FlightMode.TAKEOFF) == 33816576
-    assert int(FlightMode.RTL) == 84148224
-    assert int(FlightMode.LAND) == 100925440
-    assert mode_from_set_mode(4, 3) == FlightMode.HOLD
-    assert mode_from_set_mode(6, 0) == FlightMode.OFFBOARD
-    assert mode_from_set_mode(math.nan, 0) is None
-    assert mode_from_set_mode(4.5, 3) is None
-    assert mode_from_custom_mode(100925440) == FlightMode.LAND
+    assert custom_mode_of(FlightMode.HOLD, PX4) == 50593792
+    assert custom_mode_of(FlightMode.OFFBOARD, PX4) == 393216
+    assert custom_mode_of(FlightMode.TAKEOFF, PX4) == 33816576
+    assert custom_mode_of(FlightMode.RTL, PX4) == 84148224
+    assert custom_mode_of(FlightMode.LAND, PX4) == 100925440
+    assert mode_from_set_mode(4, 3, PX4) == FlightMode.HOLD
+    assert mode_from_set_mode(6, 0, PX4) == FlightMode.OFFBOARD
+    assert mode_from_set_mode(math.nan, 0, PX4) is None
+    assert mode_from_set_mode(4.5, 3, PX4) is None
+    assert mode_from_custom_mode(100925440, PX4) == FlightMode.LAND
+
+
+@pytest.mark.parametrize("mode", list(FlightMode))
+def test_every_flight_mode_round_trips_through_the_px4_wire(mode: FlightMode):
+    custom_mode = custom_mode_of(mode, PX4)
+    assert mode_from_custom_mode(custom_mode, PX4) is mode
+    _, main, sub = PX4.set_mode_params(PX4.decode_mode(custom_mode), armed=False)
+    assert mode_from_set_mode(main, sub, PX4) is mode
+
+
+def test_px4_modes_the_firmware_does_not_fly_decode_to_none():
+    assert mode_from_set_mode(1, 0, PX4) is None  # MANUAL: in PX4's table, not flown here
+    assert mode_from_set_mode(4, 1, PX4) is None  # AUTO.READY
+    assert mode_from_set_mode(4, 0, PX4) is None  # AUTO without a sub mode
+    assert mode_from_set_mode(256, 0, PX4) is None and mode_from_set_mode(-6, 0, PX4) is None
+    assert mode_from_custom_mode(99 << 16, PX4) is None
+    # PX4 reads the sub mode under AUTO only, and never the reserved low 16 bits
+    assert mode_from_set_mode(6, 5, PX4) is FlightMode.OFFBOARD
+    assert mode_from_custom_mode((6 << 16) | (5 << 24) | 0x1234, PX4) is FlightMode.OFFBOARD
 
 
 def test_decoder_splits_datagrams_and_counts_each_kind():
@@ -233,3 +255,11 @@ def test_fast_frames_of_the_50hz_streams_equal_pymavlink_bytes():
             enc.seq = 17
             reference = h.handlers[i].builder.build(msgid, snap, 12.345).pack(enc)
             assert frame_v2(cls, snap.payload(msgid, i), 17, i + 1, 1) == reference, cls.msgname
+
+
+def test_the_parameters_the_px4_dialect_names_are_the_servers():
+    table = ParamTable(default_specs(1, 30.0))
+    for role, param in PX4.params.items():
+        assert table.index_of(param.name) is not None, role
+        if param.unit in ("m", "s"):
+            assert re.search(rf", {param.unit}( |$)", table.spec(param.name).description), param.name

@@ -31,12 +31,12 @@ def test_takeoff_climbs_to_mis_takeoff_alt_then_holds():
     h.run(1.1)
     assert h.command(ARM, 1) == OK
     assert h.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == OK
-    assert int(h.ap().state.mode) == PX4_TAKEOFF
+    assert h.custom_mode() == PX4_TAKEOFF
     h.run(1.0)
     assert h.ap().landed_state() == mavlink.MAV_LANDED_STATE_TAKEOFF
     # climbing at MPC_TKO_SPEED (1.5 m/s)
     assert -h.fleet.batch.vel_ned_m_s[0, 2] == pytest.approx(1.5, abs=0.1)
-    h.run_until(lambda: int(h.ap().state.mode) == PX4_HOLD, 20.0)
+    h.run_until(lambda: h.custom_mode() == PX4_HOLD, 20.0)
     h.run(3.0)
     assert -h.pos()[2] == pytest.approx(6.0, abs=0.1)
     assert h.ap().landed_state() == mavlink.MAV_LANDED_STATE_IN_AIR
@@ -66,7 +66,7 @@ def test_offboard_refused_without_setpoints_accepted_with_one():
     assert h.set_mode(6) == REJECTED
     h.velocity(1.0, 0.0, 0.0)
     assert h.set_mode(6) == OK  # MAVSDK's flow: one setpoint, then start() at once
-    assert int(h.ap().state.mode) == PX4_OFFBOARD
+    assert h.custom_mode() == PX4_OFFBOARD
 
 
 def test_offboard_velocity_moves_the_commanded_distance():
@@ -91,7 +91,7 @@ def test_offboard_loss_switches_to_hold_after_com_of_loss_t_and_stops():
     h.set_mode(6)
     h.run(4.0, every=lambda: h.velocity(3.0, 0.0, 0.0))
     last_setpoint = h.now_s - 0.05
-    took = h.run_until(lambda: int(h.ap().state.mode) == PX4_HOLD, 3.0)
+    took = h.run_until(lambda: h.custom_mode() == PX4_HOLD, 3.0)
     assert h.now_s - last_setpoint == pytest.approx(1.0, abs=0.1)  # COM_OF_LOSS_T
     assert took < 1.5
     assert any("offboard" in t.lower() for t in h.ap().state.texts)
@@ -105,7 +105,7 @@ def test_com_of_loss_t_parameter_is_honoured():
     h.ap().params.set("COM_OF_LOSS_T", 0.3)
     h.velocity(1.0, 0.0, 0.0)
     h.set_mode(6)
-    took = h.run_until(lambda: int(h.ap().state.mode) == PX4_HOLD, 2.0)
+    took = h.run_until(lambda: h.custom_mode() == PX4_HOLD, 2.0)
     assert took == pytest.approx(0.3, abs=0.05)
 
 
@@ -113,7 +113,7 @@ def test_land_descends_lands_and_auto_disarms():
     h = FleetHarness()
     h.airborne_at(8.0)
     assert h.command(mavlink.MAV_CMD_NAV_LAND) == OK
-    assert int(h.ap().state.mode) == PX4_LAND
+    assert h.custom_mode() == PX4_LAND
     h.run(1.0)
     assert h.ap().landed_state() == mavlink.MAV_LANDED_STATE_LANDING
     h.run_until(lambda: not h.ap().in_air, 30.0)
@@ -131,7 +131,7 @@ def test_return_to_launch_flies_home_and_lands():
     h.run(4.0, every=lambda: h.velocity(3.0, 2.0, 0.0))
     assert math.dist(h.pos()[:2], home[:2]) > 8.0
     assert h.set_mode(4, 5) == OK
-    assert int(h.ap().state.mode) == PX4_RTL
+    assert h.custom_mode() == PX4_RTL
     h.run(2.0)
     assert -h.pos()[2] > 5.5  # climbs toward RTL_RETURN_ALT first
     h.run_until(lambda: not h.ap().in_air, 90.0)
@@ -154,7 +154,7 @@ def test_geofence_clamps_and_holds():
     h.velocity(-4.0, 0.0, 0.0)  # south: the scenario box starts at north = 0
     h.set_mode(6)
     h.run(10.0, every=lambda: h.velocity(-4.0, 0.0, 0.0))
-    assert int(h.ap().state.mode) == PX4_HOLD
+    assert h.custom_mode() == PX4_HOLD
     assert h.pos()[0] >= 0.0
     assert any("Geofence" in t for t in h.ap().state.texts)
     h.run(3.0)
@@ -170,7 +170,7 @@ def test_geofence_ceiling_is_the_scenario_height():
     h.run(6.0, every=lambda: h.velocity(0.0, 0.0, -3.0))
     top_m = 3.0 * 10.0  # paper: 3 units of 10 m
     assert -h.pos()[2] <= top_m + 1e-9
-    assert int(h.ap().state.mode) == PX4_HOLD
+    assert h.custom_mode() == PX4_HOLD
 
 
 def test_vehicles_that_meet_crash_both():

@@ -19,7 +19,7 @@ from sitl_bridge.mavlink.signing import generate_key, write_key_file
 from sitl_bridge.mavlink.signing_session import timestamp_at
 from sitl_bridge.sitl.server import SitlServer
 from tests.harness.ports import free_udp_port
-from tests.harness.sitl_harness import PX4_HOLD, VELOCITY_MASK, MavClient, running_sitl
+from tests.harness.sitl_harness import PX4_HOLD, VELOCITY_MASK, MavClient, running_sitl, wire_mode
 from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
@@ -225,7 +225,7 @@ def test_signed_pymavlink_link_arms_and_flies_and_an_unsigned_one_cannot(key_fil
         link.wait_healthy(20.0)
         link.arm()
         link.takeoff(5.0)
-        assert link.telemetry().armed and int(server.fleet.autopilots[0].state.mode) == PX4_HOLD
+        assert link.telemetry().armed and wire_mode(server.fleet.autopilots[0]) == PX4_HOLD
         link.start_offboard((0.0, 0.0, 0.0))
         start = link.telemetry().position_ned_m
         link.set_velocity_ned(2.0, 0.0, 0.0)
