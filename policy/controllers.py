@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from policy.baselines import BASELINE_NAMES, Controller, get_baseline
+from policy.policy_controller import RuntimeController
 from sim.scenario import Scenario
 
 MODES = ("greedy", "sampled")
@@ -41,10 +42,5 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
     if not (path.suffix == ".npz" or path.exists() or name_or_path in shipped):
         raise ValueError(f"unknown policy '{name_or_path}': baselines are {list(BASELINE_NAMES)}, shipped "
                          f"policies are {shipped}, or give a path to a .npz policy file")
-    try:
-        from policy.policy_controller import RuntimeController
-    except ImportError as exc:  # the trained-policy adapter ships with the training work
-        raise ValueError(f"cannot evaluate trained policy '{name_or_path}': {exc}") from exc
-
     loaded = RuntimeController.from_file(name_or_path, scenario, greedy=mode == "greedy", seed=seed)
     return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)
