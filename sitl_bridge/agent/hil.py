@@ -34,12 +34,13 @@ import numpy as np
 
 from sim.geo import GeoOrigin, world_to_ned_m
 from sim.scenario import Scenario
+from sitl_bridge.agent.config import DEFAULT_MAX_HOME_OFFSET_M
 from sitl_bridge.agent.safety import SafetyConfig
 from sitl_bridge.links.base import AutopilotLink, LinkError
-from sitl_bridge.mavlink.urls import parse_link_url
+from sitl_bridge.mavlink.urls import LinkUrl
 
-#: Default largest distance, metres, between the vehicle and where the scenario expects it.
-DEFAULT_MAX_HOME_OFFSET_M = 15.0
+__all__ = ["DEFAULT_MAX_HOME_OFFSET_M", "HomeCheckedLink", "VehicleMismatchError", "check_arm_consent",
+           "check_vehicle_position", "fenced_safety_config", "home_ned_m", "vehicle_is_real"]
 
 
 class VehicleMismatchError(LinkError, ValueError):
@@ -55,19 +56,18 @@ def _loopback(host: str) -> bool:
         return False
 
 
-def vehicle_is_real(url: str, force_real: bool = False) -> bool:
-    """True unless ``url`` is a local simulator's (see the module docstring)."""
+def vehicle_is_real(url: LinkUrl, force_real: bool = False) -> bool:
+    """True unless the parsed connection ``url`` is a local simulator's (see the module docstring)."""
     if force_real:
         return True
-    link = parse_link_url(url)
-    if not link.is_udp:
+    if not url.is_udp:
         return True
-    if _loopback(link.host):
+    if _loopback(url.host):
         return False
-    return not (link.scheme == "udpin" and link.host == "0.0.0.0")
+    return not (url.scheme == "udpin" and url.host == "0.0.0.0")
 
 
-def check_arm_consent(url: str, *, arm: bool, dry_run: bool, force_real: bool = False) -> None:
+def check_arm_consent(url: LinkUrl, *, arm: bool, dry_run: bool, force_real: bool = False) -> None:
     """Raise ValueError when a real vehicle would be armed without ``--arm``."""
     if dry_run or arm or not vehicle_is_real(url, force_real):
         return

@@ -37,38 +37,21 @@ import numpy as np
 
 from sim.geo import world_to_ned_m
 from sim.scenario import Scenario
+from sitl_bridge.agent.config import ON_COMPLETE, AgentOptions
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
 from sitl_bridge.agent.eventlog import EventLog
-from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate
+from sitl_bridge.agent.obstacles import TrackedObstacles
+from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock
 from sitl_bridge.agent.team import TeamKnowledge
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
 from sitl_bridge.links.sequences import ensure_airborne
-from sitl_bridge.tracking import ObstacleTracker
-from sitl_bridge.tracking.config import tracker_config_for
+from sitl_bridge.tracking.protocol import Tracker
 
 log = logging.getLogger(__name__)
 
-ON_COMPLETE = ("hold", "land", "rtl")
-
-
-@dataclass(frozen=True)
-class AgentOptions:
-    """How one agent flies. Times are swarm seconds unless named ``wall``."""
-
-    uav: int
-    swarm_id: str = "default"
-    on_complete: str = "hold"
-    dry_run: bool = False
-    greedy: bool = True
-    sample_seed: int = 0
-    max_speed_m_s: float | None = None
-    max_mission_s: float | None = None
-    connect_timeout_s: float = 30.0
-    linger_s: float = 1.0
-    stall_wall_s: float = 1.5
-    relink_settle_wall_s: float = 1.0
+__all__ = ["ON_COMPLETE", "AgentOptions", "AgentRunner", "AgentSummary"]
 
 
 @dataclass
@@ -100,10 +83,15 @@ class AgentSummary:
 
 
 class AgentRunner:
-    """One UAV's decision loop over ready-built parts (link, bus, policy); see the module doc."""
+    """One UAV's decision loop over ready-built parts (link, bus, tracker, policy); see the
+    module doc. ``tracker`` is any :class:`~sitl_bridge.tracking.protocol.Tracker` (the
+    agent command makes it with :func:`sitl_bridge.tracking.make_tracker`); ``safety``
+    replaces the scenario's limits (:func:`~sitl_bridge.agent.decision.safety_config_for`),
+    e.g. with a geofence around home."""
 
-    def __init__(self, scenario: Scenario, policy: Policy, link: AutopilotLink, bus: SwarmBus,
-                 options: AgentOptions, clock: SwarmClock, events: EventLog) -> None:
+    def __init__(self, scenario: Scenario, policy: Policy, link: AutopilotLink, bus: SwarmBus, tracker: Tracker,
+                 options: AgentOptions, clock: SwarmClock, events: EventLog,
+                 safety: SafetyConfig | None = None) -> None:
         if options.on_complete not in ON_COMPLETE:
             raise ValueError(f"on_complete must be one of {ON_COMPLETE}, got {options.on_complete!r}")
         if not 0 <= options.uav < scenario.n_uav:
@@ -116,16 +104,15 @@ class AgentRunner:
         self.clock = clock
         self.events = events
         self.maker = DecisionMaker(scenario, policy, options.uav,
-                                   safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy,
+                                   safety or safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy,
                                    seed=options.sample_seed)
-        self.tracker = ObstacleTracker(tracker_config_for(scenario))
+        self._mpu = scenario.space.meters_per_unit
+        self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
+                                          default_radius_m=0.5 * self._mpu)
         self.team = TeamKnowledge(scenario, options.uav)
         self.summary = AgentSummary(uav=options.uav)
         self.stop_event = threading.Event()
         self._seq = 0
-        self._mpu = scenario.space.meters_per_unit
-        self._radar_range_m = scenario.uav.radar_range * self._mpu
-        self._default_radius_m = 0.5 * self._mpu
         self._commanding = False
         self._last_command_wall_s = time.monotonic()
         self._link_back_wall_s: float | None = None
@@ -249,7 +236,7 @@ class AgentRunner:
         self.team.record_own_position(pos)
         inputs = DecisionInputs(
             pos_ned_m=pos, vel_ned_m_s=np.asarray(telemetry.velocity_ned_m_s, float),
-            obstacles=self._obstacles(now), peers=[PeerEstimate(p.pos_ned_m, p.vel_ned_m_s)
+            obstacles=self.obstacles.estimates(now), peers=[PeerEstimate(p.pos_ned_m, p.vel_ned_m_s)
                                                    for p in self.team.peers(now)],
             visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps)
         complete = self.team.all_found(self.scenario.n_targets)
@@ -333,8 +320,7 @@ class AgentRunner:
             self.team.merge(msg, heard)
         for radar, heard in self.bus.poll_radar():
             self.clock.observe(radar.stamp_s, heard)
-            report = self.tracker.ingest(radar, sensor_pos_m=telemetry.position_ned_m,
-                                         sensor_range_m=self._radar_range_m)
+            report = self.obstacles.ingest(radar, sensor_pos_m=telemetry.position_ned_m)
             for det in radar.detections:
                 if det.kind == "target":
                     self.team.add_found_target(det.pos_ned_m, radar.stamp_s, found_by=self.options.uav,
@@ -342,12 +328,7 @@ class AgentRunner:
             if report is not None and (report.initiated or report.deleted or report.confirmed_ids):
                 self.events.write("track", now, initiated=report.initiated, deleted=report.deleted,
                                   confirmed_ids=report.confirmed_ids,
-                                  confirmed=len(self.tracker.tracks()))
-
-    def _obstacles(self, now: float) -> list[ObstacleEstimate]:
-        return [ObstacleEstimate(np.asarray(tr.pos_m), np.asarray(tr.vel_m_s),
-                                 tr.radius_m if tr.radius_m is not None else self._default_radius_m)
-                for tr in self.tracker.predict_to(now)]
+                                  confirmed=self.obstacles.confirmed())
 
     def _publish(self, status: str) -> None:
         telemetry = self.link.telemetry()

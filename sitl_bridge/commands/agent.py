@@ -7,6 +7,12 @@ import logging
 import signal
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+from sitl_bridge.agent.config import ON_COMPLETE
+
+if TYPE_CHECKING:
+    from sitl_bridge.agent.config import AgentConfig
 
 HELP = "run one UAV's search agent against an autopilot (simulated or real)"
 DESCRIPTION = """Run the search agent of UAV I: it connects to the autopilot over MAVLink, takes
@@ -28,26 +34,27 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.zenoh_options import add_zenoh_arguments
+    from sitl_bridge.links.factory import BACKENDS, DEFAULT_BACKEND
+    from sitl_bridge.tracking.registry import DEFAULT_TRACKER, TRACKERS, describe_tracker
+
     parser.add_argument("--uav", type=int, required=True, help="this UAV's index I (0-based; MAVLink sysid I+1)")
     parser.add_argument("--scenario", default="paper", help="scenario name or .toml path (default: paper)")
     parser.add_argument("--policy", default=None,
                         help="trained policy: shipped name or .npz path (default: the scenario's name)")
     parser.add_argument("--connect", default=None, help="autopilot URL (default udpin://0.0.0.0:(14540+I))")
-    parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
+    parser.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                         help="MAVLink client: mavsdk (PX4, default) or pymavlink (ArduPilot, signing)")
     parser.add_argument("--signing-key", default=None, help="MAVLink 2 signing key file (pymavlink backend)")
+    parser.add_argument("--tracker", choices=tuple(TRACKERS), default=DEFAULT_TRACKER,
+                        help=f"obstacle tracker (default {DEFAULT_TRACKER}): " + "; ".join(
+                            f"{name}: {describe_tracker(name)}" for name in TRACKERS))
     parser.add_argument("--swarm-id", default="default", help="zenoh key prefix swarmsearch/<ID>/ (default: default)")
-    parser.add_argument("--zenoh-config", default=None, help="zenoh JSON5 config file (endpoints, TLS, ACL)")
-    parser.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
-                        help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable)")
-    parser.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
-                        help="zenoh endpoint to listen on (repeatable)")
-    parser.add_argument("--no-multicast", action="store_true", help="disable zenoh multicast scouting")
     parser.add_argument("--speed", type=float, default=1.0,
                         help="simulated seconds per wall second of the autopilot server (default 1)")
     parser.add_argument("--clock-epoch", type=float, default=None,
                         help="Unix time at which the simulator's clock started (given by the launcher)")
-    parser.add_argument("--on-complete", choices=("hold", "land", "rtl"), default="hold",
+    parser.add_argument("--on-complete", choices=ON_COMPLETE, default="hold",
                         help="what to do once the team found every target (default hold)")
     parser.add_argument("--max-speed", type=float, default=None, help="speed limit in m/s (default: the scenario's)")
     parser.add_argument("--max-mission-s", type=float, default=None,
@@ -61,6 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
     parser.add_argument("--log", default=None, help="JSON-lines event log file (default: none)")
+    add_zenoh_arguments(parser)
     hil = parser.add_argument_group("real vehicles (hardware in the loop)")
     hil.add_argument("--arm", action="store_true",
                      help="confirm that the agent may arm and fly a real vehicle (required unless the URL is a "
@@ -74,6 +82,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      "the scenario's start of this UAV (default 15)")
 
 
+def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
+    """The agent's typed configuration from its parsed options: the one place they are read.
+
+    Raises ValueError naming the flag of a bad value (a bad --connect URL, --speed 0, ...),
+    and BusError naming a bad zenoh file or endpoint.
+    """
+    from sitl_bridge.agent.config import (
+        DEFAULT_MAX_HOME_OFFSET_M,
+        AgentConfig,
+        AgentOptions,
+        ClockSettings,
+        HilSettings,
+        LinkSettings,
+    )
+    from sitl_bridge.commands.zenoh_options import describe_zenoh_args, zenoh_config_from_args
+    from sitl_bridge.mavlink.urls import LinkUrlError, default_url, parse_link_url
+
+    flight = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete, dry_run=args.dry_run,
+                          greedy=not args.sampled, sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
+                          max_mission_s=args.max_mission_s)
+    try:
+        url = parse_link_url(args.connect if args.connect is not None else default_url(args.uav))
+    except LinkUrlError as exc:
+        raise LinkUrlError(f"--connect: {exc}") from None
+    return AgentConfig(
+        scenario=args.scenario, policy=args.policy, flight=flight,
+        link=LinkSettings(url=url, backend=args.backend,
+                          signing_key_file=Path(args.signing_key) if args.signing_key else None),
+        hil=HilSettings(arm=args.arm, real_vehicle=args.real_vehicle, geofence_m=args.geofence_m,
+                        max_home_offset_m=args.max_home_offset_m if args.max_home_offset_m is not None
+                        else DEFAULT_MAX_HOME_OFFSET_M),
+        clock=ClockSettings(speed=args.speed, epoch_unix_s=args.clock_epoch),
+        zenoh_config=zenoh_config_from_args(args, lease_s=1.0), zenoh_origin=describe_zenoh_args(args),
+        tracker=args.tracker, log_path=Path(args.log) if args.log else None)
+
+
 def _install_sigterm() -> None:
     def _raise(_signum: int, _frame: object) -> None:
         raise KeyboardInterrupt
@@ -82,64 +126,65 @@ def _install_sigterm() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    return run_agent(agent_config_from_args(args))
+
+
+def run_agent(config: AgentConfig) -> int:
+    """Load the scenario and policy, check the vehicle may be flown, build the link, bus and
+    tracker from ``config`` and fly (:class:`~sitl_bridge.agent.runner.AgentRunner`).
+    Returns the process exit code: 0 when the mission completed or was interrupted."""
     from policy.runtime.numpy_runtime import PolicyRuntime
     from sim.actions import action_set_for
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
+    from sitl_bridge.agent.decision import safety_config_for
     from sitl_bridge.agent.eventlog import EventLog
-    from sitl_bridge.agent.runner import AgentOptions, AgentRunner
+    from sitl_bridge.agent.runner import AgentRunner
     from sitl_bridge.agent.swarm_clock import SwarmClock
-    from sitl_bridge.bus.config import BusError, zenoh_config
+    from sitl_bridge.bus.config import BusError
     from sitl_bridge.bus.session import SwarmBus
     from sitl_bridge.bus.wire import DEFAULT_LIMITS, MessageLimits
     from sitl_bridge.links.factory import make_link
+    from sitl_bridge.tracking.config import tracker_config_for
+    from sitl_bridge.tracking.registry import make_tracker
 
-    scenario = load_scenario(args.scenario)
-    if not 0 <= args.uav < scenario.n_uav:
-        raise ValueError(f"--uav {args.uav}: scenario '{scenario.name}' has UAVs 0..{scenario.n_uav - 1}")
-    policy = PolicyRuntime.from_file(args.policy or scenario.name, scenario=scenario,
+    scenario = load_scenario(config.scenario)
+    uav = config.uav
+    if not uav < scenario.n_uav:
+        raise ValueError(f"--uav {uav}: scenario '{scenario.name}' has UAVs 0..{scenario.n_uav - 1}")
+    policy = PolicyRuntime.from_file(config.policy or scenario.name, scenario=scenario,
                                      action_set=action_set_for(scenario.uav.action_set))
-    url = args.connect or f"udpin://0.0.0.0:{14540 + args.uav}"
-    hil.check_arm_consent(url, arm=args.arm, dry_run=args.dry_run, force_real=args.real_vehicle)
-    link = make_link(args.backend, url, system_id=args.uav + 1, signing_key_file=args.signing_key)
-    checked = hil.HomeCheckedLink(link, scenario, args.uav,
-                                  args.max_home_offset_m if args.max_home_offset_m is not None
-                                  else hil.DEFAULT_MAX_HOME_OFFSET_M)
-    fence = None
-    if args.geofence_m is not None:
-        from sitl_bridge.agent.decision import safety_config_for
-
-        fence = hil.fenced_safety_config(safety_config_for(scenario, args.max_speed), scenario, args.uav,
-                                         args.geofence_m)
-    clock = SwarmClock(speed=args.speed, epoch_unix_s=args.clock_epoch, resync_s=0.25 * max(args.speed, 1.0))
-    config = zenoh_config(args.zenoh_config, listen=args.zenoh_listen, connect=args.zenoh_connect,
-                          multicast_scouting=False if args.no_multicast else None, lease_s=1.0)
-    events = EventLog(Path(args.log) if args.log else None)
-    options = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete,
-                           dry_run=args.dry_run, greedy=not args.sampled,
-                           sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
-                           max_mission_s=args.max_mission_s)
+    hil.check_arm_consent(config.link.url, arm=config.hil.arm, dry_run=config.flight.dry_run,
+                          force_real=config.hil.real_vehicle)
+    safety = safety_config_for(scenario, config.flight.max_speed_m_s)
+    if config.hil.geofence_m is not None:
+        safety = hil.fenced_safety_config(safety, scenario, uav, config.hil.geofence_m)
+    tracker = make_tracker(config.tracker, tracker_config_for(scenario))
+    scale = config.clock.tolerance_scale
+    clock = SwarmClock(speed=config.clock.speed, epoch_unix_s=config.clock.epoch_unix_s, resync_s=0.25 * scale)
+    link = make_link(config.link.backend, config.link.url, system_id=config.system_id,
+                     signing_key_file=config.link.signing_key_file)
+    checked = hil.HomeCheckedLink(link, scenario, uav, config.hil.max_home_offset_m)
+    events = EventLog(config.log_path)
     _install_sigterm()
     try:
         # only the scenario's UAV indices and visit cells are team members' (others: dropped, "invalid")
         # freshness windows are wall-clock tolerances: in swarm seconds they grow with --speed
         limits = MessageLimits(max_uav=scenario.n_uav, grid_shape=scenario.space.grid_shape,
-                               max_age_s=DEFAULT_LIMITS.max_age_s * max(args.speed, 1.0),
-                               max_future_s=DEFAULT_LIMITS.max_future_s * max(args.speed, 1.0))
-        bus = SwarmBus(args.swarm_id, args.uav, config=config, clock=clock.now, limits=limits)
+                               max_age_s=DEFAULT_LIMITS.max_age_s * scale,
+                               max_future_s=DEFAULT_LIMITS.max_future_s * scale)
+        bus = SwarmBus(config.flight.swarm_id, uav, config=config.zenoh_config, clock=clock.now, limits=limits)
         try:
             bus.open()
         except BusError as exc:  # name what was asked for: zenoh's own text may not
-            raise BusError(f"{exc} (zenoh config file {args.zenoh_config!r}, listen {args.zenoh_listen}, "
-                           f"connect {args.zenoh_connect})") from None
+            raise BusError(f"{exc} ({config.zenoh_origin})") from None
         with bus:
-            runner = AgentRunner(scenario, policy, checked, bus, options, clock, events)  # type: ignore[arg-type]
-            if fence is not None:
-                runner.maker.safety = fence
+            runner = AgentRunner(scenario, policy, checked, bus, tracker, config.flight,  # type: ignore[arg-type]
+                                 clock, events, safety=safety)
             summary = runner.run()
     finally:
         link.close()
         events.close()
-    print(f"uav {args.uav}: {summary.outcome}; {summary.steps} steps, "  # noqa: T201
+    print(f"uav {uav}: {summary.outcome}; {summary.steps} steps, "  # noqa: T201
           f"{summary.targets_found}/{scenario.n_targets} targets known", file=sys.stderr)
     return 0 if summary.outcome in ("complete", "interrupted") else 1

@@ -1,4 +1,9 @@
-"""Open an autopilot link by backend name: ``open_link("mavsdk", "udpin://0.0.0.0:14540")``."""
+"""Open an autopilot link by backend name: ``open_link("mavsdk", "udpin://0.0.0.0:14540")``.
+
+:func:`make_link` and the backends take a parsed :class:`~sitl_bridge.mavlink.urls.LinkUrl`
+(the agent parses ``--connect`` once, into its configuration); :func:`open_link`, the
+outermost entry, also takes the URL as text and parses it here.
+"""
 
 from __future__ import annotations
 
@@ -8,17 +13,17 @@ import time
 from sitl_bridge.links.base import AutopilotLink, Clock, LinkConfigError
 from sitl_bridge.mavlink.signing import SigningKeyError, read_key_file
 from sitl_bridge.mavlink.signing_session import default_state_path
-from sitl_bridge.mavlink.urls import LinkUrlError, parse_link_url
+from sitl_bridge.mavlink.urls import LinkUrl, LinkUrlError, parse_link_url
 
 BACKENDS = ("mavsdk", "pymavlink")
 DEFAULT_BACKEND = "mavsdk"
 
 
-def make_link(backend: str, url: str, *, system_id: int | None = None,
+def make_link(backend: str, url: LinkUrl, *, system_id: int | None = None,
               signing_key_file: str | os.PathLike[str] | None = None, accept_unsigned: bool = False,
               clock: Clock = time.monotonic, signing_state_file: str | os.PathLike[str] | None = None) -> AutopilotLink:
-    """A link that is not connected yet; all configuration errors are raised here, as
-    :class:`LinkConfigError` naming the backend, URL or key file.
+    """A link to ``url`` that is not connected yet; all configuration errors are raised here,
+    as :class:`LinkConfigError` naming the backend or key file.
 
     ``signing_key_file`` (a :mod:`~sitl_bridge.mavlink.signing` key file) makes every outgoing
     frame signed; only the pymavlink backend can do that. ``accept_unsigned`` lets a signing
@@ -28,10 +33,8 @@ def make_link(backend: str, url: str, *, system_id: int | None = None,
     """
     if backend not in BACKENDS:
         raise LinkConfigError(f"unknown autopilot link backend {backend!r} (choose from {', '.join(BACKENDS)})")
-    try:
-        parse_link_url(url)
-    except LinkUrlError as exc:
-        raise LinkConfigError(str(exc)) from None
+    if not isinstance(url, LinkUrl):
+        raise TypeError(f"make_link takes a parsed LinkUrl (parse_link_url), got {type(url).__name__} {url!r}")
     if backend == "mavsdk":
         if signing_key_file is not None:
             raise LinkConfigError(
@@ -53,10 +56,19 @@ def make_link(backend: str, url: str, *, system_id: int | None = None,
                          signing_state_path=None if state is None else str(state))
 
 
-def open_link(backend: str, url: str, *, connect_timeout_s: float = 30.0, system_id: int | None = None,
+def open_link(backend: str, url: LinkUrl | str, *, connect_timeout_s: float = 30.0, system_id: int | None = None,
               signing_key_file: str | os.PathLike[str] | None = None, accept_unsigned: bool = False,
               clock: Clock = time.monotonic) -> AutopilotLink:
-    """:func:`make_link`, then ``connect(connect_timeout_s)``; the link is closed if that fails."""
+    """:func:`make_link`, then ``connect(connect_timeout_s)``; the link is closed if that fails.
+
+    ``url`` may be text here (parsed by :func:`~sitl_bridge.mavlink.urls.parse_link_url`; a
+    bad one raises :class:`LinkConfigError` naming it).
+    """
+    if not isinstance(url, LinkUrl):
+        try:
+            url = parse_link_url(url)
+        except LinkUrlError as exc:
+            raise LinkConfigError(str(exc)) from None
     link = make_link(backend, url, system_id=system_id, signing_key_file=signing_key_file,
                      accept_unsigned=accept_unsigned, clock=clock)
     try:

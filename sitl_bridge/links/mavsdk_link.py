@@ -31,7 +31,7 @@ from sitl_bridge.links.base import (
 )
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
 from sitl_bridge.mavlink.dialects import ARDUPILOT, PX4
-from sitl_bridge.mavlink.urls import parse_link_url
+from sitl_bridge.mavlink.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 COMMAND_ATTEMPTS = 3  # calls of one action or offboard command that ends in TIMEOUT
@@ -48,9 +48,9 @@ class MavsdkLink(AutopilotLink):
 
     backend = "mavsdk"
 
-    def __init__(self, url: str, *, system_id: int | None = None, component_type: str = "ground_station",
+    def __init__(self, url: LinkUrl, *, system_id: int | None = None, component_type: str = "ground_station",
                  clock: Clock = time.monotonic) -> None:
-        self.url = parse_link_url(url)
+        self.url = url
         self._expected_sysid = system_id
         self._component_type = component_type
         self._store = TelemetryStore(clock)

@@ -42,7 +42,7 @@ from sitl_bridge.links.pymavlink_commands import CommandChannel
 from sitl_bridge.links.pymavlink_io import MavlinkIO
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
 from sitl_bridge.mavlink.dialects import PX4, AltitudeReference, Dialect, ParamRole, dialect_for
-from sitl_bridge.mavlink.urls import parse_link_url
+from sitl_bridge.mavlink.urls import LinkUrl
 
 log = logging.getLogger(__name__)
 
@@ -62,10 +62,10 @@ class PymavlinkLink(AutopilotLink):
 
     backend = "pymavlink"
 
-    def __init__(self, url: str, *, system_id: int | None = None, signing_key: bytes | None = None,
+    def __init__(self, url: LinkUrl, *, system_id: int | None = None, signing_key: bytes | None = None,
                  accept_unsigned: bool = False, clock: Clock = time.monotonic,
                  signing_state_path: str | None = None) -> None:
-        self.url = parse_link_url(url)
+        self.url = url
         self._expected_sysid = system_id
         self._signing_key = signing_key
         self._accept_unsigned = accept_unsigned

@@ -24,7 +24,6 @@ Scans older than the newest one seen are dropped and counted (``out_of_order``).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,24 +31,14 @@ from sitl_bridge.bus.messages import RadarDetection, RadarMessage
 from sitl_bridge.tracking import management
 from sitl_bridge.tracking.association import associate, gate_threshold
 from sitl_bridge.tracking.config import TrackerConfig
+from sitl_bridge.tracking.protocol import ScanReport
 from sitl_bridge.tracking.track import CONFIRMED, Track, TrackEstimate, gate_distances, predict, predicted, update
 
 
-@dataclass(frozen=True)
-class ScanReport:
-    """What one scan did: counts, and the ids of tracks confirmed / deleted (with why)."""
-
-    stamp_s: float
-    detections: int
-    associated: int
-    initiated: int
-    refused_initiations: int
-    confirmed_ids: tuple[int, ...]
-    deleted: tuple[tuple[int, str], ...]
-
-
 class ObstacleTracker:
-    """Tracks obstacles from radar scans. Not thread-safe: call from one thread (the
+    """Tracks obstacles from radar scans; the default
+    :class:`~sitl_bridge.tracking.protocol.Tracker` of the agent (names ``imm`` and ``cv`` in
+    :mod:`sitl_bridge.tracking.registry`). Not thread-safe: call from one thread (the
     agent's decision loop)."""
 
     def __init__(self, config: TrackerConfig | None = None) -> None:

@@ -59,8 +59,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--connect-timeout", type=float, default=30.0)
     args = parser.parse_args(argv)
     from sitl_bridge.links.pymavlink_link import PymavlinkLink
+    from sitl_bridge.mavlink.urls import parse_link_url
 
-    link = PymavlinkLink(args.url, system_id=1)
+    link = PymavlinkLink(parse_link_url(args.url), system_id=1)
     out_lock = threading.Lock()
     stop = threading.Event()
 

@@ -190,10 +190,11 @@ def _fuzz_sitl(options: FuzzOptions, items: list[tuple[str, bytes]], report: Fuz
 def _fly_sitl(client_base: int) -> dict[str, Any]:
     """Vehicle 2 takes off and flies; vehicle 1 (the fuzzed one) still talks to a client."""
     from sitl_bridge.links.pymavlink_link import PymavlinkLink
+    from sitl_bridge.mavlink.urls import parse_link_url
     from sitl_bridge.tools.fuzz.agent_target import fly_check
 
     result: dict[str, Any] = {}
-    fuzzed = PymavlinkLink(f"udpin://127.0.0.1:{client_base}", system_id=1)
+    fuzzed = PymavlinkLink(parse_link_url(f"udpin://127.0.0.1:{client_base}"), system_id=1)
     try:
         fuzzed.connect(10.0)
         result["vehicle1_answers"] = fuzzed.telemetry().system_id == 1
@@ -202,7 +203,7 @@ def _fly_sitl(client_base: int) -> dict[str, Any]:
         result["vehicle1_error"] = str(exc)
     finally:
         fuzzed.close()
-    link = PymavlinkLink(f"udpin://127.0.0.1:{client_base + 1}", system_id=2)
+    link = PymavlinkLink(parse_link_url(f"udpin://127.0.0.1:{client_base + 1}"), system_id=2)
     try:
         link.connect(10.0)
         result["vehicle2"] = fly_check(link)

@@ -10,7 +10,7 @@ import pytest
 from sitl_bridge.cli import build_parser
 from sitl_bridge.commands.zenoh_options import zenoh_config_from_args
 
-PEERS = {"sitl": [], "view": ["--swarm-id", "s"]}
+PEERS = {"sitl": [], "agent": ["--uav", "0"], "view": ["--swarm-id", "s"]}
 
 
 def _help(command: str) -> tuple[str, list[str]]:

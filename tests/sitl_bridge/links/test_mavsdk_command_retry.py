@@ -8,6 +8,7 @@ from mavsdk.plugins.action import ActionError, ActionResult
 
 from sitl_bridge.links.base import CommandRejectedError
 from sitl_bridge.links.mavsdk_link import COMMAND_ATTEMPTS, MavsdkLink
+from sitl_bridge.mavlink.urls import parse_link_url
 
 
 class _Flaky:
@@ -24,7 +25,7 @@ class _Flaky:
 
 
 def _link() -> MavsdkLink:
-    link = MavsdkLink("udpin://127.0.0.1:14540")
+    link = MavsdkLink(parse_link_url("udpin://127.0.0.1:14540"))
     link._mavsdk = object()  # _call only checks that a session exists
     return link
 

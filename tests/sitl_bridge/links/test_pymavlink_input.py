@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_bridge.links import LinkError
 from sitl_bridge.links.pymavlink_link import PymavlinkLink
+from sitl_bridge.mavlink.urls import parse_link_url
 from tests.harness.ports import free_udp_port
 from tests.harness.waiting import wait_until
 
@@ -55,7 +56,7 @@ class Vehicle:
 @pytest.fixture
 def port_and_link() -> Iterator[tuple[int, PymavlinkLink]]:
     port = free_udp_port()
-    link = PymavlinkLink(f"udpin://127.0.0.1:{port}")
+    link = PymavlinkLink(parse_link_url(f"udpin://127.0.0.1:{port}"))
     try:
         yield port, link
     finally:
@@ -146,7 +147,7 @@ def test_ardupilot_heartbeat_selects_the_arducopter_personality(port_and_link: t
 
 def test_heartbeats_of_other_systems_are_ignored(port_and_link: tuple[int, PymavlinkLink]) -> None:
     port, _ = port_and_link
-    link = PymavlinkLink(f"udpin://127.0.0.1:{port}", system_id=2)
+    link = PymavlinkLink(parse_link_url(f"udpin://127.0.0.1:{port}"), system_id=2)
     other, ground_station = Vehicle(port, sysid=1), Vehicle(port, autopilot=mavlink.MAV_AUTOPILOT_INVALID, sysid=2)
     try:
         thread, errors = connect_in_background(link, 1.5)

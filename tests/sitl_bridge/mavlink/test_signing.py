@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from sitl_bridge.cli import main
-from sitl_bridge.links import LinkConfigError, make_link
+from sitl_bridge.links import LinkConfigError, make_link, open_link
 from sitl_bridge.mavlink.signing import (
     KEY_LEN,
     SigningKeyError,
@@ -18,6 +18,7 @@ from sitl_bridge.mavlink.signing import (
     read_key_file,
     write_key_file,
 )
+from sitl_bridge.mavlink.urls import parse_link_url
 
 
 def test_generated_keys_are_32_random_bytes() -> None:
@@ -106,18 +107,18 @@ def test_keygen_into_missing_directory_is_a_clear_error(tmp_path: Path, capsys: 
 def test_mavsdk_backend_refuses_signing(tmp_path: Path) -> None:
     key_file = write_key_file(tmp_path / "k", generate_key())
     with pytest.raises(LinkConfigError, match=r"mavsdk backend cannot sign.*--backend pymavlink"):
-        make_link("mavsdk", "udpin://127.0.0.1:14540", signing_key_file=key_file)
+        make_link("mavsdk", parse_link_url("udpin://127.0.0.1:14540"), signing_key_file=key_file)
 
 
 def test_pymavlink_backend_checks_the_key_file_before_connecting(tmp_path: Path) -> None:
     key_file = write_key_file(tmp_path / "k", generate_key())
     os.chmod(key_file, 0o644)
     with pytest.raises(LinkConfigError, match="chmod 600"):
-        make_link("pymavlink", "udpin://127.0.0.1:14540", signing_key_file=key_file)
+        make_link("pymavlink", parse_link_url("udpin://127.0.0.1:14540"), signing_key_file=key_file)
 
 
 def test_unknown_backend_and_bad_url_are_config_errors() -> None:
     with pytest.raises(LinkConfigError, match="unknown autopilot link backend 'dronekit'"):
-        make_link("dronekit", "udpin://0.0.0.0:14540")
+        make_link("dronekit", parse_link_url("udpin://0.0.0.0:14540"))
     with pytest.raises(LinkConfigError, match="unknown scheme"):
-        make_link("pymavlink", "bogus://x:1")
+        open_link("pymavlink", "bogus://x:1")  # text URLs are parsed by the outermost entry

@@ -23,6 +23,7 @@ from sitl_bridge.agent.hil import (
     vehicle_is_real,
 )
 from sitl_bridge.agent.safety import apply_safety
+from sitl_bridge.mavlink.urls import parse_link_url
 from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.swarm.tlogs import read_tlog
 from tests.harness.swarm_harness import REPO, kill_tree, paper_policy, start, swarm_cli
@@ -37,18 +38,18 @@ PAPER = load_scenario("paper")
     ("serial:///dev/ttyUSB0:57600", True), ("serial_flowcontrol:///dev/ttyACM0:921600", True),
 ])
 def test_which_urls_are_real_vehicles(url: str, real: bool) -> None:
-    assert vehicle_is_real(url) is real
-    assert vehicle_is_real(url, force_real=True) is True
+    assert vehicle_is_real(parse_link_url(url)) is real
+    assert vehicle_is_real(parse_link_url(url), force_real=True) is True
 
 
 def test_arming_a_real_vehicle_needs_arm_or_dry_run() -> None:
     with pytest.raises(ValueError, match="--arm"):
-        check_arm_consent("serial:///dev/ttyUSB0:57600", arm=False, dry_run=False)
+        check_arm_consent(parse_link_url("serial:///dev/ttyUSB0:57600"), arm=False, dry_run=False)
     with pytest.raises(ValueError, match="--real-vehicle"):
-        check_arm_consent("udpin://0.0.0.0:14540", arm=False, dry_run=False, force_real=True)
-    check_arm_consent("serial:///dev/ttyUSB0:57600", arm=True, dry_run=False)
-    check_arm_consent("serial:///dev/ttyUSB0:57600", arm=False, dry_run=True)
-    check_arm_consent("udpin://0.0.0.0:14540", arm=False, dry_run=False)
+        check_arm_consent(parse_link_url("udpin://0.0.0.0:14540"), arm=False, dry_run=False, force_real=True)
+    check_arm_consent(parse_link_url("serial:///dev/ttyUSB0:57600"), arm=True, dry_run=False)
+    check_arm_consent(parse_link_url("serial:///dev/ttyUSB0:57600"), arm=False, dry_run=True)
+    check_arm_consent(parse_link_url("udpin://0.0.0.0:14540"), arm=False, dry_run=False)
 
 
 def test_agent_cli_arm_refusal_message(tmp_path: Path) -> None:
