@@ -30,6 +30,12 @@ from sim.scenario import load_scenario
 
 Progress = Callable[[dict], None]
 
+#: algorithm name (``TrainConfig.algo``, :data:`policy.train.config.ALGOS`) -> (trainer, its config class).
+TRAINERS: dict[str, tuple[type[PPOTrainer] | type[PaperTrainer], type[PPOConfig] | type[PaperConfig]]] = {
+    "ppo": (PPOTrainer, PPOConfig),
+    "paper": (PaperTrainer, PaperConfig),
+}
+
 
 @dataclass(frozen=True)
 class TrainResult:
@@ -61,8 +67,8 @@ class TrainResult:
 
 def trainer_config(config: TrainConfig) -> PPOConfig | PaperConfig:
     """The algorithm's hyper-parameters: its own defaults, replaced by those ``config`` gives."""
-    cls = PaperConfig if config.algo == "paper" else PPOConfig
-    return cls(**config.hyper_parameters())
+    _, config_cls = TRAINERS[config.algo]
+    return config_cls(**config.hyper_parameters())
 
 
 def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress | None = None) -> TrainResult:
@@ -71,7 +77,7 @@ def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress
     torch.set_num_threads(config.threads)
     scenario = load_scenario(config.scenario)
     device = resolve_device(config.device)
-    trainer_cls = PaperTrainer if config.algo == "paper" else PPOTrainer
+    trainer_cls, _ = TRAINERS[config.algo]
     trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)
     command = config.command if config.command is not None else f"swarmsearch train {config.scenario} (API)"
     setup = RunSetup(run_dir=config.out, scenario=scenario, command=command, seed=config.seed, device=str(device),

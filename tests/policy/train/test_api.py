@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from policy.runtime.artifact import load_artifact
-from policy.train.api import TrainResult, train, trainer_config
+from policy.train.api import TRAINERS, TrainResult, train, trainer_config
 from policy.train.budget import Budget
 from policy.train.checkpoint import CheckpointError
-from policy.train.config import TrainConfig
+from policy.train.config import ALGOS, TrainConfig
 from policy.train.paper_algorithm import PaperConfig
 from policy.train.ppo import PPOConfig
 from sitl_bridge.commands import train as train_command
@@ -29,6 +29,11 @@ def _parse(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     train_command.add_arguments(parser)
     return parser.parse_args(["--scenario", "paper", "--out", "runs/x", *argv])
+
+
+def test_every_algorithm_the_config_accepts_has_a_trainer() -> None:
+    assert tuple(TRAINERS) == ALGOS
+    assert all(trainer.algo == algo for algo, (trainer, _) in TRAINERS.items())
 
 
 def test_options_not_given_take_the_defaults_of_train_config() -> None:
