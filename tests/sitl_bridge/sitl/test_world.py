@@ -4,7 +4,6 @@ sensing says, and radar and world truth arrive over real zenoh sessions."""
 
 import math
 import threading
-import time
 import uuid
 
 import numpy as np
@@ -22,6 +21,7 @@ from sitl_bridge.sitl.server import ServerConfig, SitlServer
 from sitl_bridge.sitl.world_truth import ScenarioWorld
 from tests.harness.ports import free_tcp_port
 from tests.harness.sitl_harness import FleetHarness
+from tests.harness.waiting import wait_until
 
 PAPER = load_scenario("paper")
 
@@ -137,13 +137,11 @@ def test_radar_and_world_truth_over_zenoh():
             thread = threading.Thread(target=server.serve, daemon=True)
             thread.start()
             try:
-                deadline = time.monotonic() + 15
-                while time.monotonic() < deadline:
+                def both_radars_and_world() -> bool:
                     with lock:
-                        keys = {k for k, _ in got["radar"]}
-                        if len(keys) == 2 and got["world"]:
-                            break
-                    time.sleep(0.05)
+                        return len({k for k, _ in got["radar"]}) == 2 and bool(got["world"])
+
+                wait_until(both_radars_and_world, 15.0, "radar scans of both UAVs and a world message")
             finally:
                 server.stop()
                 thread.join(10)
