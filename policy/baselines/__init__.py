@@ -1,4 +1,4 @@
-"""Baseline controllers (no torch): ``random``, ``lawnmower`` and ``greedy-frontier``.
+"""Baseline controllers (no torch): ``random``, ``lawnmower``, ``greedy-frontier`` and ``bayes-search``.
 
 >>> controller = get_baseline("lawnmower", scenario, seed=0)
 >>> controller.reset(env); actions = controller.act(env, obs)   # (E, U) for env.step

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.baselines.base import restarted_rows, sensed_obstacles
+from policy.baselines.base import restarted_rows
+from policy.baselines.cells import blocked_cells, cell_centres
 from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import can_fly
 from sim.env import SearchEnv
@@ -32,13 +33,8 @@ class GreedyFrontier:
 
     def reset(self, env: SearchEnv) -> None:
         space = env.scenario.space
-        gx, gy, gz = space.grid_shape
-        ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
-        cells = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1)
         size = np.asarray(space.size, float)
-        self.centres = np.minimum((cells + 0.5) * space.cell_size, (cells * space.cell_size + size) / 2.0)
-        self.cell_top_y = np.minimum((cells[:, 1] + 1) * space.cell_size, size[1])
-        self.strides = np.array([gy * gz, gz, 1])
+        self.centres, self.cell_top_y, self.strides = cell_centres(env.scenario)
         self._count_weight = float(np.sum(size ** 2)) + 1.0  # above any squared distance in the space
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))
         self.steering = Steering(env, margin=self.margin)
@@ -48,28 +44,8 @@ class GreedyFrontier:
         self.origin = env.state.uav_pos.copy()
 
     def _blocked_cells(self, env: SearchEnv) -> np.ndarray:
-        """(E,G) bool: cell centres inside a known obstacle's keep-out (checked in a cube of cells
-        around each known obstacle)."""
-        E = env.n_envs
-        blocked = np.zeros((E, len(self.centres)), bool)
-        obs = sensed_obstacles(env)
-        e, o = np.nonzero(obs.known)
-        if e.size == 0:
-            return blocked
-        space = env.scenario.space
-        keep = obs.radius[e, o] + env.scenario.uav.avoid_distance + self.margin
-        reach = int(np.ceil(keep.max() / space.cell_size)) + 1
-        span = np.arange(-reach, reach + 1)
-        offsets = np.stack(np.meshgrid(span, span, span, indexing="ij"), axis=-1).reshape(-1, 3)
-        centre_cell = np.floor(obs.predicted_pos[e, o] / space.cell_size).astype(np.int64)
-        cells = centre_cell[:, None, :] + offsets[None]
-        inside = ((cells >= 0) & (cells < np.asarray(space.grid_shape))).all(axis=-1)
-        flat = np.clip(cells, 0, np.asarray(space.grid_shape) - 1) @ self.strides
-        gap = np.linalg.norm(self.centres[flat] - obs.predicted_pos[e, o][:, None, :], axis=-1)
-        hit = inside & (gap <= keep[:, None])
-        rows = np.broadcast_to(e[:, None], hit.shape)
-        blocked[rows[hit], flat[hit]] = True
-        return blocked
+        """(E,G) bool: cell centres inside a known obstacle's keep-out (:func:`blocked_cells`)."""
+        return blocked_cells(env, self.centres, self.strides, self.margin)
 
     def _pick(self, env: SearchEnv, u: int, rows: np.ndarray, counts: np.ndarray, blocked: np.ndarray) -> None:
         """Choose new goals for UAV ``u`` in the worlds ``rows`` (E,) bool: least count, then

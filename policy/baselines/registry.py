@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from policy.baselines.base import Controller
+from policy.baselines.bayes_search import BayesSearch
 from policy.baselines.greedy_frontier import GreedyFrontier
 from policy.baselines.lawnmower import Lawnmower
 from policy.baselines.random_baseline import RandomController
@@ -14,6 +15,7 @@ _FACTORIES: dict[str, Callable[[Scenario, int], Controller]] = {
     "random": lambda scenario, seed: RandomController(seed),
     "lawnmower": lambda scenario, seed: Lawnmower(),
     "greedy-frontier": lambda scenario, seed: GreedyFrontier(),
+    "bayes-search": lambda scenario, seed: BayesSearch(),
 }
 
 #: Names accepted by :func:`get_baseline`, in the order tables list them.

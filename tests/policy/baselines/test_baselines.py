@@ -26,7 +26,7 @@ def _summary(scenario, name: str, episodes: int, seed: int = 0, n_envs: int = 50
 
 def test_registry_names_and_unknown_name() -> None:
     scenario = load_scenario("paper")
-    assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier")
+    assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier", "bayes-search")
     for name in BASELINE_NAMES:
         assert isinstance(get_baseline(name, scenario, 0), Controller)
     with pytest.raises(ValueError, match=r"unknown baseline 'zigzag'.*lawnmower"):
@@ -176,7 +176,7 @@ def test_random_baseline_is_seeded_and_in_range() -> None:
     assert np.allclose(np.linalg.norm(v, axis=-1), cont.scenario.uav.speed)
 
 
-@pytest.mark.parametrize("name", ["lawnmower", "greedy-frontier"])
+@pytest.mark.parametrize("name", ["lawnmower", "greedy-frontier", "bayes-search"])
 def test_baselines_never_read_target_positions(name: str) -> None:
     """Deployment knowledge: actions stay the same when the hidden target positions are garbage."""
     scenario = load_scenario("paper-random")
