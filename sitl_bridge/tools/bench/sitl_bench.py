@@ -41,8 +41,6 @@ examples:
   swarmsearch bench sitl --sweep --json          # also find the largest N that holds real time
   swarmsearch bench sitl --vehicles 32 --tlog    # with a tlog per vehicle"""
 
-MSG_GLOBAL_POSITION_INT, MSG_COMMAND_ACK = 33, 77
-MAV_CMD_SET_MESSAGE_INTERVAL, MSG_VFR_HUD = 511, 74
 REAL_TIME_FACTOR_MIN, POSITION_RATE_MIN_HZ = 0.99, 49.0
 SWEEP = (64, 96, 128, 160, 192, 224, 250)
 
@@ -104,6 +102,9 @@ class _Clients:
         self.latencies_s: list[float] = []
         self._mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self._mavlink = mavlink
+        self._position_msgid = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+        self._ack_msgid = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+        self._probe_command = mavlink.MAV_CMD_SET_MESSAGE_INTERVAL  # of VFR_HUD, an off stream: a no-op
 
     def pump(self, timeout_s: float) -> None:
         for key, _ in self.selector.select(timeout_s):
@@ -115,18 +116,18 @@ class _Clients:
                     break
                 self.peers[i] = addr
                 for msgid, pos in _frames(data):
-                    if msgid == MSG_GLOBAL_POSITION_INT and self.counting:
+                    if msgid == self._position_msgid and self.counting:
                         self.position_counts[i] += 1
-                    elif msgid == MSG_COMMAND_ACK and i in self.pending:
+                    elif msgid == self._ack_msgid and i in self.pending:
                         command = struct.unpack_from("<H", data, pos + 10)[0]
-                        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+                        if command == self._probe_command:
                             self.latencies_s.append(time.perf_counter() - self.pending.pop(i))
 
     def send_command(self, i: int) -> None:
         if self.peers[i] is None or i in self.pending:
             return
-        msg = self._mavlink.MAVLink_command_long_message(i + 1, 1, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                         MSG_VFR_HUD, -1, 0, 0, 0, 0, 0)
+        msg = self._mavlink.MAVLink_command_long_message(i + 1, 1, self._probe_command, 0,
+                                                         self._mavlink.MAVLINK_MSG_ID_VFR_HUD, -1, 0, 0, 0, 0, 0)
         frame = msg.pack(self._mav)
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         self.pending[i] = time.perf_counter()

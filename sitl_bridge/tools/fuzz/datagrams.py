@@ -36,7 +36,12 @@ GCS_SYSID, GCS_COMPID = 245, 190
 
 _SPECIAL_FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 1e38, -1e38, 1e-45, 3.4028235e38)
 _FIELD_RE = re.compile(r"(\d*)([a-zA-Z?])")
-_COMMANDS = (400, 22, 21, 20, 176, 192, 511, 512, 519, 520, 246, 17, 0, 65535)
+#: MAV_CMD values the mutator picks from: those the simulator handles, one it does not, and the ends.
+_COMMANDS = (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
+             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
+             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_REQUEST_MESSAGE,
+             mavlink.MAV_CMD_REQUEST_PROTOCOL_VERSION, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0, 65535)
 #: Message types, as pymavlink classes, that each target's handlers take.
 _SITL_TYPES = (mavlink.MAVLink_heartbeat_message, mavlink.MAVLink_command_long_message,
                mavlink.MAVLink_command_int_message, mavlink.MAVLink_set_position_target_local_ned_message,
