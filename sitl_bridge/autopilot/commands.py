@@ -63,6 +63,9 @@ def _takeoff(h: VehicleHandler, c: Command, now_s: float) -> int:
 
 
 def _set_mode(h: VehicleHandler, c: Command, now_s: float) -> int:
+    """DO_SET_MODE: params 2-3 name the mode in the vehicle's dialect. Known gap: PX4 acts only
+    when param1 has MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (``Commander::handle_command``); this
+    autopilot ignores param1 (every client sets the flag)."""
     mode = mode_from_set_mode(c.params[1], c.params[2], h.ap.config.dialect)
     if mode is None:
         if not _finite(c.params[1], c.params[2]):

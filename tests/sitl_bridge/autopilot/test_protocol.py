@@ -15,7 +15,7 @@ from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import INT32, REAL32, ParamTable, default_specs, int_to_wire, wire_to_int
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
-from sitl_bridge.mavlink.dialects import PX4
+from sitl_bridge.mavlink.dialects import ARDUPILOT, PX4
 from sitl_bridge.mavlink.framing import FrameDecoder
 from tests.harness.sitl_harness import FleetHarness
 
@@ -263,3 +263,12 @@ def test_the_parameters_the_px4_dialect_names_are_the_servers():
         assert table.index_of(param.name) is not None, role
         if param.unit in ("m", "s"):
             assert re.search(rf", {param.unit}( |$)", table.spec(param.name).description), param.name
+
+
+def test_the_mode_edge_reads_whichever_dialect_it_is_given():
+    assert mode_from_custom_mode(ARDUPILOT.custom_mode("GUIDED"), ARDUPILOT) is FlightMode.OFFBOARD
+    assert mode_from_set_mode(5, 0, ARDUPILOT) is FlightMode.HOLD  # LOITER
+    assert custom_mode_of(FlightMode.RTL, ARDUPILOT) == 6
+    assert mode_from_custom_mode(ARDUPILOT.custom_mode("STABILIZE"), ARDUPILOT) is None  # not flown here
+    with pytest.raises(ValueError, match="no mode for TAKEOFF"):
+        custom_mode_of(FlightMode.TAKEOFF, ARDUPILOT)  # ArduCopter takes off in GUIDED: no such mode
