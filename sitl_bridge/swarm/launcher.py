@@ -34,6 +34,7 @@ from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.swarm import report as rep
+from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, sitl_argv
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
 from sitl_bridge.swarm.processes import Child, ProcessGroupSet, python_module_argv
@@ -110,31 +111,23 @@ def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tupl
     raise BusError(f"cannot open the swarm's zenoh hub: {last}")
 
 
-def _zenoh_args(hub: str, server: bool) -> list[str]:
-    scouting = "--no-multicast-scouting" if server else "--no-multicast"
-    return ["--zenoh-connect", hub, "--zenoh-listen", "tcp/127.0.0.1:0", scouting]
-
-
 def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epoch: float, hub: str,
                  out: Path) -> list[str]:
-    bind = PX4_BIND_BASE_PORT if config.px4_ports else 0
-    return python_module_argv([
-        "sitl", "--scenario", config.scenario, "--vehicles", str(n), "--speed", str(config.speed),
-        "--base-port", str(base_port), "--bind-base-port", str(bind), "--gcs-bind-base-port", "0",
-        "--swarm-id", swarm_id, "--clock-epoch", repr(epoch), "--tlog-dir", str(out / "tlogs"),
-        "--stats-json", str(out / "stats.json"), "--seed", str(config.seed), "--world-hz", str(config.world_hz),
-        *_zenoh_args(hub, server=True)], verbose=1)
+    return python_module_argv(sitl_argv(
+        scenario=config.scenario, vehicles=n, speed=config.speed, base_port=base_port,
+        bind_base_port=PX4_BIND_BASE_PORT if config.px4_ports else 0, gcs_bind_base_port=0, swarm_id=swarm_id,
+        clock_epoch=epoch, tlog_dir=out / "tlogs", stats_json=out / "stats.json", seed=config.seed,
+        world_hz=config.world_hz, zenoh=ZenohArgs.via_hub(hub)), verbose=1)
 
 
 def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swarm_id: str, epoch: float,
                 hub: str, out: Path) -> list[str]:
     host = "0.0.0.0" if config.px4_ports else "127.0.0.1"
-    return python_module_argv([
-        "agent", "--uav", str(uav), "--scenario", config.scenario, "--policy", policy_path,
-        "--connect", f"udpin://{host}:{port}", "--backend", config.backend, "--swarm-id", swarm_id,
-        "--speed", str(config.speed), "--clock-epoch", repr(epoch), "--on-complete", config.on_complete,
-        "--log", str(out / f"agent{uav}.jsonl"), *_zenoh_args(hub, server=False),
-        *(("--sampled", "--sample-seed", str(config.seed)) if config.sampled else ()), *config.agent_extra_args],
+    return python_module_argv(agent_argv(
+        uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
+        backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
+        on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
+        sample_seed=config.seed if config.sampled else None, extra=config.agent_extra_args),
         verbose=config.agent_verbose)
 
 

@@ -35,6 +35,7 @@ from sim.scenario import load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.bus.config import zenoh_config
 from sitl_bridge.bus.topics import parse_uav_key, uav_wildcard
+from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, sitl_argv
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
 from sitl_bridge.swarm.processes import Child, ProcessGroupSet, python_module_argv
 from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
@@ -149,10 +150,6 @@ class FaultSwarm:
         self.close()
 
     # ------------------------------------------------------------------ children
-    def _zenoh(self, server: bool) -> list[str]:
-        return ["--zenoh-connect", self.hub, "--zenoh-listen", "tcp/127.0.0.1:0",
-                "--no-multicast-scouting" if server else "--no-multicast"]
-
     def _start_relay(self) -> None:
         model = self.config.relay
         assert model is not None and self.relay_base is not None
@@ -168,21 +165,19 @@ class FaultSwarm:
     def server_argv(self, tlog_dir: Path, stats: Path) -> list[str]:
         c = self.config
         send_base = self.relay_base if self.relay_base is not None else self.agent_base
-        return python_module_argv([
-            "sitl", "--scenario", c.scenario, "--speed", str(c.speed), "--base-port", str(send_base),
-            "--bind-host", "127.0.0.1", "--bind-base-port", str(self.bind_base), "--gcs-bind-base-port", "0",
-            "--swarm-id", self.swarm_id, "--clock-epoch", repr(self.epoch), "--tlog-dir", str(tlog_dir),
-            "--stats-json", str(stats), "--seed", str(c.seed), "--world-hz", str(c.world_hz),
-            *self._zenoh(server=True)], verbose=1)
+        return python_module_argv(sitl_argv(
+            scenario=c.scenario, speed=c.speed, base_port=send_base, bind_host="127.0.0.1",
+            bind_base_port=self.bind_base, gcs_bind_base_port=0, swarm_id=self.swarm_id, clock_epoch=self.epoch,
+            tlog_dir=tlog_dir, stats_json=stats, seed=c.seed, world_hz=c.world_hz,
+            zenoh=ZenohArgs.via_hub(self.hub)), verbose=1)
 
     def agent_argv(self, uav: int, log_path: Path) -> list[str]:
         c = self.config
-        return python_module_argv([
-            "agent", "--uav", str(uav), "--scenario", c.scenario, "--policy", c.policy,
-            "--connect", f"udpin://127.0.0.1:{self.agent_base + uav}", "--backend", c.backend,
-            "--swarm-id", self.swarm_id, "--speed", str(c.speed), "--clock-epoch", repr(self.epoch),
-            "--max-mission-s", str(c.max_mission_s), "--log", str(log_path), *c.agent_extra,
-            *self._zenoh(server=False)], verbose=1)
+        return python_module_argv(agent_argv(
+            uav=uav, scenario=c.scenario, policy=c.policy, connect=f"udpin://127.0.0.1:{self.agent_base + uav}",
+            backend=c.backend, swarm_id=self.swarm_id, speed=c.speed, clock_epoch=self.epoch,
+            max_mission_s=c.max_mission_s, log=log_path, zenoh=ZenohArgs.via_hub(self.hub),
+            extra=c.agent_extra), verbose=1)
 
     def start_server(self) -> Child:
         k = len(self.starts.server)

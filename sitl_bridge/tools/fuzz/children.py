@@ -16,7 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from sitl_bridge.swarm.argv import sitl_argv
 from sitl_bridge.swarm.ports import free_udp_block
+from sitl_bridge.swarm.processes import python_module_argv
 
 log = logging.getLogger(__name__)
 
@@ -110,10 +112,10 @@ class SitlProcess:
     def __init__(self, n: int, bind_base: int, target_base: int, workdir: Path, speed: float = 1.0) -> None:
         self.stats_path = workdir / "sitl-stats.json"
         self._log = open(workdir / "sitl.log", "wb")  # noqa: SIM115 - closed in stop()
-        argv = [sys.executable, "-m", "sitl_bridge", "-v", "sitl", "--scenario", "paper", "--vehicles", str(n),
-                "--no-obstacles", "--speed", str(speed), "--ready-after", "0.5", "--bind-host", "127.0.0.1",
-                "--bind-base-port", str(bind_base), "--gcs-bind-base-port", "0", "--target-host", "127.0.0.1",
-                "--base-port", str(target_base), "--stats-json", str(self.stats_path)]
+        argv = python_module_argv(sitl_argv(
+            scenario="paper", vehicles=n, no_obstacles=True, speed=speed, ready_after=0.5, bind_host="127.0.0.1",
+            bind_base_port=bind_base, gcs_bind_base_port=0, target_host="127.0.0.1", base_port=target_base,
+            stats_json=self.stats_path), verbose=1)
         self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT, cwd=REPO_ROOT)
 
     def alive(self) -> bool:

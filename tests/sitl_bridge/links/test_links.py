@@ -8,7 +8,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,6 +18,8 @@ import pytest
 from sim.scenario import load_scenario
 from sitl_bridge.links import AutopilotLink, LinkError, ensure_airborne, open_link
 from sitl_bridge.mavlink.signing import generate_key, write_key_file
+from sitl_bridge.swarm.argv import sitl_argv
+from sitl_bridge.swarm.processes import python_module_argv
 from tests.harness.ports import free_udp_port
 from tests.harness.waiting import wait_until
 
@@ -41,9 +42,9 @@ class Sitl:
 
     def start(self, port: int, *extra: str) -> subprocess.Popen[bytes]:
         log_file = open(self.log_dir / f"sitl-{len(self.procs)}.log", "wb")  # noqa: SIM115 - closed with the process
-        cmd = [sys.executable, "-m", "sitl_bridge", "-v", "sitl", "--scenario", "paper", "--vehicles", "1",
-               "--speed", str(SPEED), "--base-port", str(port), "--target-host", "127.0.0.1",
-               "--bind-host", "127.0.0.1", "--bind-base-port", "0", "--gcs-bind-base-port", "0", *extra]
+        cmd = python_module_argv(sitl_argv(scenario="paper", vehicles=1, speed=SPEED, base_port=port,
+                                           target_host="127.0.0.1", bind_host="127.0.0.1", bind_base_port=0,
+                                           gcs_bind_base_port=0, extra=extra), verbose=1)
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=log_file, stderr=subprocess.STDOUT)
         log_file.close()
         self.procs.append(proc)
