@@ -6,15 +6,25 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
 1. Speed limit: the command is clipped to ``max_speed_m_s`` in norm.
 2. Obstacle reflex (the paper's eq. 14, on tracked obstacles with their predicted motion):
    if the position reached after ``horizon_s`` would come within ``avoid_distance_m`` of a
-   tracked obstacle's surface (predicted to the same time), the command is reversed. If the
-   reversed command is unsafe too, the UAV flies straight away from the nearest obstacle.
+   tracked obstacle's surface (predicted to the same time; distance <= d_s), the command is
+   reversed. If the reversed command ends within d_s too, the UAV escapes: it flies at the
+   commanded speed (the world's step length) straight away from the predicted centre of the
+   obstacle whose surface is nearest to its position now (straight up if it sits on that
+   centre).
 2b. Peer reflex (the sim's step 2b, when the scenario sets ``uav.peer_reflex``): if no
    obstacle reflex fired and the position reached would come within ``peer_reflex_m`` of a
-   peer's predicted position, and closer to it than the UAV is now, the command is reversed.
+   peer's predicted position (<=), and closer to it than the UAV is now (<), the command is
+   reversed.
 3. Peer separation: a command that would bring the UAV within ``separation_m`` of a peer's
    predicted position loses its component toward that peer.
 4. Geofence: a command that would leave the box ``[fence_min_ned, fence_max_ned]`` (shrunk
    by ``fence_margin_m``) has the offending components zeroed.
+
+Rules 2 and 2b are the world's own (:func:`sim.world.step_world`, steps 2 and 2b: the policy
+was trained on them), decision for decision: the same comparisons, the same escape direction
+and length. ``tests/sitl_bridge/agent/test_world_parity.py`` feeds both the same geometries.
+The world drops an escape component that would leave the space; here the geofence (4) does,
+with its margin. Peer separation (3) and the speed limit (1) are the agent's alone.
 
 :func:`apply_safety` is pure and returns the safe velocity and the rules that fired.
 """
@@ -87,11 +97,18 @@ def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleE
     if back.min() > cfg.avoid_distance_m:
         return reversed_vel
     fired.append("obstacle_escape")
-    nearest = obstacles[int(np.argmin(_surface_clearance(pos, obstacles, cfg.horizon_s)))]
-    away = pos - (nearest.pos_ned_m + nearest.vel_ned_m_s * cfg.horizon_s)
-    norm = np.linalg.norm(away)
+    return _escape(pos, vel, obstacles, cfg.horizon_s)
+
+
+def _escape(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleEstimate], horizon_s: float) -> np.ndarray:
+    """The world's escape (:func:`sim.world._escape_t`): ``vel``'s speed straight away from the
+    predicted centre of the obstacle whose surface is nearest to ``pos`` now (the first of
+    equals), straight up (-down) when ``pos`` is on that centre."""
+    nearest = obstacles[int(np.argmin(_surface_clearance(pos, obstacles, horizon_s)))]
+    away = pos - (nearest.pos_ned_m + nearest.vel_ned_m_s * horizon_s)
+    norm = float(np.linalg.norm(away))
     direction = away / norm if norm > 1e-9 else np.array([0.0, 0.0, -1.0])
-    return direction * cfg.max_speed_m_s
+    return direction * float(np.linalg.norm(vel))
 
 
 def _peer_reflex(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], cfg: SafetyConfig,

@@ -7,8 +7,10 @@ starts on the ground below the scenario's start i (extra vehicles on a lattice).
 Per step: each autopilot reads its kinematics and says what to fly; the batched controller
 turns position targets into velocity setpoints; the dynamics advance; positions are
 clamped into the scenario box (a breach triggers GF_ACTION); the world (obstacles,
-targets) advances; a vehicle inside an obstacle or closer than ``uav.separation`` to
-another airborne vehicle crashes.
+targets) advances; a vehicle inside an obstacle or on its surface, or within
+``uav.separation`` of another airborne vehicle, crashes: the world's own collision rule
+(:func:`sim.world.step_world`, step 4: surface distance <= 0, distance <= separation; see
+:func:`obstacle_contacts` and :func:`separation_contacts`).
 """
 
 from __future__ import annotations
@@ -58,6 +60,21 @@ def start_positions_world(scenario: Scenario, n: int) -> np.ndarray:
         raise ValueError(f"--vehicles {n}: only {len(starts)} start spots fit in the space of "
                          f"scenario '{scenario.name}'")
     return np.array(starts, dtype=np.float64)
+
+
+def obstacle_contacts(pos_ned_m: np.ndarray, centres_ned_m: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
+    """(N, M) bool: vehicle n (positions (N, 3) m) is inside obstacle m (centres (M, 3) m,
+    radii (M,) m) or on its surface: distance <= radius, as the world's surface distance <= 0."""
+    d = np.linalg.norm(pos_ned_m[:, None, :] - centres_ned_m[None, :, :], axis=2)
+    return d <= radii_m[None, :]
+
+
+def separation_contacts(pos_ned_m: np.ndarray, separation_m: float) -> np.ndarray:
+    """(K, K) bool: vehicles a and b (positions (K, 3) m) are within ``separation_m`` of each
+    other (distance <= separation, as the world's); never a vehicle with itself."""
+    d = np.linalg.norm(pos_ned_m[:, None, :] - pos_ned_m[None, :, :], axis=2)
+    np.fill_diagonal(d, np.inf)
+    return d <= separation_m
 
 
 @dataclass(frozen=True)
@@ -151,8 +168,7 @@ class Fleet:
         centres, radii = self.world.obstacles_ned_m()  # type: ignore[union-attr]
         if len(radii) == 0:
             return
-        d = np.linalg.norm(self.batch.pos_ned_m[:, None, :] - centres[None, :, :], axis=2)
-        hit = (d < radii[None, :]) & ~self.batch.on_ground[:, None]
+        hit = obstacle_contacts(self.batch.pos_ned_m, centres, radii) & ~self.batch.on_ground[:, None]
         for i in np.flatnonzero(hit.any(axis=1)).tolist():
             k = int(np.argmax(hit[i]))
             self.crash(i, f"collided with obstacle {k}", now_s)
@@ -165,10 +181,7 @@ class Fleet:
         if flying.sum() < 2:
             return
         idx = np.flatnonzero(flying)
-        p = b.pos_ned_m[idx]
-        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
-        np.fill_diagonal(d, np.inf)
-        close = d < self.separation_m
+        close = separation_contacts(b.pos_ned_m[idx], self.separation_m)
         for a in np.flatnonzero(close.any(axis=1)).tolist():
             other = int(idx[int(np.argmax(close[a]))])
             self.crash(int(idx[a]), f"collided with vehicle {other + 1}", now_s)
