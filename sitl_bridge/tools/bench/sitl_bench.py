@@ -27,11 +27,13 @@ import socket
 import statistics
 import struct
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from sitl_bridge.swarm.argv import sitl_argv
+from sitl_bridge.swarm.processes import python_module_argv
 
 HELP = "N simulated autopilots on one core: real-time factor, position rate, CPU per vehicle, latency"
 DESCRIPTION = """Run the simulated-autopilot server on one core with N vehicles and real UDP clients.
@@ -153,12 +155,10 @@ def bench_once(n: int, seconds: float, warmup: float, scenario: str, rate_hz: fl
     clients = _Clients(socks)
     with tempfile.TemporaryDirectory(prefix="swarmsearch-bench-sitl-") as tmp:
         stats_path = Path(tmp) / "stats.json"
-        cmd = [sys.executable, "-m", "sitl_bridge", "sitl", "--scenario", scenario, "--vehicles", str(n),
-               "--bind-host", "127.0.0.1", "--bind-base-port", "0", "--base-port", str(base),
-               "--rate-hz", str(rate_hz), "--duration", str(warmup + seconds + 0.5),
-               "--stats-json", str(stats_path)]
-        if tlog:
-            cmd += ["--tlog-dir", str(Path(tmp) / "tlogs")]
+        cmd = python_module_argv(sitl_argv(
+            scenario=scenario, vehicles=n, bind_host="127.0.0.1", bind_base_port=0, base_port=base,
+            rate_hz=rate_hz, duration=warmup + seconds + 0.5, stats_json=stats_path,
+            tlog_dir=Path(tmp) / "tlogs" if tlog else None), verbose=0)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         own_cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
         pinned = _pin(proc.pid, 0)
