@@ -1,0 +1,140 @@
+"""The policy contract: what any policy must offer and declare to fly in a swarmsearch agent.
+
+Written once, here, for every way a policy comes in (this project's ``.npz`` artifacts, ONNX
+models exported from any trainer, a Python callable). A policy is checked against the scenario
+*before anything is armed*; a mismatch is a :class:`PolicyContractError` whose message names the
+one thing that differs.
+
+One decision of one UAV::
+
+    state = policy.initial_state()                      # (state_dim,) float32 zeros; (0,) if memoryless
+    action, state = policy.act(obs, state, agent_index=i, greedy=True, rng=None)
+
+- ``obs`` (obs_dim,) float32: the observation that :func:`sim.observation.build_observation`
+  builds (layout ``layout_version``), in world units; never pre-normalised by the caller.
+- ``state`` (state_dim,) float32: the recurrent state the policy returned last time (or
+  :meth:`DeployablePolicy.initial_state` at episode start / after a restart). Memoryless
+  policies take and return an empty array.
+- ``action``: an int64 scalar index into the scenario's action set (discrete policies), or a
+  (3,) float32 velocity in world units per step (``continuous`` action set).
+- ``greedy``: the most probable action (or the mean); ``False`` samples with ``rng``.
+
+The metadata (:class:`PolicyContract`) is what a foreign policy must carry (ONNX
+``metadata_props``, a Python policy's ``contract`` attribute) or be given on the command line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+#: The modes a policy may recommend for deployment (the agent's default unless overridden).
+DEPLOY_MODES = ("greedy", "sampled")
+
+
+class PolicyContractError(ValueError):
+    """A policy does not fit the scenario or breaks the contract; the message names what differs."""
+
+
+@dataclass(frozen=True)
+class PolicyContract:
+    """What a policy declares about itself.
+
+    layout_version / obs_dim: the observation layout it reads (:mod:`sim.observation`).
+    action_set / n_actions: the action-set name it acts in (``sim.actions``) and its size
+    (``None`` for continuous velocities).
+    n_agents: the team size it was built for, or ``None`` for a policy that flies any team size.
+    state_dim: the length of its recurrent state (0: memoryless).
+    recommended_mode: ``greedy`` or ``sampled``, the mode its evaluation found best.
+    source: where it came from, for messages (``npz``, ``onnx``, ``python``).
+    """
+
+    layout_version: int
+    obs_dim: int
+    action_set: str
+    n_actions: int | None
+    n_agents: int | None = None
+    state_dim: int = 0
+    recommended_mode: str = "greedy"
+    source: str = "npz"
+
+    def __post_init__(self) -> None:
+        if self.obs_dim <= 0:
+            raise PolicyContractError(f"obs_dim must be > 0, got {self.obs_dim}")
+        if self.n_actions is not None and self.n_actions <= 0:
+            raise PolicyContractError(f"n_actions must be > 0 or None (continuous), got {self.n_actions}")
+        if self.n_agents is not None and self.n_agents <= 0:
+            raise PolicyContractError(f"n_agents must be > 0 or None (any team size), got {self.n_agents}")
+        if self.state_dim < 0:
+            raise PolicyContractError(f"state_dim must be >= 0, got {self.state_dim}")
+        if self.recommended_mode not in DEPLOY_MODES:
+            raise PolicyContractError(f"recommended_mode must be one of {DEPLOY_MODES}, got {self.recommended_mode!r}")
+
+    def check_against(self, *, layout_version: int, obs_dim: int, action_set: str, n_actions: int | None,
+                      n_uav: int, what: str = "policy") -> None:
+        """Raise :class:`PolicyContractError` naming the first difference from what the scenario needs."""
+        if self.layout_version != layout_version:
+            raise PolicyContractError(f"{what} reads observation layout {self.layout_version}, "
+                                      f"this version builds layout {layout_version}")
+        if self.obs_dim != obs_dim:
+            raise PolicyContractError(f"{what} expects observations of {self.obs_dim} values, "
+                                      f"the scenario gives {obs_dim}")
+        if self.action_set != action_set:
+            raise PolicyContractError(f"{what} acts in action set {self.action_set!r}, "
+                                      f"the scenario uses {action_set!r}")
+        if self.n_actions != n_actions:
+            raise PolicyContractError(f"{what} has {self.n_actions} actions, action set {action_set!r} has {n_actions}")
+        if self.n_agents is not None and self.n_agents != n_uav:
+            raise PolicyContractError(f"{what} was built for {self.n_agents} UAVs, the scenario flies {n_uav}")
+
+    def as_metadata(self) -> dict[str, str]:
+        """The contract as string key/value pairs (ONNX ``metadata_props``), prefixed ``swarmsearch.``."""
+        return {f"swarmsearch.{key}": "" if value is None else str(value) for key, value in vars(self).items()}
+
+    @classmethod
+    def from_metadata(cls, props: dict[str, str], *, what: str = "policy") -> PolicyContract:
+        """Inverse of :meth:`as_metadata`; a missing or malformed key is a :class:`PolicyContractError`."""
+        def get(key: str, *, required: bool = True, default: str = "") -> str:
+            full = f"swarmsearch.{key}"
+            if full not in props:
+                if required:
+                    raise PolicyContractError(f"{what}: metadata key {full!r} is missing")
+                return default
+            return props[full]
+
+        def opt_int(key: str, text: str) -> int | None:
+            return None if text == "" else req_int(key, text)
+
+        def req_int(key: str, text: str) -> int:
+            try:
+                return int(text)
+            except ValueError:
+                raise PolicyContractError(f"{what}: metadata key 'swarmsearch.{key}' must be an integer, "
+                                          f"got {text!r}") from None
+
+        return cls(layout_version=req_int("layout_version", get("layout_version")),
+                   obs_dim=req_int("obs_dim", get("obs_dim")),
+                   action_set=get("action_set"),
+                   n_actions=opt_int("n_actions", get("n_actions")),
+                   n_agents=opt_int("n_agents", get("n_agents", required=False)),
+                   state_dim=req_int("state_dim", get("state_dim", required=False, default="0")),
+                   recommended_mode=get("recommended_mode", required=False, default="greedy"),
+                   source=get("source", required=False, default="onnx"))
+
+
+@runtime_checkable
+class DeployablePolicy(Protocol):
+    """What the agent flies: a contract and one UAV's decision (see the module docstring)."""
+
+    contract: PolicyContract
+
+    def initial_state(self) -> np.ndarray:
+        """(state_dim,) float32 zeros: the state at episode start and after a restart."""
+        ...
+
+    def act(self, obs: np.ndarray, state: np.ndarray, *, agent_index: int, greedy: bool = True,
+            rng: np.random.Generator | None = None) -> tuple[Any, np.ndarray]:
+        """One decision: obs (obs_dim,), state (state_dim,) -> (action, next state (state_dim,))."""
+        ...
