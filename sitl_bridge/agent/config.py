@@ -155,5 +155,7 @@ class AgentConfig:
 
     @property
     def system_id(self) -> int:
-        """The MAVLink system id of this UAV's vehicle: uav + 1 (PX4 SITL's convention)."""
+        """The MAVLink system id of this UAV's vehicle: uav + 1, as PX4 SITL numbers its
+        instances (PX4-Autopilot ROMFS/px4fmu_common/init.d-posix/rcS, "multi-instance setup":
+        ``param set MAV_SYS_ID $((px4_instance+1))``)."""
         return self.flight.uav + 1
