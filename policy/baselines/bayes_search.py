@@ -78,8 +78,9 @@ class BayesSearch:
     """See the module docstring. ``keep_fraction``: a goal is kept while its expected detection
     stays above this share of its value when chosen; ``margin``: obstacle keep-out margin."""
 
-    def __init__(self, keep_fraction: float = 0.5, margin: float = 0.1) -> None:
+    def __init__(self, keep_fraction: float = 0.5, margin: float = 0.1, look_steps: float = 1.0) -> None:
         self.keep_fraction = float(keep_fraction)
+        self.look_steps = float(look_steps)
         self.margin = float(margin)
         self.goal: np.ndarray | None = None
 
@@ -219,7 +220,7 @@ class BayesSearch:
         eligible = ~blocked[rows] & (value > 0)
         if not self.can_south:
             eligible &= self.cell_top_y[None, :] > pos[:, 1:2] + 1e-6
-        score = np.where(eligible, value / (1.0 + steps), -np.inf)
+        score = np.where(eligible, value / (self.look_steps + steps), -np.inf)
         pick = np.argmax(score, axis=1)
         has = eligible.any(axis=1)
         self.goal[rows, u] = np.where(has, pick, -1)

@@ -217,6 +217,9 @@ class TargetBelief:
         self.rate = float(diffusion_variance) / (2.0 * grid.cell ** 2)
         self.footprint = radar_footprint(float(radar_range), grid.cell, grid.shape[2])
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
+        self._offset_flat = self.footprint.offsets @ self._strides  # (W,)
+        q = self.footprint.quanta
+        self._miss_table = 1.0 - self.detection_prob * self.footprint.fraction.reshape(q ** 3, -1)  # (Q^3, W)
 
     def reset(self, rows: np.ndarray) -> None:
         """Back to the prior in the worlds ``rows`` (E,) bool or indices."""
@@ -241,17 +244,20 @@ class TargetBelief:
         scaled = sensor_pos / g.cell
         cell = np.clip(np.floor(scaled).astype(np.int64), 0, shape - 1)
         sub = np.clip(((scaled - cell) * fp.quanta).astype(np.int64), 0, fp.quanta - 1)
+        row = (sub[..., 0] * fp.quanta + sub[..., 1]) * fp.quanta + sub[..., 2]  # (E,S) into the table
         miss = np.ones((E, g.n_cells + 1))
         rows = np.arange(E)[:, None]
         for s in range(S):
             e = np.flatnonzero(sensing[:, s])
             if e.size == 0:
                 continue
-            cells = cell[e, s][:, None, :] + fp.offsets[None]  # (n,W,3)
-            valid = ((cells >= 0) & (cells < shape)).all(axis=-1)
-            flat = np.where(valid, cells @ self._strides, g.n_cells)
-            frac = fp.fraction[sub[e, s, 0], sub[e, s, 1], sub[e, s, 2]]  # (n,W)
-            miss[rows[e], flat] *= 1.0 - self.detection_prob * frac
+            here = cell[e, s]  # (n,3)
+            valid = np.ones((e.size, len(fp.offsets)), bool)
+            for axis in range(3):
+                at = here[:, axis: axis + 1] + fp.offsets[None, :, axis]
+                valid &= (at >= 0) & (at < shape[axis])
+            flat = np.where(valid, (here @ self._strides)[:, None] + self._offset_flat[None], g.n_cells)
+            miss[rows[e], flat] *= self._miss_table[row[e, s]]
         return miss
 
     def observe(self, sensor_pos: np.ndarray, sensing: np.ndarray) -> None:
