@@ -7,7 +7,9 @@ Contents (no pickles; ``numpy.load(allow_pickle=False)`` reads it):
 * ``__header__``: UTF-8 JSON as a uint8 array, holding the format version, the observation
   layout version and dimension, the action set (name, n, directions), the network spec, the
   clip applied after normalisation, the scenario it was trained on (name and sha256), the
-  training command, algorithm, seed and counters, its evaluation figures, and
+  training command, algorithm, seed and counters, its evaluation figures, ``state_dim`` (the
+  recurrent state per UAV, 0 for memoryless networks), ``recommended_mode`` (``greedy`` or
+  ``sampled``, the mode its evaluation found best; files from before it read as ``greedy``), and
   ``arrays_sha256``, a digest over every array (name, dtype, shape, bytes),
 * ``__header_sha256__``: the digest of the header bytes.
 
@@ -74,6 +76,15 @@ class PolicyArtifact:
     def evaluation(self) -> dict:
         return dict(self.header.get("evaluation", {}))
 
+    @property
+    def recommended_mode(self) -> str:
+        """The deployment mode its evaluation found best (``greedy`` for files that do not say)."""
+        return str(self.header.get("recommended_mode", "greedy"))
+
+    @property
+    def state_dim(self) -> int:
+        return self.spec.state_dim
+
 
 def action_set_to_dict(action_set: Any) -> dict:
     """An ``ActionSet`` (name, n, directions) or a dict of those as JSON-ready data."""
@@ -101,12 +112,15 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
                   obs_mean: np.ndarray, obs_std: np.ndarray, obs_clip: float,
                   layout_version: int, obs_names: list[str] | None, action_set: Any,
                   scenario_name: str, scenario_sha256: str, training: dict,
-                  evaluation: dict | None = None) -> Path:
+                  evaluation: dict | None = None, recommended_mode: str = "greedy") -> Path:
     """Write a policy artifact atomically; returns the path.
 
     training: JSON-ready facts about the run (algo, command, seed, episodes, uav_steps, ...).
     evaluation: JSON-ready evaluation figures (success rate, collisions, ...).
+    recommended_mode: ``greedy`` or ``sampled``, the deployment mode the evaluation found best.
     """
+    if recommended_mode not in ("greedy", "sampled"):
+        raise ArtifactError(f"recommended_mode must be 'greedy' or 'sampled', got {recommended_mode!r}")
     expected = spec.array_shapes()
     if set(weights) != set(expected):
         raise ArtifactError(f"weights {sorted(weights)} do not match the network spec {sorted(expected)}")
@@ -124,6 +138,8 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
         "scenario": {"name": scenario_name, "sha256": scenario_sha256},
         "training": training,
         "evaluation": evaluation or {},
+        "state_dim": spec.state_dim,
+        "recommended_mode": recommended_mode,
         "arrays_sha256": arrays_digest(arrays),
     }
     header_bytes = json.dumps(header, sort_keys=True).encode()
@@ -201,7 +217,8 @@ def load_artifact(path: str | Path, *, layout_version: Any = _CURRENT, obs_dim: 
     builds now; None skips the check). obs_dim, n_agents: expected sizes (None skips).
     action_set: the ``ActionSet`` (or dict) the caller acts with (None skips).
     scenario: a ``Scenario``; a different name or sha256 logs a warning, or raises when
-    ``strict_scenario``. Its UAV count must match the policy's.
+    ``strict_scenario``. Its UAV count must match the policy's, unless the policy flies any
+    team size (``spec.team_size_independent``: shared weights, no agent index).
     """
     art = read_artifact(path)
     src, obs = art.path, art.header["observation"]
@@ -217,7 +234,7 @@ def load_artifact(path: str | Path, *, layout_version: Any = _CURRENT, obs_dim: 
     if scenario is not None:
         n_agents = scenario.n_uav if n_agents is None else n_agents
         _check_scenario(src, art.header["scenario"], scenario, strict_scenario)
-    if n_agents is not None and art.spec.n_agents != int(n_agents):
+    if n_agents is not None and not art.spec.team_size_independent and art.spec.n_agents != int(n_agents):
         raise ArtifactError(f"{src}: policy was trained for {art.spec.n_agents} UAVs, got {n_agents}")
     return art
 
