@@ -28,6 +28,7 @@ COMMAND_MODULES: dict[str, str] = {
     "view": "sitl_bridge.commands.view",
     "router": "sitl_bridge.commands.router",
     "fuzz": "sitl_bridge.commands.fuzz",
+    "relay": "sitl_bridge.commands.relay",
 }
 
 log = logging.getLogger("swarmsearch")

@@ -243,9 +243,8 @@ def parse_address(text: str, what: str) -> Address:
     return host, int(port)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m sitl_bridge.tools.relay", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The relay's options (``python -m sitl_bridge.tools.relay`` and ``swarmsearch relay``)."""
     parser.add_argument("--listen", required=True, help="HOST:PORT of link 0's listening side (the server sends here)")
     parser.add_argument("--forward", required=True, help="HOST:PORT link 0 forwards to (the agent's udpin port)")
     parser.add_argument("--links", type=int, default=1, help="relay this many links on consecutive ports (1)")
@@ -256,12 +255,23 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="seed of the loss and delay draws (0)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--stats-json", type=Path, default=None, help="write the counters here on exit")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m sitl_bridge.tools.relay", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    return run(args)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Relay until ``--duration`` passes or SIGINT/SIGTERM; 2 on bad options."""
     try:
         model = FaultModel(loss=args.loss, jitter_ms=args.jitter_ms, delay_ms=args.delay_ms, dist=args.dist)
         relay = LossyRelay(parse_address(args.listen, "--listen"), parse_address(args.forward, "--forward"),
