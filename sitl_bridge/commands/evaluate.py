@@ -12,9 +12,10 @@ HELP = "evaluate baselines or trained policies on seeded episodes of a scenario"
 DESCRIPTION = """Evaluate one or more policies on the same seeded episodes of a scenario and print a table
 (one row per policy) or, with --json, one JSON object.
 
-A policy is a baseline (random, lawnmower, greedy-frontier), a shipped trained policy name, or a
-path to a .npz policy file. Episodes are paired: with the same --seed and --n-envs every policy
-meets the same worlds (layouts and moving obstacles), so rows compare like with like.
+A policy is a baseline (random, lawnmower, greedy-frontier, bayes-search), a shipped trained policy
+name, or a path to a .npz policy file; without --policy every baseline runs. Episodes are paired:
+with the same --seed and --n-envs every policy meets the same worlds (layouts, moving obstacles and
+moving targets), so rows compare like with like.
 
 JSON shape: with one policy, the summary keys at top level (success_rate, success_ci95 [low, high],
 mean_steps_to_find_all, p95_steps_to_find_all, collisions_per_episode, coverage, ...) plus scenario,
@@ -26,6 +27,7 @@ examples:
   swarmsearch eval --scenario paper-random --policy lawnmower --episodes 1000 --seed 0
   swarmsearch eval --scenario paper --policy random --policy greedy-frontier --policy lawnmower \\
       --episodes 200 --seed 0 --json
+  swarmsearch eval --scenario large --policy lawnmower --policy bayes-search --episodes 200 --seed 0
   swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv"""
 
 log = logging.getLogger(__name__)
