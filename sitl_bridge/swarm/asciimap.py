@@ -1,9 +1,11 @@
 """A top-down ASCII picture of a swarm's world and a table of its UAVs (for ``swarmsearch view``).
 
-Map: north up, east right, the scenario box (or the box the world's content spans) scaled
-to ``width`` x ``height`` characters. ``#`` obstacle (its footprint), ``T`` target not found
-yet, ``*`` found target, ``0``-``9`` then ``a``-``z`` the UAVs (a UAV covers what is under
-it). Positions come from the world truth (local NED metres).
+Map: north up, east right, the scenario box (or, when it is not known, the box the world's
+content spans) scaled to ``width`` x ``height`` characters; a thing exactly on the box's far
+edge (north or east equal to the extent) is drawn in the last row or column, not dropped.
+``#`` obstacle (its footprint), ``T`` target not found yet, ``*`` found target, ``0``-``9``
+then ``a``-``z`` the UAVs (a UAV covers what is under it). Positions come from the world
+truth (local NED metres).
 """
 
 from __future__ import annotations
@@ -34,8 +36,11 @@ def render_map(snapshot: SwarmSnapshot, space_m: tuple[float, float] | None = No
     sx, sy = width / east_m, height / north_m
 
     def cell(n: float, e: float) -> tuple[int, int] | None:
-        col, row = int(e * sx), height - 1 - int(n * sy)
-        return (row, col) if 0 <= col < width and 0 <= row < height else None
+        """(row, col) of a point inside the box, edges included; None outside it."""
+        if not (0.0 <= e <= east_m and 0.0 <= n <= north_m):
+            return None
+        col, row = min(int(e * sx), width - 1), height - 1 - min(int(n * sy), height - 1)
+        return row, col
 
     world = snapshot.world
     if world is not None:

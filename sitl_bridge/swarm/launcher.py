@@ -250,7 +250,8 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
                                 "out_dir": str(out)}
     log.info("swarm %s: %d UAVs of '%s' at speed %g; zenoh hub %s", swarm_id, n, scenario.name, config.speed, hub)
     print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
-          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub}", flush=True)
+          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub} --scenario {config.scenario}",
+          flush=True)
     try:
         with ProcessGroupSet() as children, _StopFlag() as stop:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),

@@ -50,3 +50,33 @@ def test_view_once_without_a_swarm_says_why_and_fails() -> None:
                             cwd=REPO, check=False, capture_output=True, text=True, timeout=60)
     assert result.returncode == 1
     assert "no world truth on swarmsearch/nobody-here/world" in result.stderr
+
+
+def _edge_snapshot() -> SwarmSnapshot:
+    """The paper scenario's case: targets on the box's north edge (north 130 m of 130 m)."""
+    world = WorldMessage(
+        stamp_s=1.0,
+        vehicles=(VehicleTruth(0, (0.0, 0.0, -20.0), (0.0, 0.0, 0.0)), VehicleTruth(1, (130.0, 130.0, -20.0),
+                                                                                  (0.0, 0.0, 0.0))),
+        obstacles=(),
+        targets=(TargetTruth((130.0, 20.0, -15.0), False), TargetTruth((130.0, 65.0, -15.0), True),
+                 TargetTruth((65.0, 130.0, -15.0), False)),
+    )
+    return SwarmSnapshot(world, {}, 1, 0, {})
+
+
+@pytest.mark.parametrize("space_m", [(130.0, 130.0), None], ids=["scenario-box", "extent-of-the-content"])
+def test_things_exactly_on_the_edges_are_drawn(space_m: tuple[float, float] | None) -> None:
+    lines = render_map(_edge_snapshot(), space_m=space_m, width=13, height=13)
+    rows = [line[1:-1] for line in lines[1:-1]]
+    assert rows[0][2] == "T" and rows[0][6] == "*"  # north edge: the top row
+    assert rows[6][12] == "T"  # east edge: the last column
+    assert rows[12][0] == "0" and rows[0][12] == "1"  # the corners
+    text = "\n".join(rows)
+    assert text.count("T") == 2 and text.count("*") == 1
+
+
+def test_things_outside_the_box_are_left_out() -> None:
+    rows = [line[1:-1] for line in render_map(_edge_snapshot(), space_m=(100.0, 100.0), width=10, height=10)[1:-1]]
+    text = "\n".join(rows)
+    assert "T" not in text and "*" not in text and "1" not in text and rows[9][0] == "0"
