@@ -4,6 +4,11 @@ runs it on the very same paired, seeded episodes as the baselines.
 greedy: the most probable action per UAV (deployment's mode); sampled: actions drawn from the
 policy's distribution with a Generator re-seeded from ``seed`` at every ``reset``, so sampled
 evaluations repeat exactly. Torch-free.
+
+Recurrent policies (``runtime.state_dim > 0``) carry one state per env and UAV, (E, U, H),
+zeroed at ``reset`` and, before each decision, in every env whose episode has just started
+(``env.state.step == 0``: a reset or an auto-reset), so no memory leaks from one episode into
+the next.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ class RuntimeController:
         self.seed = seed
         self._resets = 0
         self._rng = np.random.default_rng(seed)
+        self._state: np.ndarray | None = None
 
     @classmethod
     def from_file(cls, name_or_path: str | Path, scenario: Scenario, greedy: bool = True,
@@ -41,6 +47,24 @@ class RuntimeController:
     def reset(self, env: SearchEnv) -> None:
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._resets]))
         self._resets += 1
+        self._state = self.runtime.initial_state((env.n_envs, env.n_uav))
+
+    @property
+    def state(self) -> np.ndarray | None:
+        """The recurrent state (E, U, H) the next decision starts from (None before ``reset``)."""
+        return self._state
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
-        return self.runtime.act(obs, greedy=self.greedy, rng=self._rng)
+        if self.runtime.state_dim == 0:
+            return self.runtime.act(obs, greedy=self.greedy, rng=self._rng)
+        return self.act_obs(obs, env.state.step == 0)
+
+    def act_obs(self, obs: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
+        """Actions for obs (E, U, D), the state zeroed first where ``episode_starts`` (E,) is True."""
+        if self._state is None or self._state.shape[:2] != obs.shape[:2]:
+            self._state = self.runtime.initial_state(obs.shape[:2])
+        if self.runtime.state_dim == 0:
+            return self.runtime.act(obs, greedy=self.greedy, rng=self._rng)
+        state = np.where(np.asarray(episode_starts)[:, None, None], np.float32(0.0), self._state)
+        actions, self._state = self.runtime.step(obs, state, greedy=self.greedy, rng=self._rng)
+        return actions

@@ -1,6 +1,9 @@
 """Fly a policy on seeded episodes: evaluation figures for the artifact and trajectories for
 the plots. Torch-free: ``act`` is any callable obs (E, U, D) -> actions, for example a
-:class:`policy.runtime.numpy_runtime.PolicyRuntime`'s ``act``.
+memoryless :class:`policy.runtime.numpy_runtime.PolicyRuntime`'s ``act``, or a controller
+(:class:`policy.baselines.base.Controller`: ``reset(env)``, ``act(env, obs)``), which is reset
+once when the env is and sees the env at every step (a recurrent
+:class:`policy.policy_controller.RuntimeController` reads the episode starts from it).
 """
 
 from __future__ import annotations
@@ -11,12 +14,21 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.baselines import Controller
 from policy.evaluate import evaluate, summarize
 from policy.policy_controller import RuntimeController
 from sim.env import SearchEnv
 from sim.scenario import Scenario
 
 Act = Callable[[np.ndarray], np.ndarray]
+
+
+def _stepper(act: Act | Controller, env: SearchEnv) -> Act:
+    """obs -> actions for ``env``: ``act`` itself, or a controller reset now and bound to ``env``."""
+    if not hasattr(act, "reset"):
+        return act  # type: ignore[return-value]
+    act.reset(env)  # type: ignore[union-attr]
+    return lambda obs: act.act(env, obs)  # type: ignore[union-attr]
 
 
 def evaluate_policy_file(path: str | Path, scenario: Scenario, episodes: int, seed: int,
@@ -33,12 +45,11 @@ def evaluate_policy_file(path: str | Path, scenario: Scenario, episodes: int, se
     if not ablate_avoidance:
         result = evaluate(scenario, lambda: controller, episodes, seed, policy_name=str(path))
         return {**mode, "evaluator": "policy.evaluate", **result.summary}
-    per_episode = run_episodes(scenario, lambda obs: controller.runtime.act(obs, greedy, controller._rng),
-                               episodes, seed, ablate_avoidance=True)
+    per_episode = run_episodes(scenario, controller, episodes, seed, ablate_avoidance=True)
     return {**mode, "evaluator": "policy.rollout (ablated env)", **summarize(per_episode)}
 
 
-def run_episodes(scenario: Scenario, act: Act, episodes: int, seed: int, n_envs: int = 64,
+def run_episodes(scenario: Scenario, act: Act | Controller, episodes: int, seed: int, n_envs: int = 64,
                  ablate_avoidance: bool = False) -> dict[str, np.ndarray]:
     """Per-episode metrics (1-D arrays keyed as the env's ``info["episode"]``) of exactly
     ``episodes`` episodes; each of ``n_envs`` auto-resetting worlds runs a fixed quota, so
@@ -50,6 +61,7 @@ def run_episodes(scenario: Scenario, act: Act, episodes: int, seed: int, n_envs:
     quota[: episodes % n_envs] += 1
     env = SearchEnv(scenario, n_envs=n_envs, seed=seed, ablate_avoidance=ablate_avoidance)
     obs = env.reset()
+    act = _stepper(act, env)
     done_count = np.zeros(n_envs, np.int64)
     parts: list[dict] = []
     while (done_count < quota).any():
@@ -82,10 +94,11 @@ class Trajectory:
     episode: dict
 
 
-def record_episode(scenario: Scenario, act: Act, seed: int, ablate_avoidance: bool = False) -> Trajectory:
+def record_episode(scenario: Scenario, act: Act | Controller, seed: int, ablate_avoidance: bool = False) -> Trajectory:
     """Fly one episode in one world and keep every step's positions."""
     env = SearchEnv(scenario, n_envs=1, seed=seed, ablate_avoidance=ablate_avoidance, autoreset=False)
     obs = env.reset()
+    act = _stepper(act, env)
     st = env.state
     U = env.n_uav
     frames = {"uav_pos": [st.uav_pos[0].copy()], "uav_active": [st.uav_active[0].copy()],

@@ -15,7 +15,7 @@ The run folder's files are those of :mod:`policy.train.loop`. Time comes from th
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,8 @@ class TrainResult:
     ``training``: iterations, episodes, uav_steps, wall_s, uav_steps_per_s, stopped_because,
     ``reached_0.99_in_training`` (null when never) and the versions; ``evaluation``: the greedy
     evaluation of the artifact (success_rate, success_ci95, collisions_per_episode, ...;
-    empty with ``eval_episodes = 0``).
+    empty with ``eval_episodes = 0``); ``evaluation_sampled``: the same with sampled actions;
+    ``recommended_mode``: the better of the two (``greedy`` or ``sampled``), stored in the artifact.
     """
 
     run_dir: Path
@@ -52,17 +53,21 @@ class TrainResult:
     stopped_because: str
     training: dict[str, Any]
     evaluation: dict[str, Any]
+    evaluation_sampled: dict[str, Any] = field(default_factory=dict)
+    recommended_mode: str = "greedy"
 
     @classmethod
     def from_summary(cls, run_dir: Path, summary: dict[str, Any]) -> TrainResult:
         return cls(run_dir=Path(run_dir), artifact_path=Path(summary["policy"]),
                    stopped_because=summary["stopped_because"], training=summary["training"],
-                   evaluation=summary["evaluation"])
+                   evaluation=summary["evaluation"], evaluation_sampled=summary.get("evaluation_sampled", {}),
+                   recommended_mode=summary.get("recommended_mode", "greedy"))
 
     def summary(self) -> dict[str, Any]:
         """The content of summary.json."""
         return {"stopped_because": self.stopped_because, "training": self.training,
-                "evaluation": self.evaluation, "policy": str(self.artifact_path)}
+                "evaluation": self.evaluation, "evaluation_sampled": self.evaluation_sampled,
+                "recommended_mode": self.recommended_mode, "policy": str(self.artifact_path)}
 
 
 def trainer_config(config: TrainConfig) -> PPOConfig | PaperConfig:

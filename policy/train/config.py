@@ -27,7 +27,9 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
-            "central_critic", "team_reward")
+            "central_critic", "team_reward", "memory")
+#: ``--memory`` values: none (the memoryless MLP) or gru (the recurrent actor, policy.train.recurrent)
+MEMORY_CHOICES = ("none", "gru")
 PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
 
 #: field name -> the command-line option, for error messages.
@@ -95,6 +97,8 @@ class TrainConfig:
     rule unless ``use_stopping_rule`` is False. ``hidden`` is the hidden layer sizes.
     ``command`` is what run.json records as the command (None: ``swarmsearch train SCENARIO
     (API)``). ``checkpoint_every_s`` is seconds of wall clock between checkpoints.
+    ``memory`` (PPO): None or ``"none"`` for the memoryless MLP, ``"gru"`` for the recurrent,
+    team-size-independent actor.
     """
 
     scenario: str
@@ -124,6 +128,7 @@ class TrainConfig:
     anneal_uav_steps: int | None = None
     central_critic: bool = False
     team_reward: float | None = None
+    memory: str | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -180,6 +185,8 @@ def _validate(config: TrainConfig) -> None:
     if config.hidden is not None and (not config.hidden or any(
             isinstance(size, bool) or not isinstance(size, int) or size < 1 for size in config.hidden)):
         raise ValueError(f"--hidden sizes must be positive whole numbers, got {config.hidden!r}")
+    if config.memory is not None and config.memory not in MEMORY_CHOICES:
+        raise ValueError(f"--memory must be one of {', '.join(MEMORY_CHOICES)}, got {config.memory!r}")
     other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY
     given = [name for name in other if getattr(config, name) not in (None, False)]
     if given:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import platform
 from collections import deque
 from collections.abc import Callable
@@ -193,16 +194,34 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
     path = run_dir / "policy.npz"
     save_artifact(path, **common)
     evaluation: dict = {}
+    sampled: dict = {}
+    recommended = "greedy"
     if setup.eval_episodes > 0:
+        ablate = bool(trainer.config.ablate_avoidance)
         t0 = clock()
         evaluation = evaluate_policy_file(path, setup.scenario, setup.eval_episodes, setup.eval_seed,
-                                          ablate_avoidance=bool(trainer.config.ablate_avoidance))
+                                          ablate_avoidance=ablate)
         evaluation["wall_s"] = round(clock() - t0, 2)
-        save_artifact(path, **common, evaluation=evaluation)
+        t0 = clock()
+        sampled = evaluate_policy_file(path, setup.scenario, setup.eval_episodes, setup.eval_seed, greedy=False,
+                                       ablate_avoidance=ablate)
+        sampled["wall_s"] = round(clock() - t0, 2)
+        recommended = recommended_mode(evaluation, sampled)
+        save_artifact(path, **common, evaluation={**evaluation, "sampled": sampled}, recommended_mode=recommended)
     summary = {"stopped_because": stopped, "training": training, "evaluation": evaluation,
-               "policy": str(path)}
+               "evaluation_sampled": sampled, "recommended_mode": recommended, "policy": str(path)}
     _write_json(run_dir / "summary.json", summary)
     return summary
+
+
+def recommended_mode(greedy: dict, sampled: dict) -> str:
+    """The deployment mode whose evaluation is best: the higher success rate, then the fewer
+    collisions per episode, then the fewer mean steps to find all; ties go to ``greedy``."""
+    def key(figures: dict) -> tuple[float, float, float]:
+        steps = figures.get("mean_steps_to_find_all")
+        return (-figures["success_rate"], figures["collisions_per_episode"], math.inf if steps is None else steps)
+
+    return "sampled" if key(sampled) < key(greedy) else "greedy"
 
 
 def _obs_names(env: Any) -> list[str]:

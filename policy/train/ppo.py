@@ -1,4 +1,5 @@
-"""The default trainer: PPO with one policy shared by every UAV (agent index appended).
+"""The default trainer: PPO with one policy shared by every UAV (agent index appended), or,
+with ``memory="gru"``, the recurrent team-size-independent actor of :mod:`policy.train.recurrent`.
 
 Why this and not the paper's update (measurements in ``policy/artifacts/README.md``):
 
@@ -15,6 +16,15 @@ Why this and not the paper's update (measurements in ``policy/artifacts/README.m
 Crashed UAVs (``info["active"]`` False) carry no decision and are masked out of every loss;
 a UAV's crash ends its own return stream. Episodes cut at ``max_steps`` are treated as ended:
 the observation holds ``time_fraction``, so the cut is visible to the value function.
+
+Recurrent PPO (``memory="gru"``, :mod:`policy.train.sequence`): the rollout stores, per step,
+the GRU state each UAV acted from and whether an episode started there (the state is zeroed at
+every episode start); the update replays each rollout chunk as a sequence from its stored first
+state (truncated back-propagation through time over ``n_steps``), in minibatches of whole envs
+(the envs are the batch axis, so a sequence is never cut). The peer slots of the observation are
+not normalised (their statistics differ per slot, which would break the peer encoder's
+permutation invariance): the artifact stores mean 0 and std 1 for them. The critic stays
+memoryless (``central_critic`` gives it every UAV's observation).
 """
 
 from __future__ import annotations
@@ -39,7 +49,9 @@ from policy.train.base import (
 from policy.train.episode_stats import concat_episodes
 from policy.train.losses import entropy_bonus, ppo_clip_loss, value_loss
 from policy.train.network import PolicyNet, ValueNet, export_arrays
+from policy.train.recurrent import RecurrentPolicyNet, export_recurrent_arrays
 from policy.train.returns import gae
+from policy.train.sequence import MEMORIES, env_minibatches, recurrent_spec_for, reset_where
 from sim.env import SearchEnv
 from sim.scenario import Scenario
 
@@ -57,6 +69,9 @@ class PPOConfig:
     paper does, 1 on the team's mean alone. The paper pays r0 only to the UAV that finds a
     target, so UAVs race for the same one; a share of the team's reward pays the others for
     spreading out. Episode returns in the logs stay eq. 19's.
+
+    memory: ``"none"`` (the MLP with a one-hot agent index) or ``"gru"`` (the recurrent actor,
+    no agent index, any team size; module docstring).
     """
 
     n_envs: int = 64
@@ -78,10 +93,13 @@ class PPOConfig:
     normalize_obs: bool = True
     scale_rewards: bool = True
     ablate_avoidance: bool = False
+    memory: str = "none"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.team_reward <= 1.0:
             raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
+        if self.memory not in MEMORIES:
+            raise ValueError(f"memory must be one of {MEMORIES}, got {self.memory!r}")
 
     def to_dict(self) -> dict:
         return config_to_dict(self)
@@ -108,7 +126,13 @@ class PPOTrainer(BatchedTrainer):
                  device: torch.device | str = "cpu") -> None:
         super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True)
         self.discrete = self.env.action_set.n is not None
-        self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
+        self.recurrent = config.memory != "none"
+        if self.recurrent:
+            self.spec = recurrent_spec_for(self.env, tuple(config.hidden))
+            self.policy = seeded_build(seed, lambda: RecurrentPolicyNet(self.spec)).to(self.device)
+            self._raw_cols = slice(self.spec.peer_offset, self.spec.peer_offset + self.spec.peer_width)
+        else:
+            self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
         self.critic = seeded_build(seed + 1, lambda: ValueNet(self.spec, config.central_critic)).to(self.device)
         self.optimizer = torch.optim.Adam([*self.policy.parameters(), *self.critic.parameters()],
                                           lr=config.lr, eps=1e-5)
@@ -119,12 +143,17 @@ class PPOTrainer(BatchedTrainer):
         self.running_return = np.zeros((self.env.n_envs, self.env.n_uav))
         self.obs = self.env.reset()
         self.uav_steps = 0
+        # the recurrent state each UAV acts from next, and whether its episode starts there
+        self.memory = np.zeros((self.env.n_envs, self.env.n_uav, self.spec.state_dim), np.float32)
+        self.starts = np.ones((self.env.n_envs, self.env.n_uav), bool)
 
     # ------------------------------------------------------------------ bookkeeping
     def identity(self) -> dict:
         config = self.config.to_dict()
         if config["team_reward"] == 0.0:  # runs without a team share resume checkpoints from before it existed
             del config["team_reward"]
+        if config["memory"] == "none":  # likewise memoryless runs and checkpoints from before memory existed
+            del config["memory"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:
@@ -134,6 +163,8 @@ class PPOTrainer(BatchedTrainer):
             "torch_gen": self.torch_gen.get_state(), "obs_rms": self.obs_rms.state_dict(),
             "ret_rms": self.ret_rms.state_dict(), "running_return": torch.from_numpy(self.running_return.copy()),
             "obs": torch.from_numpy(self.obs.copy()), "uav_steps": self.uav_steps,
+            **({"memory": torch.from_numpy(self.memory.copy()), "starts": torch.from_numpy(self.starts.copy())}
+               if self.recurrent else {}),
         }
 
     def load_state_dict(self, state: dict, env: SearchEnv) -> None:
@@ -147,6 +178,8 @@ class PPOTrainer(BatchedTrainer):
         self.running_return = state["running_return"].numpy().copy()
         self.obs = state["obs"].numpy().copy()
         self.uav_steps = int(state["uav_steps"])
+        if self.recurrent:
+            self.memory, self.starts = state["memory"].numpy().copy(), state["starts"].numpy().copy()
         self.env = env
 
     def export(self) -> ExportedPolicy:
@@ -154,7 +187,11 @@ class PPOTrainer(BatchedTrainer):
             mean, std, clip = self.obs_rms.mean, self.obs_rms.std, self.obs_rms.clip
         else:
             mean, std, clip = np.zeros(self.spec.obs_dim), np.ones(self.spec.obs_dim), 1e9
-        return ExportedPolicy(self.spec, export_arrays(self.policy), mean.copy(), std.copy(), clip)
+        mean, std = mean.copy(), std.copy()
+        if self.recurrent:
+            mean[self._raw_cols], std[self._raw_cols] = 0.0, 1.0
+            return ExportedPolicy(self.spec, export_recurrent_arrays(self.policy), mean, std, clip)
+        return ExportedPolicy(self.spec, export_arrays(self.policy), mean, std, clip)
 
     # ------------------------------------------------------------------ rollout
     def _normalized(self, obs: np.ndarray, update: bool) -> np.ndarray:
@@ -162,19 +199,28 @@ class PPOTrainer(BatchedTrainer):
             return obs.astype(np.float32)
         if update:
             self.obs_rms.update(obs)
-        return self.obs_rms.normalize(obs)
+        out = self.obs_rms.normalize(obs)
+        if self.recurrent:  # the peer slots as they are (mean 0, std 1 in the artifact)
+            clip = self.obs_rms.clip
+            out[..., self._raw_cols] = np.clip(obs[..., self._raw_cols].astype(np.float64), -clip, clip)
+        return out
 
     def _act(self, obs_t: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """-> actions, log-probabilities (E, U), values (E, U), all numpy."""
+        """-> actions, log-probabilities (E, U), values (E, U), all numpy. A recurrent policy acts
+        from ``self.memory`` and leaves its next state there."""
         with torch.no_grad():
-            out = self.policy(obs_t)
+            if self.recurrent:
+                out, memory = self.policy.step(obs_t, to_tensor(self.memory, self.device))
+                self.memory = memory.cpu().numpy()
+            else:
+                out = self.policy(obs_t)
             values = self.critic(obs_t).cpu().numpy()
             if self.discrete:
                 log_probs = torch.log_softmax(out, dim=-1).cpu().numpy().astype(np.float64)
                 actions = sample_discrete(np.exp(log_probs), self.rng)
                 logp = np.take_along_axis(log_probs, actions[..., None], axis=-1)[..., 0]
                 return actions, logp, values
-            dist = self.policy.distribution(obs_t)
+            dist = self.policy.distribution_of(out) if self.recurrent else self.policy.distribution(obs_t)
             noise = self.rng.standard_normal(out.shape).astype(np.float32)
             actions_t = out + dist.base_dist.scale * torch.as_tensor(noise, device=out.device)
             return actions_t.cpu().numpy(), dist.log_prob(actions_t).cpu().numpy(), values
@@ -197,9 +243,11 @@ class PPOTrainer(BatchedTrainer):
                                 np.int64 if self.discrete else np.float32),
             "logp": np.zeros((T, E, U)), "values": np.zeros((T, E, U)), "rewards": np.zeros((T, E, U)),
             "dones": np.zeros((T, E, U), bool), "mask": np.zeros((T, E, U), bool),
+            "memory": np.zeros((T, E, U, self.spec.state_dim), np.float32), "starts": np.zeros((T, E, U), bool),
         }
         episodes = []
         for t in range(T):
+            buf["memory"][t], buf["starts"][t] = self.memory, self.starts
             obs_n = self._normalized(self.obs, update=True)
             actions, logp, values = self._act(to_tensor(obs_n, self.device))
             self.obs, reward, terminated, truncated, info = self.env.step(actions)
@@ -209,6 +257,8 @@ class PPOTrainer(BatchedTrainer):
             reward = blend_team_reward(reward, active, cfg.team_reward)
             buf["rewards"][t] = self._scale_reward(reward, active, uav_done)
             buf["dones"][t], buf["mask"][t] = uav_done, active
+            self.starts = np.broadcast_to((terminated | truncated)[:, None], (E, U)).copy()
+            self.memory = reset_where(self.memory, self.starts)
             if "episode" in info:
                 episodes.append(info["episode"])
         with torch.no_grad():
@@ -233,10 +283,10 @@ class PPOTrainer(BatchedTrainer):
         adv = mb["advantages"]
         sel = adv[mask]
         adv = (adv - sel.mean()) / (sel.std() + 1e-8) if sel.numel() > 1 else adv
-        dist = self.policy.distribution(mb["obs"])
+        dist, values = self._distribution_and_values(mb)
         log_prob = dist.log_prob(mb["actions"])
         pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, mask)
-        vl = value_loss(self.critic(mb["obs"]), mb["returns"], mask)
+        vl = value_loss(values, mb["returns"], mask)
         ent = entropy_bonus(dist.entropy(), mask)
         loss = pg + cfg.vf_coef * vl - ent_coef * ent
         with torch.no_grad():
@@ -244,23 +294,50 @@ class PPOTrainer(BatchedTrainer):
         return loss, {"policy_loss": pg.item(), "value_loss": vl.item(), "entropy": ent.item(),
                       "approx_kl": kl, "loss": loss.item()}
 
+    def _distribution_and_values(self, mb: dict[str, torch.Tensor]) -> tuple[torch.distributions.Distribution,
+                                                                             torch.Tensor]:
+        """The policy's distribution and the critic's values over a minibatch: rows (N, U, D),
+        or for a recurrent policy whole sequences (T, b, U, D) replayed from their first state."""
+        obs = mb["obs"]
+        if not self.recurrent:
+            return self.policy.distribution(obs), self.critic(obs)
+        out = self.policy.unroll(obs, mb["memory"][0], mb["starts"])
+        values = self.critic(obs.reshape(-1, *obs.shape[2:])).reshape(obs.shape[:3])
+        return self.policy.distribution_of(out), values
+
+    def _rollout_tensors(self, buf: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """The rollout as tensors: rows of the flattened (T*E) axis, or for a recurrent policy
+        kept as sequences (T, E, ...) with their stored states and episode starts."""
+        keys = ("obs", "actions", "logp", "advantages", "returns", "mask")
+        if self.recurrent:
+            tensors = {k: to_tensor(buf[k], self.device) for k in (*keys, "memory", "starts")}
+        else:
+            tensors = {k: to_tensor(buf[k].reshape(-1, *buf[k].shape[2:]), self.device) for k in keys}
+        for k in ("logp", "advantages", "returns"):
+            tensors[k] = tensors[k].float()
+        return tensors
+
+    def _epoch_batches(self, n_rows: int) -> list[torch.Tensor]:
+        """One epoch's minibatch index sets: shuffled rows, or for a recurrent policy sets of
+        whole envs (the axis 1 of (T, E, ...))."""
+        if self.recurrent:
+            return env_minibatches(self.env.n_envs, self.config.minibatches, self.torch_gen)
+        size = max(1, n_rows // self.config.minibatches)
+        order = torch.randperm(n_rows, generator=self.torch_gen)
+        return [order[start:start + size] for start in range(0, n_rows - size + 1, size)]
+
     def _update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
         cfg = self.config
-        keys = ("obs", "actions", "logp", "advantages", "returns", "mask")
-        flat = {k: to_tensor(buf[k].reshape(-1, *buf[k].shape[2:]), self.device) for k in keys}
-        for k in ("logp", "advantages", "returns"):
-            flat[k] = flat[k].float()
-        n_rows = flat["obs"].shape[0]
-        size = max(1, n_rows // cfg.minibatches)
         logs: dict[str, list[float]] = {}
         lr, ent_coef = self._schedule()
         for group in self.optimizer.param_groups:
             group["lr"] = lr
+        axis = 1 if self.recurrent else 0
+        tensors = self._rollout_tensors(buf)
         for _ in range(cfg.epochs):
-            order = torch.randperm(n_rows, generator=self.torch_gen).to(self.device)
-            for start in range(0, n_rows - size + 1, size):
-                idx = order[start:start + size]
-                loss, info = self._minibatch_loss({k: v[idx] for k, v in flat.items()}, ent_coef)
+            for idx in self._epoch_batches(tensors["obs"].shape[axis]):
+                mb = {k: v.index_select(axis, idx.to(self.device)) for k, v in tensors.items()}
+                loss, info = self._minibatch_loss(mb, ent_coef)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_([*self.policy.parameters(), *self.critic.parameters()],

@@ -33,7 +33,8 @@ examples:
   swarmsearch train --scenario paper --seed 0 --out runs/paper
   swarmsearch train --scenario paper --algo paper --max-seconds 300 --out runs/paper-alg1
   swarmsearch train --scenario paper --out runs/paper --resume
-  swarmsearch train --scenario paper --ablate-avoidance --out runs/paper-ablation"""
+  swarmsearch train --scenario paper --ablate-avoidance --out runs/paper-ablation
+  swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru"""
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ def _hidden(text: str) -> tuple[int, ...]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of :class:`policy.train.config.TrainConfig`, each under its field name (``dest``);
     an option not given is left out of the namespace, so the defaults live in TrainConfig only."""
-    from policy.train.config import ALGOS, DEFAULT_EPISODES, DEFAULT_UAV_STEPS, TrainConfig
+    from policy.train.config import ALGOS, DEFAULT_EPISODES, DEFAULT_UAV_STEPS, MEMORY_CHOICES, TrainConfig
 
     add = _adder(parser)
     parser.add_argument("--scenario", required=True, help="shipped scenario name or path to a .toml file")
@@ -85,6 +86,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper("--central-critic", action="store_true", help="ppo: critic sees every UAV's observation")
     hyper("--team-reward", type=float, metavar="SHARE",
           help="ppo: share (0-1) of each UAV's training reward that is its team's mean reward (0)")
+    hyper("--memory", choices=MEMORY_CHOICES, help="ppo: none (the MLP with an agent index, default) or gru "
+          "(a recurrent actor over a permutation-invariant peer encoder, no agent index: flies any team size)")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
