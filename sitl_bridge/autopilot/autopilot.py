@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot import flight_logic as flight
+from sitl_bridge.autopilot.geofence import Geofence
 from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
+from sitl_bridge.autopilot.mission_flight import MissionRun, MissionStep
 from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import ParamTable
 from sitl_bridge.autopilot.setpoints import OffboardSetpoint
@@ -84,6 +86,9 @@ class Autopilot:
         self.state = FlightState()
         self.outbox: list[mavlink.MAVLink_message] = []
         self.boots = 1
+        # kept across reboots, as PX4 keeps them in its dataman storage
+        self.mission_run: MissionRun | None = None
+        self.geofence = Geofence()
 
     # ------------------------------------------------------------------ status
 
@@ -168,30 +173,84 @@ class Autopilot:
             self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Position mode denied: no manual control")
             return TEMPORARILY_REJECTED
         elif mode == FlightMode.MISSION:
-            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Mission denied: no mission")
-            return TEMPORARILY_REJECTED
+            return self.start_mission(None, now_s)
         s.mode = mode
         return ACCEPTED
 
+    # ------------------------------------------------------------------ missions
+
+    def load_mission(self, steps: tuple[MissionStep, ...], current_index: int = 0) -> None:
+        """A new mission list (empty clears it); Mission mode without one holds."""
+        self.mission_run = MissionRun(steps, current=min(current_index, max(len(steps) - 1, 0))) if steps else None
+        if self.state.mode == FlightMode.MISSION and self.mission_run is None:
+            self._enter_hold()
+
+    def start_mission(self, first_index: int | None, now_s: float) -> int:
+        """Mission mode (DO_SET_MODE) or MAV_CMD_MISSION_START (``first_index`` its param1):
+        refused without a mission, as PX4's Commander (``VEHICLE_CMD_MISSION_START``) and mode
+        checks do; a finished mission starts over from its first item."""
+        run = self.mission_run
+        if run is None:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Mission denied: no mission")
+            return TEMPORARILY_REJECTED if first_index is None else DENIED
+        if first_index is not None:
+            run.restart_at(first_index)
+        elif run.finished:
+            run.restart_at(0)
+        self.state.mode, self.state.hold_ned_m = FlightMode.MISSION, None
+        return ACCEPTED
+
+    def set_mission_current(self, index: int) -> bool:
+        """DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT: fly item ``index`` next; False if
+        there is no such item."""
+        run = self.mission_run
+        if run is None or not 0 <= index < run.total:
+            return False
+        run.restart_at(index)
+        return True
+
     def takeoff(self, alt_amsl_m: float, now_s: float, home_alt_amsl_m: float = 0.0) -> int:
-        """NAV_TAKEOFF: climb to ``alt_amsl_m`` (NaN: MIS_TAKEOFF_ALT above home), then Hold."""
+        """NAV_TAKEOFF: switch to Takeoff and climb to ``alt_amsl_m`` (m AMSL), then Hold.
+
+        As PX4's ``Takeoff::set_takeoff_position`` (``src/modules/navigator/takeoff.cpp``): the
+        lowest target is home + MIS_TAKEOFF_ALT; a NaN altitude takes it with an info
+        STATUSTEXT "Using minimum takeoff altitude: 2.50 m", a finite one more than 0.1 m below
+        it is raised to it with the same text as critical; a vehicle already higher stays at
+        its altitude ("Already higher than takeoff altitude"). The mode change itself is all
+        PX4's Commander does (``Commander::handle_command``, ``VEHICLE_CMD_NAV_TAKEOFF``): it is
+        accepted while disarmed too, and the climb starts once armed.
+        """
         s = self.state
-        if not s.armed:
-            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
-            return TEMPORARILY_REJECTED
         kin = s.last_kin
-        if kin is None:
+        if kin is None or s.crashed:
             return TEMPORARILY_REJECTED
-        home_down = self.config.home_ned_m[2]
-        if math.isfinite(alt_amsl_m):
-            target_down = -(alt_amsl_m - home_alt_amsl_m)
-        else:
-            target_down = home_down - self.params["MIS_TAKEOFF_ALT"]
-        target_down = min(target_down, kin.pos_ned_m[2]) if s.airborne else target_down
-        s.takeoff_target_ned_m = (kin.pos_ned_m[0], kin.pos_ned_m[1], target_down)
+        s.takeoff_target_ned_m = self.takeoff_target(alt_amsl_m, kin.pos_ned_m, home_alt_amsl_m)
         s.mode = FlightMode.TAKEOFF
         self.statustext(mavlink.MAV_SEVERITY_INFO, "Takeoff detected" if s.airborne else "Takeoff")
         return ACCEPTED
+
+    def takeoff_target(self, alt_amsl_m: float, pos_ned_m: tuple[float, float, float],
+                       home_alt_amsl_m: float) -> tuple[float, float, float]:
+        """Where a takeoff to ``alt_amsl_m`` (m AMSL, NaN: the minimum) from ``pos_ned_m``
+        climbs to, with PX4's STATUSTEXTs (see :meth:`takeoff`); local NED metres around the
+        world origin, whose altitude is ``home_alt_amsl_m``."""
+        min_alt_m = self.params["MIS_TAKEOFF_ALT"]
+        home_down = self.config.home_ned_m[2]
+        min_down = home_down - min_alt_m
+        if not math.isfinite(alt_amsl_m):
+            target_down = min_down
+            self.statustext(mavlink.MAV_SEVERITY_INFO, f"Using minimum takeoff altitude: {min_alt_m:.2f} m")
+        else:
+            target_down = -(alt_amsl_m - home_alt_amsl_m)
+            if target_down > min_down:
+                if target_down > min_down + 0.1:
+                    self.statustext(mavlink.MAV_SEVERITY_CRITICAL,
+                                    f"Using minimum takeoff altitude: {min_alt_m:.2f} m")
+                target_down = min_down
+        if target_down > pos_ned_m[2]:
+            target_down = pos_ned_m[2]
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+        return (pos_ned_m[0], pos_ned_m[1], target_down)
 
     def land(self, now_s: float) -> int:
         s = self.state

@@ -4,7 +4,8 @@ Implemented (PX4 semantics): COMPONENT_ARM_DISARM (400, p2 = 21196 forces), NAV_
 p7 altitude AMSL or NaN), NAV_LAND (21), NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17,
 Hold), DO_SET_MODE (176), DO_REPOSITION (192), SET_MESSAGE_INTERVAL (511),
 GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520),
-PREFLIGHT_REBOOT_SHUTDOWN (246, reboot only). Anything else: MAV_RESULT_UNSUPPORTED.
+PREFLIGHT_REBOOT_SHUTDOWN (246, reboot only), MISSION_START (300), DO_SET_MISSION_CURRENT
+(224). Anything else: MAV_RESULT_UNSUPPORTED.
 Parameters that must be numbers but are NaN or infinite: MAV_RESULT_DENIED, counted as
 ``invalid_value``.
 """
@@ -18,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_bridge.autopilot.mission_flight import current_message
 from sitl_bridge.autopilot.mode_wire import mode_from_set_mode
 from sitl_bridge.autopilot.modes import FlightMode
 
@@ -125,6 +127,37 @@ def _request_capabilities(h: VehicleHandler, c: Command, now_s: float) -> int:
     return ACCEPTED
 
 
+def _mission_start(h: VehicleHandler, c: Command, now_s: float) -> int:
+    """MISSION_START: param1 the first item (NaN or negative: the current one), as PX4's
+    ``Commander::handle_command`` (``VEHICLE_CMD_MISSION_START``: DENIED without a valid mission).
+    param2 (last item) is not used, as in PX4."""
+    first = c.params[0]
+    if math.isinf(first):
+        h.rejects["invalid_value"] += 1
+        return DENIED
+    index = int(first) if math.isfinite(first) and first >= 0 else None
+    run = h.ap.mission_run
+    if index is not None and run is not None and index >= run.total:
+        h.rejects["mission_seq_out_of_range"] += 1
+        return DENIED
+    result = h.ap.start_mission(index, now_s)
+    if result == ACCEPTED:
+        h.queue(current_message(h.ap))
+    return result
+
+
+def _set_mission_current(h: VehicleHandler, c: Command, now_s: float) -> int:
+    """DO_SET_MISSION_CURRENT: param1 the item to fly next; out of range is DENIED (MAVLink's
+    definition of the command)."""
+    seq = c.params[0]
+    if not _finite(seq) or seq != int(seq) or not h.ap.set_mission_current(int(seq)):
+        h.rejects["mission_seq_out_of_range"] += 1
+        return DENIED
+    h.mission_lists.current_seq = int(seq)
+    h.queue(current_message(h.ap))
+    return ACCEPTED
+
+
 def _reboot(h: VehicleHandler, c: Command, now_s: float) -> int:
     return h.ap.request_reboot() if c.params[0] == 1.0 else UNSUPPORTED
 
@@ -142,6 +175,8 @@ HANDLERS: dict[int, Callable[[VehicleHandler, Command, float], int]] = {
     mavlink.MAV_CMD_REQUEST_MESSAGE: _request_message,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _request_capabilities,
     mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: _reboot,
+    mavlink.MAV_CMD_MISSION_START: _mission_start,
+    mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
 }
 
 

@@ -6,6 +6,9 @@ what each mode flies (PX4 semantics; scalar Python, no I/O).
 - Land: descend (MPC_Z_VEL_MAX_DN, then MPC_LAND_SPEED below MPC_LAND_ALT2) in place.
 - Return: climb to RTL_RETURN_ALT, fly home at that altitude, land there.
 - Offboard: follow the last setpoint; COM_OF_LOSS_T without one switches to Hold.
+- Mission: the uploaded mission, item by item (:mod:`.mission_flight`).
+- Geofence: the scenario box (the server clamps to it), GF_MAX_HOR_DIST / GF_MAX_VER_DIST
+  around home and the fence a client uploaded (:mod:`.geofence`); a breach is GF_ACTION.
 - Auto-disarm: COM_DISARM_LAND after landing, COM_DISARM_PRFLT after arming without
   taking off (PX4 ``Commander``).
 """
@@ -48,16 +51,20 @@ def update(ap: Autopilot, kin: Kinematics, now_s: float) -> Guidance:
     if s.mode == FlightMode.TAKEOFF:
         return _takeoff(ap, kin, now_s)
     if s.mode == FlightMode.LAND:
-        return _land(ap, kin, s.land_xy_ned_m)
+        return land(ap, kin, s.land_xy_ned_m)
     if s.mode == FlightMode.RTL:
-        return _rtl(ap, kin)
+        return rtl(ap, kin)
+    if s.mode == FlightMode.MISSION:
+        from sitl_bridge.autopilot import mission_flight  # imports this module
+
+        return mission_flight.update(ap, kin, now_s)
     if s.mode == FlightMode.OFFBOARD and s.setpoint is not None:
         sp = s.setpoint
-        return _guidance(ap, sp.pos_ned_m, sp.vel_ned_m_s, sp.yaw_rad, sp.yaw_rate_rad_s)
-    return _hold(ap, kin)
+        return guidance(ap, sp.pos_ned_m, sp.vel_ned_m_s, sp.yaw_rad, sp.yaw_rate_rad_s)
+    return hold(ap, kin)
 
 
-def _guidance(ap: Autopilot, target: tuple[float, float, float], vel: tuple[float, float, float],
+def guidance(ap: Autopilot, target: tuple[float, float, float], vel: tuple[float, float, float],
               yaw: float = NAN, yaw_rate: float = NAN, cap_up: float | None = None) -> Guidance:
     p = ap.params
     up = p["MPC_Z_VEL_MAX_UP"] if cap_up is None else cap_up
@@ -101,6 +108,10 @@ def _check_distance_fence(ap: Autopilot, kin: Kinematics, now_s: float) -> None:
         ap.fence_breach(now_s, "max horizontal distance")
     if max_ver > 0 and home[2] - kin.pos_ned_m[2] > max_ver:
         ap.fence_breach(now_s, "max altitude")
+    if ap.geofence:
+        why = ap.geofence.violation(kin.pos_ned_m[0], kin.pos_ned_m[1])
+        if why is not None:
+            ap.fence_breach(now_s, why)
 
 
 def stopping_point(ap: Autopilot, kin: Kinematics) -> tuple[float, float, float]:
@@ -112,7 +123,7 @@ def stopping_point(ap: Autopilot, kin: Kinematics) -> tuple[float, float, float]
     return n + vn * brake_xy, e + ve * brake_xy, d + vd * abs(vd) / (2.0 * brake_z)
 
 
-def _hold(ap: Autopilot, kin: Kinematics) -> Guidance:
+def hold(ap: Autopilot, kin: Kinematics) -> Guidance:
     s = ap.state
     if s.hold_ned_m is None:
         point = stopping_point(ap, kin) if s.airborne else kin.pos_ned_m
@@ -120,8 +131,8 @@ def _hold(ap: Autopilot, kin: Kinematics) -> Guidance:
         if math.isnan(s.hold_yaw_rad):
             s.hold_yaw_rad = kin.yaw_rad
     if not s.airborne:
-        return _guidance(ap, NAN3, (0.0, 0.0, 0.0), s.hold_yaw_rad)
-    return _guidance(ap, s.hold_ned_m, NAN3, s.hold_yaw_rad)
+        return guidance(ap, NAN3, (0.0, 0.0, 0.0), s.hold_yaw_rad)
+    return guidance(ap, s.hold_ned_m, NAN3, s.hold_yaw_rad)
 
 
 def _takeoff(ap: Autopilot, kin: Kinematics, now_s: float) -> Guidance:
@@ -129,23 +140,23 @@ def _takeoff(ap: Autopilot, kin: Kinematics, now_s: float) -> Guidance:
     target = s.takeoff_target_ned_m or kin.pos_ned_m
     if s.airborne and abs(kin.pos_ned_m[2] - target[2]) < ARRIVAL_TOLERANCE_M:
         s.mode, s.hold_ned_m, s.hold_yaw_rad = FlightMode.HOLD, target, kin.yaw_rad
-        return _hold(ap, kin)
+        return hold(ap, kin)
     yaw = s.hold_yaw_rad if math.isfinite(s.hold_yaw_rad) else kin.yaw_rad
-    return _guidance(ap, target, NAN3, yaw, cap_up=ap.params["MPC_TKO_SPEED"])
+    return guidance(ap, target, NAN3, yaw, cap_up=ap.params["MPC_TKO_SPEED"])
 
 
-def _land(ap: Autopilot, kin: Kinematics, xy: tuple[float, float] | None) -> Guidance:
+def land(ap: Autopilot, kin: Kinematics, xy: tuple[float, float] | None) -> Guidance:
     p = ap.params
     n, e = xy if xy is not None else kin.pos_ned_m[:2]
     height_m = -kin.pos_ned_m[2]
     speed = p["MPC_Z_VEL_MAX_DN"] if height_m > p["MPC_LAND_ALT2"] else p["MPC_LAND_SPEED"]
-    return _guidance(ap, (n, e, NAN), (NAN, NAN, speed), ap.state.hold_yaw_rad)
+    return guidance(ap, (n, e, NAN), (NAN, NAN, speed), ap.state.hold_yaw_rad)
 
 
-def _rtl(ap: Autopilot, kin: Kinematics) -> Guidance:
+def rtl(ap: Autopilot, kin: Kinematics) -> Guidance:
     s, home = ap.state, ap.config.home_ned_m
     if not s.airborne and s.rtl_phase != "land":
-        return _guidance(ap, NAN3, (0.0, 0.0, 0.0))
+        return guidance(ap, NAN3, (0.0, 0.0, 0.0))
     return_down = min(kin.pos_ned_m[2], home[2] - ap.params["RTL_RETURN_ALT"])
     if s.rtl_target_ned_m is None:
         s.rtl_target_ned_m = ap.clamp_to_fence((kin.pos_ned_m[0], kin.pos_ned_m[1], return_down))
@@ -155,10 +166,10 @@ def _rtl(ap: Autopilot, kin: Kinematics) -> Guidance:
         if abs(kin.pos_ned_m[2] - target[2]) < ARRIVAL_TOLERANCE_M:
             s.rtl_phase = "return"
             s.rtl_target_ned_m = ap.clamp_to_fence((home[0], home[1], target[2]))
-        return _guidance(ap, target, NAN3, s.hold_yaw_rad)
+        return guidance(ap, target, NAN3, s.hold_yaw_rad)
     if s.rtl_phase == "return":
         dist = math.hypot(kin.pos_ned_m[0] - target[0], kin.pos_ned_m[1] - target[1])
         if dist < ARRIVAL_TOLERANCE_M and math.hypot(*kin.vel_ned_m_s[:2]) < 0.3:
             s.rtl_phase = "land"
-        return _guidance(ap, target, NAN3, s.hold_yaw_rad)
-    return _land(ap, kin, (target[0], target[1]))
+        return guidance(ap, target, NAN3, s.hold_yaw_rad)
+    return land(ap, kin, (target[0], target[1]))

@@ -1,6 +1,7 @@
 """One vehicle's MAVLink message handling: commands, setpoints, modes, parameters, missions
-and time sync. Replies go to :attr:`VehicleHandler.outbox`; messages that need the current
-telemetry snapshot (REQUEST_MESSAGE) wait in :attr:`VehicleHandler.deferred_requests`.
+(the transfer in :mod:`.mission_protocol`, flying in :mod:`.mission_flight`) and time sync.
+Replies go to :attr:`VehicleHandler.outbox`; messages that need the current telemetry snapshot
+(REQUEST_MESSAGE) wait in :attr:`VehicleHandler.deferred_requests`.
 
 Messages addressed to another system (target_system not 0 and not ours) or to another
 component (not 0 and not ours) are ignored and counted in :attr:`VehicleHandler.ignored`.
@@ -18,6 +19,10 @@ from sim.geo import GeoOrigin
 from sitl_bridge.autopilot import commands
 from sitl_bridge.autopilot.autopilot import Autopilot
 from sitl_bridge.autopilot.encoders import MessageBuilder
+from sitl_bridge.autopilot.geofence import Geofence
+from sitl_bridge.autopilot.mission_flight import current_message, steps_from_items
+from sitl_bridge.autopilot.mission_items import FENCE, MISSION
+from sitl_bridge.autopilot.mission_protocol import MissionLists, MissionProtocol
 from sitl_bridge.autopilot.mode_wire import mode_from_custom_mode
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
@@ -25,7 +30,8 @@ from sitl_bridge.mavlink.framing import RejectCounters
 
 log = logging.getLogger(__name__)
 
-MISSION_TYPES = (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY)
+MISSION_PROTOCOL_MESSAGES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT",
+                             "MISSION_REQUEST", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_ACK")
 
 
 class VehicleHandler:
@@ -40,6 +46,10 @@ class VehicleHandler:
         self.rejects = RejectCounters()
         self.ignored: Counter[str] = Counter()
         self.last_gcs_heartbeat_s: float | None = None
+        self.mission_lists = MissionLists()
+        self.missions = MissionProtocol(self.mission_lists, self.queue, ap.statustext, self.rejects,
+                                        on_stored=self._mission_stored)
+        self._next_mission_current_s = 0.0
         self._dispatch = {
             "HEARTBEAT": self._heartbeat,
             "COMMAND_LONG": self._command_long,
@@ -49,11 +59,8 @@ class VehicleHandler:
             "PARAM_REQUEST_LIST": self._param_request_list,
             "PARAM_REQUEST_READ": self._param_request_read,
             "PARAM_SET": self._param_set,
-            "MISSION_REQUEST_LIST": self._mission_request_list,
-            "MISSION_COUNT": self._mission_count,
-            "MISSION_CLEAR_ALL": self._mission_clear_all,
-            "MISSION_REQUEST_INT": self._mission_request,
-            "MISSION_REQUEST": self._mission_request,
+            **dict.fromkeys(MISSION_PROTOCOL_MESSAGES, self._mission),
+            "MISSION_SET_CURRENT": self._mission_set_current,
             "TIMESYNC": self._timesync,
             "PING": self._ping,
         }
@@ -155,39 +162,56 @@ class VehicleHandler:
             self.ap.statustext(mavlink.MAV_SEVERITY_WARNING, f"Param {msg.param_id}: value refused")
         self.queue(params.value_message(index))
 
-    def _mission_reply_target(self, msg: mavlink.MAVLink_message) -> tuple[int, int]:
-        return msg.get_srcSystem(), msg.get_srcComponent()
+    # ------------------------------------------------------------------ missions
 
-    def _mission_request_list(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+    def _mission(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        """Mission-protocol messages; PX4 takes them for its own component, the mission
+        planner's (190) or all (``CHECK_SYSID_COMPID_MISSION`` in ``mavlink_mission.cpp``)."""
+        if msg.target_system not in (0, self.sysid):
+            self.ignored["other_system"] += 1
+        elif msg.target_component not in (0, self.compid, mavlink.MAV_COMP_ID_MISSIONPLANNER):
+            self.ignored["other_component"] += 1
+        else:
+            self.missions.handle(msg, now_s)
+
+    def _mission_stored(self, mission_type: int) -> None:
+        """A list changed: the mission is flown from it, the fence list becomes the geofence."""
+        items = self.mission_lists.items[mission_type]
+        if mission_type == MISSION:
+            self.ap.load_mission(steps_from_items(items, self._to_ned), self.mission_lists.current_seq)
+            self._next_mission_current_s = 0.0  # MISSION_CURRENT at the next tick
+        elif mission_type == FENCE:
+            self.ap.geofence = Geofence.from_items(items, self._to_north_east)
+
+    def _to_ned(self, lat_deg: float, lon_deg: float, alt_m: float, relative: bool) -> tuple[float, float, float]:
+        """Geodetic (alt AMSL, or above home when ``relative``) -> world NED metres."""
+        home_alt_m = self.origin.alt_m - self.ap.config.home_ned_m[2]
+        amsl = alt_m + home_alt_m if relative else alt_m
+        n, e, d = self.origin.geodetic_to_ned((lat_deg, lon_deg, amsl)).tolist()
+        return n, e, d
+
+    def _to_north_east(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        n, e, _ = self._to_ned(lat_deg, lon_deg, 0.0, True)
+        return n, e
+
+    def _mission_set_current(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        """MISSION_SET_CURRENT (``MavlinkMissionManager::handle_mission_set_current``)."""
         if not self._for_me(msg):
             return
-        sysid, compid = self._mission_reply_target(msg)
-        if msg.mission_type not in MISSION_TYPES:
-            self.queue(mavlink.MAVLink_mission_ack_message(sysid, compid, mavlink.MAV_MISSION_UNSUPPORTED,
-                                                           msg.mission_type))
-            return
-        self.queue(mavlink.MAVLink_mission_count_message(sysid, compid, 0, msg.mission_type))
+        if self.ap.set_mission_current(msg.seq):
+            self.mission_lists.current_seq = msg.seq
+            self.queue(current_message(self.ap))
+        else:
+            self.rejects["mission_seq_out_of_range"] += 1
+            self.ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "WPM: WP CURR CMD: Not in list")
 
-    def _mission_count(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
-        if not self._for_me(msg):
-            return
-        sysid, compid = self._mission_reply_target(msg)
-        result = mavlink.MAV_MISSION_ACCEPTED if msg.count == 0 else mavlink.MAV_MISSION_UNSUPPORTED
-        self.queue(mavlink.MAVLink_mission_ack_message(sysid, compid, result, msg.mission_type))
-
-    def _mission_clear_all(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
-        if not self._for_me(msg):
-            return
-        sysid, compid = self._mission_reply_target(msg)
-        self.queue(mavlink.MAVLink_mission_ack_message(sysid, compid, mavlink.MAV_MISSION_ACCEPTED,
-                                                       msg.mission_type))
-
-    def _mission_request(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
-        if not self._for_me(msg):
-            return
-        sysid, compid = self._mission_reply_target(msg)
-        self.queue(mavlink.MAVLink_mission_ack_message(sysid, compid, mavlink.MAV_MISSION_INVALID_SEQUENCE,
-                                                       msg.mission_type))
+    def tick(self, now_s: float) -> None:
+        """Per-tick protocol work: mission transfer retries and timeouts, and MISSION_CURRENT
+        once a second while a mission is stored (PX4's slow-rate MISSION_CURRENT)."""
+        self.missions.tick(now_s)
+        if self.ap.mission_run is not None and now_s >= self._next_mission_current_s:
+            self._next_mission_current_s = now_s + 1.0
+            self.queue(current_message(self.ap))
 
     def _timesync(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if msg.tc1 == 0:

@@ -32,15 +32,14 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot.encoders import HOT_CLASSES, MessageBuilder, TelemetrySnapshot
-from sitl_bridge.autopilot.handler import VehicleHandler
 from sitl_bridge.autopilot.modes import FlightMode
-from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.mavlink.fastframe import frame_v2
 from sitl_bridge.mavlink.framing import FrameDecoder, RejectCounters
 from sitl_bridge.mavlink.signing_session import SigningSession, TimestampStore
 from sitl_bridge.mavlink.tlog import TlogWriter
 from sitl_bridge.sitl.fleet import Fleet, FleetConfig, WorldTruth
 from sitl_bridge.sitl.pacing_clock import Clock, SystemClock
+from sitl_bridge.sitl.personalities import personality_of
 from sitl_bridge.sitl.udp_link import MAX_DATAGRAM_BYTES, UdpLink
 
 if TYPE_CHECKING:
@@ -98,9 +97,10 @@ class VehicleIO:
         ap = fleet.autopilots[index]
         self.index, self.ap = index, ap
         heartbeat_s = min(1.0, config.speed)  # one heartbeat per wall second at least
-        self.schedule = StreamSchedule(heartbeat_interval_s=heartbeat_s)
+        personality = personality_of(ap.config.dialect)
+        self.schedule = personality.schedule(heartbeat_interval_s=heartbeat_s)
         self.builder = MessageBuilder(ap, index, fleet.origin)
-        self.handler = VehicleHandler(ap, self.schedule, self.builder, fleet.origin)
+        self.handler = personality.handler(ap, self.schedule, self.builder, fleet.origin)
         self.encoder = mavlink.MAVLink(None, srcSystem=ap.config.sysid, srcComponent=ap.config.compid)
         self.signing = signing
         if signing is not None:
@@ -284,6 +284,7 @@ class SitlServer:
             if vio.ap.boots != vio.boots_seen:
                 vio.boots_seen = vio.ap.boots
                 vio.schedule.reset(now)
+            vio.handler.tick(now)
             due = vio.schedule.due(now)
             builder = vio.builder
             builder.unix_time_us, builder.battery_pct = unix_us, battery[vio.index]

@@ -96,6 +96,8 @@ class FleetHarness:
                 next_call += every_s
             self.fleet.step(self.now_s, self.dt_s)
             self.now_s += self.dt_s
+            for handler in self.handlers:
+                handler.tick(self.now_s)
 
     def run_until(self, predicate: Callable[[], bool], timeout_s: float,
                   every: Callable[[], None] | None = None) -> float:
@@ -127,7 +129,7 @@ def running_sitl(target_ports: list[int], speed: float = 1.0, scenario: Scenario
                  **config: Any) -> Iterator[SitlServer]:
     """A real server on loopback in a thread, vehicle i sending to ``target_ports[i]``;
     always stopped and closed."""
-    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min"}
+    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min", "autopilot"}
     fleet_kw = {k: config.pop(k) for k in list(config) if k in fleet_keys}
     fleet = FleetConfig(scenario or load_scenario("paper"), len(target_ports), **fleet_kw)
     server = SitlServer(ServerConfig(fleet, speed=speed, bind_host="127.0.0.1", bind_base_port=0,
@@ -189,3 +191,32 @@ class MavClient:
     def velocity(self, vn: float, ve: float, vd: float, target: int = 1) -> None:
         self.conn.mav.set_position_target_local_ned_send(0, target, 1, mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_MASK,
                                                          0, 0, 0, vn, ve, vd, 0, 0, 0, 0, 0)
+
+
+def mission_item(seq: int, command: int, lat_deg: float = 0.0, lon_deg: float = 0.0, alt_m: float = 0.0,
+                 *params: float, mission_type: int = 0, frame: int = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                 target: int = 1) -> mavlink.MAVLink_mission_item_int_message:
+    """A MISSION_ITEM_INT for vehicle ``target`` (degrees in, degE7 on the wire; alt m)."""
+    p = [*params, *([0.0] * (4 - len(params)))]
+    return mavlink.MAVLink_mission_item_int_message(target, 1, seq, frame, command, 0, 1, *p, round(lat_deg * 1e7),
+                                                    round(lon_deg * 1e7), alt_m, mission_type)
+
+
+def ned_to_lat_lon(fleet: Fleet, north_m: float, east_m: float) -> tuple[float, float]:
+    """Latitude and longitude (deg) of a world NED point of ``fleet``."""
+    lat, lon, _ = fleet.origin.ned_to_geodetic_scalar(north_m, east_m, 0.0)
+    return lat, lon
+
+
+def upload(h: FleetHarness, items: list[mavlink.MAVLink_message], mission_type: int = 0,
+           i: int = 0) -> mavlink.MAVLink_message:
+    """Upload ``items`` to vehicle i as a client does (COUNT, then each requested item); the
+    vehicle's final MISSION_ACK."""
+    replies = h.send(mavlink.MAVLink_mission_count_message(i + 1, 1, len(items), mission_type), i)
+    for _ in range(len(items) + 1):
+        acks = [m for m in replies if m.get_type() == "MISSION_ACK"]
+        if acks:
+            return acks[0]
+        requests = [m for m in replies if m.get_type() == "MISSION_REQUEST_INT"]
+        replies = h.send(items[requests[-1].seq], i)
+    raise AssertionError("no MISSION_ACK after every item was sent")

@@ -42,7 +42,16 @@ def test_px4_custom_modes():
     assert mode_from_custom_mode(100925440, PX4) == FlightMode.LAND
 
 
-@pytest.mark.parametrize("mode", list(FlightMode))
+PX4_FLOWN = [mode for mode in FlightMode if mode not in (FlightMode.MANUAL, FlightMode.BRAKE)]
+
+
+def test_only_the_arducopter_modes_have_no_px4_wire_mode():
+    for mode in (FlightMode.MANUAL, FlightMode.BRAKE):
+        with pytest.raises(ValueError):
+            custom_mode_of(mode, PX4)
+
+
+@pytest.mark.parametrize("mode", PX4_FLOWN)
 def test_every_flight_mode_round_trips_through_the_px4_wire(mode: FlightMode):
     custom_mode = custom_mode_of(mode, PX4)
     assert mode_from_custom_mode(custom_mode, PX4) is mode
@@ -199,8 +208,11 @@ def test_empty_mission_fence_and_rally_lists():
     for mission_type in (0, 1, 2):
         replies = h.send(mavlink.MAVLink_mission_request_list_message(1, 1, mission_type))
         assert [(m.get_type(), m.count, m.mission_type) for m in replies] == [("MISSION_COUNT", 0, mission_type)]
-    acks = h.send(mavlink.MAVLink_mission_count_message(1, 1, 3, 0))
-    assert acks[0].type == mavlink.MAV_MISSION_UNSUPPORTED
+        h.send(mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type))
+    # an upload now starts (missions are supported): the vehicle asks for item 0
+    (request,) = h.send(mavlink.MAVLink_mission_count_message(1, 1, 3, 0))
+    assert (request.get_type(), request.seq, request.mission_type) == ("MISSION_REQUEST_INT", 0, 0)
+    h.send(mavlink.MAVLink_mission_ack_message(1, 1, mavlink.MAV_MISSION_OPERATION_CANCELLED, 0))
     acks = h.send(mavlink.MAVLink_mission_clear_all_message(1, 1, 0))
     assert acks[0].type == mavlink.MAV_MISSION_ACCEPTED
 
@@ -269,6 +281,7 @@ def test_the_mode_edge_reads_whichever_dialect_it_is_given():
     assert mode_from_custom_mode(ARDUPILOT.custom_mode("GUIDED"), ARDUPILOT) is FlightMode.OFFBOARD
     assert mode_from_set_mode(5, 0, ARDUPILOT) is FlightMode.HOLD  # LOITER
     assert custom_mode_of(FlightMode.RTL, ARDUPILOT) == 6
-    assert mode_from_custom_mode(ARDUPILOT.custom_mode("STABILIZE"), ARDUPILOT) is None  # not flown here
+    assert mode_from_custom_mode(ARDUPILOT.custom_mode("STABILIZE"), ARDUPILOT) is FlightMode.MANUAL  # boot mode
+    assert mode_from_custom_mode(ARDUPILOT.custom_mode("ACRO"), ARDUPILOT) is None  # not flown here
     with pytest.raises(ValueError, match="no mode for TAKEOFF"):
         custom_mode_of(FlightMode.TAKEOFF, ARDUPILOT)  # ArduCopter takes off in GUIDED: no such mode

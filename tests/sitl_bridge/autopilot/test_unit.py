@@ -43,10 +43,18 @@ def test_takeoff_climbs_to_mis_takeoff_alt_then_holds():
     assert h.speed() < 0.05
 
 
-def test_takeoff_refused_while_disarmed():
+def test_takeoff_while_disarmed_only_switches_mode_and_climbs_once_armed():
+    """PX4's Commander accepts NAV_TAKEOFF disarmed (a mode change); nothing flies until armed."""
     h = FleetHarness()
     h.run(1.1)
-    assert h.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == REJECTED
+    assert h.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == OK
+    assert h.custom_mode() == PX4_TAKEOFF
+    h.run(2.0)
+    assert h.fleet.batch.on_ground[0] and not h.ap().state.armed
+    assert h.command(ARM, 1) == OK
+    h.run_until(lambda: h.custom_mode() == PX4_HOLD, 20.0)
+    h.run(3.0)
+    assert -h.pos()[2] == pytest.approx(2.5, abs=0.1)
 
 
 def test_disarm_in_air_refused_unless_forced():
