@@ -20,6 +20,8 @@ ROLE_OF_MODE: dict[FlightMode, ModeRole] = {
     FlightMode.MISSION: ModeRole.MISSION,
     FlightMode.RTL: ModeRole.RTL,
     FlightMode.LAND: ModeRole.LAND,
+    FlightMode.MANUAL: ModeRole.MANUAL,
+    FlightMode.BRAKE: ModeRole.BRAKE,
 }
 _MODE_OF_ROLE = {role: mode for mode, role in ROLE_OF_MODE.items()}
 

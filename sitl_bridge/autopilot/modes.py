@@ -20,3 +20,5 @@ class FlightMode(enum.Enum):
     MISSION = enum.auto()  # fly the mission [AUTO.MISSION]: refused, no mission
     RTL = enum.auto()  # climb, fly home, land [AUTO.RTL]
     LAND = enum.auto()  # land in place [AUTO.LAND]
+    MANUAL = enum.auto()  # pilot attitude control [ArduCopter STABILIZE; PX4's MANUAL is not flown]
+    BRAKE = enum.auto()  # stop at once and hold [ArduCopter BRAKE; PX4 has none]

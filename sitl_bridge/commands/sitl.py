@@ -19,6 +19,7 @@ examples:
   swarmsearch sitl --scenario large --vehicles 8 --speed 2 --tlog-dir runs/tlogs
   swarmsearch sitl --scenario paper --gcs udp:127.0.0.1:14550
   swarmsearch sitl --scenario paper --signing-key swarm.key   # MAVLink 2 signing (swarmsearch keygen)
+  swarmsearch sitl --scenario paper --autopilot ardupilot      # ArduCopter: GUIDED, LOITER, RTL, ...
 
 With --signing-key the vehicles sign everything they send and refuse unsigned commands and
 setpoints (only RADIO_STATUS, RADIO, ADSB_VEHICLE and COLLISION may come unsigned, as on
@@ -43,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
     parser.add_argument("--vehicles", type=int, default=None, help="number of vehicles (default: the scenario's)")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                        help="firmware the vehicles behave as: px4 (default) or ardupilot (ArduCopter: "
+                        "MAV_AUTOPILOT_ARDUPILOTMEGA, copter modes, ArduPilot parameters, streams only when asked)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--gcs", default=None, help="also send to a ground station, e.g. udp:127.0.0.1:14550")
     parser.add_argument("--tlog-dir", type=Path, default=None, help="write vehicle<sysid>.tlog files here")
@@ -146,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
     n = args.vehicles if args.vehicles is not None else scenario.n_uav
     signing_key, signing_state = _signing(args)
     config = ServerConfig(
-        fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain),
+        fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain,
+                          autopilot=args.autopilot),
         speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
         target_host=args.target_host, base_port=args.base_port,
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
@@ -163,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server.stop())
     local = server.addresses()
-    print(f"swarmsearch sitl: {n} vehicles of scenario '{scenario.name}' at speed {args.speed:g}; "  # noqa: T201
+    print(f"swarmsearch sitl: {n} {args.autopilot} vehicles of scenario '{scenario.name}' at speed {args.speed:g}; "  # noqa: T201
           f"vehicle 1 (sysid 1) on udp {local[0][0]}:{local[0][1]} -> "
           f"{args.target_host}:{args.base_port}{' (MAVLink 2 signed)' if signing_key else ''}", flush=True)
     wall0, cpu0 = time.monotonic(), time.process_time()

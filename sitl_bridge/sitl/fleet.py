@@ -27,7 +27,7 @@ from sim.scenario import Scenario
 from sim.vehicle import MulticopterBatch, MulticopterLimits, velocity_to_reach
 from sitl_bridge.autopilot.autopilot import Autopilot, AutopilotConfig
 from sitl_bridge.autopilot.kinematics import Kinematics
-from sitl_bridge.autopilot.params import ParamTable, default_specs
+from sitl_bridge.sitl.personalities import personality_named
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +86,7 @@ class FleetConfig:
     n_vehicles: int
     ready_after_s: float = 1.0
     battery_drain_pct_per_min: float = 0.0
+    autopilot: str = "px4"  # the personality (sitl_bridge.sitl.personalities): "px4" or "ardupilot"
 
 
 class Fleet:
@@ -112,10 +113,12 @@ class Fleet:
     def _make_autopilot(self, i: int, boot_s: float = 0.0) -> Autopilot:
         home = tuple(self.starts_ned_m[i].tolist())
         ready_s = boot_s + self.config.ready_after_s
+        personality = personality_named(self.config.autopilot)
         cfg = AutopilotConfig(sysid=i + 1, home_ned_m=home, ready_after_s=ready_s,  # type: ignore[arg-type]
                               fence_min_ned_m=tuple(self.fence_min.tolist()),  # type: ignore[arg-type]
-                              fence_max_ned_m=tuple(self.fence_max.tolist()))  # type: ignore[arg-type]
-        return Autopilot(cfg, ParamTable(default_specs(i + 1, float(-self.fence_min[2]))))
+                              fence_max_ned_m=tuple(self.fence_max.tolist()),  # type: ignore[arg-type]
+                              dialect=personality.dialect)
+        return personality.autopilot(cfg, personality.param_table(personality.specs(i + 1, float(-self.fence_min[2]))))
 
     @property
     def n(self) -> int:

@@ -1,6 +1,6 @@
-"""The ArduCopter dialect: how the pymavlink link reads and commands an ArduPilot multicopter.
-
-Only the client side uses it today (a simulated ArduCopter personality is a later issue).
+"""The ArduCopter dialect: how the pymavlink link reads and commands an ArduPilot multicopter,
+and the wire tables the simulated ArduCopter personality (:mod:`sitl_bridge.autopilot.arducopter`)
+speaks.
 
 - Modes: HEARTBEAT ``custom_mode`` is the mode number of ``Mode::Number``
   (``ArduCopter/mode.h``); velocity setpoints are obeyed in GUIDED.
@@ -13,6 +13,10 @@ Only the client side uses it today (a simulated ArduCopter personality is a late
 - Parameters (``ArduCopter/Parameters.cpp``, ``libraries/AC_Fence/AC_Fence.cpp``):
   PILOT_TKOFF_ALT and RTL_ALT in centimetres, FENCE_RADIUS and FENCE_ALT_MAX in metres,
   FENCE_ACTION (values unlike PX4's GF_ACTION), GUID_TIMEOUT in seconds.
+- Legacy stream groups of REQUEST_DATA_STREAM (:data:`DATA_STREAM_MESSAGES`): which messages
+  each MAV_DATA_STREAM_* id turns on, as the ``STREAM_*_msgs`` tables of
+  ``ArduCopter/GCS_Mavlink.cpp`` list them (only the messages this simulator builds), handled by
+  ``GCS_MAVLINK::handle_request_data_stream`` (``libraries/GCS_MAVLink/GCS_Common.cpp``).
 """
 
 from __future__ import annotations
@@ -40,6 +44,25 @@ STREAM_RATES_HZ = {mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0, mavlink.MAVL
                    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0}
 
 
+_M = mavlink
+#: MAV_DATA_STREAM_* -> the message ids of that group (``STREAM_*_msgs`` in ``ArduCopter/GCS_Mavlink.cpp``).
+DATA_STREAM_MESSAGES: dict[int, tuple[int, ...]] = {
+    _M.MAV_DATA_STREAM_EXTENDED_STATUS: (_M.MAVLINK_MSG_ID_SYS_STATUS, _M.MAVLINK_MSG_ID_GPS_RAW_INT),
+    _M.MAV_DATA_STREAM_POSITION: (_M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, _M.MAVLINK_MSG_ID_LOCAL_POSITION_NED),
+    _M.MAV_DATA_STREAM_EXTRA1: (_M.MAVLINK_MSG_ID_ATTITUDE,),
+    _M.MAV_DATA_STREAM_EXTRA2: (_M.MAVLINK_MSG_ID_VFR_HUD,),
+    _M.MAV_DATA_STREAM_EXTRA3: (_M.MAVLINK_MSG_ID_SYSTEM_TIME, _M.MAVLINK_MSG_ID_BATTERY_STATUS),
+}
+
+
+#: ArduCopter V4.5.7, official: FIRMWARE_VERSION major.minor.patch.type.
+FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | 255
+#: What ``GCS_MAVLINK::capabilities`` (``libraries/GCS_MAVLink/GCS_Common.cpp``) reports, of what is simulated.
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+
+
 class NumberedModeCodec:
     """``custom_mode`` is the mode number; DO_SET_MODE carries it in param2 (param3 unused)."""
 
@@ -60,7 +83,8 @@ ARDUPILOT = Dialect(
     codec=NumberedModeCodec(),
     modes=MODES,
     roles={ModeRole.OFFBOARD: "GUIDED", ModeRole.HOLD: "LOITER", ModeRole.LAND: "LAND", ModeRole.RTL: "RTL",
-           ModeRole.MISSION: "AUTO", ModeRole.POSITION: "POSHOLD"},
+           ModeRole.MISSION: "AUTO", ModeRole.POSITION: "POSHOLD", ModeRole.MANUAL: "STABILIZE",
+           ModeRole.BRAKE: "BRAKE"},
     params={
         ParamRole.TAKEOFF_ALTITUDE: ParamName("PILOT_TKOFF_ALT", "cm", 0.01),
         ParamRole.RTL_ALTITUDE: ParamName("RTL_ALT", "cm", 0.01),
@@ -73,4 +97,6 @@ ARDUPILOT = Dialect(
     land_by_command=False,
     arm_in_mode="GUIDED",
     stream_rates_hz=STREAM_RATES_HZ,
+    capabilities=CAPABILITIES,
+    flight_sw_version=FLIGHT_SW_VERSION,
 )

@@ -31,6 +31,8 @@ class ModeRole(enum.StrEnum):
     TAKEOFF = enum.auto()  # climb to the takeoff altitude
     MISSION = enum.auto()  # fly the uploaded mission
     POSITION = enum.auto()  # pilot-assisted position control
+    MANUAL = enum.auto()  # pilot attitude control, the boot mode of ArduCopter (STABILIZE)
+    BRAKE = enum.auto()  # stop as fast as possible and hold there (ArduCopter BRAKE)
 
 
 #: The roles every dialect must fill (the link's offboard, hold, land and RTL calls).
