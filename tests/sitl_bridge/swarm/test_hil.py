@@ -3,6 +3,7 @@ geofence around home, and refusal when the vehicle is not where the scenario say
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import signal
 import subprocess
@@ -15,6 +16,7 @@ from sim.geo import GeoOrigin
 from sim.scenario import load_scenario, scenario_text
 from sitl_bridge.agent.decision import safety_config_for
 from sitl_bridge.agent.hil import (
+    HomeCheckedLink,
     VehicleMismatchError,
     check_arm_consent,
     check_vehicle_position,
@@ -23,6 +25,7 @@ from sitl_bridge.agent.hil import (
     vehicle_is_real,
 )
 from sitl_bridge.agent.safety import apply_safety
+from sitl_bridge.links.base import VehicleTelemetry
 from sitl_bridge.mavlink.urls import parse_link_url
 from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.swarm.tlogs import read_tlog
@@ -87,13 +90,60 @@ def test_vehicle_position_must_match_the_scenario() -> None:
     far_lat, far_lon, _ = origin.ned_to_geodetic(home + np.array([0.0, 40.0, 0.0]))
     with pytest.raises(VehicleMismatchError, match=r"GPS fix .* is 40 m from"):
         check_vehicle_position(PAPER, 2, far_lat, far_lon, home, airborne=False, max_offset_m=15.0)
-    with pytest.raises(VehicleMismatchError, match="local origin must be the scenario's world origin"):
-        check_vehicle_position(PAPER, 2, lat, lon, np.zeros(3), airborne=False, max_offset_m=15.0)
+    # the local origin is the vehicle's own business (issue 14): only the GPS fix is checked on the ground
+    check_vehicle_position(PAPER, 2, lat, lon, np.zeros(3), airborne=False, max_offset_m=15.0)
     with pytest.raises(VehicleMismatchError, match="no GPS position"):
         check_vehicle_position(PAPER, 2, float("nan"), float("nan"), home, airborne=False, max_offset_m=15.0)
     check_vehicle_position(PAPER, 2, far_lat, far_lon, np.array([70.0, 70.0, -20.0]), airborne=True, max_offset_m=15)
     with pytest.raises(VehicleMismatchError, match="outside scenario"):
         check_vehicle_position(PAPER, 2, lat, lon, np.array([500.0, 70.0, -20.0]), airborne=True, max_offset_m=15)
+
+
+class FixedLink:
+    """A link stand-in that reports fixed telemetry (the frame logic has no I/O of its own)."""
+
+    def __init__(self, telemetry: VehicleTelemetry) -> None:
+        self.t = telemetry
+        self.commands: list[tuple[float, float, float]] = []
+
+    def wait_healthy(self, timeout_s: float = 30.0) -> None:
+        pass
+
+    def telemetry(self) -> VehicleTelemetry:
+        return self.t
+
+    def set_velocity_ned(self, vn: float, ve: float, vd: float, yaw_deg: float | None = None) -> None:
+        self.commands.append((vn, ve, vd))
+
+
+@pytest.mark.parametrize("local_origin_in_scenario_m", [(0.0, 0.0, 0.0), (10.0, 30.0, 0.0), (-250.0, 75.5, -3.0)])
+def test_the_agent_places_a_vehicle_from_its_global_position_whatever_its_local_origin(
+        local_origin_in_scenario_m: tuple[float, float, float]) -> None:
+    origin = GeoOrigin(PAPER.home.lat_deg, PAPER.home.lon_deg, PAPER.home.alt_m)
+    start = home_ned_m(PAPER, 1)  # where the scenario puts UAV 1, scenario frame
+    lat, lon, alt = origin.ned_to_geodetic(start)
+    local = start - np.asarray(local_origin_in_scenario_m)  # the vehicle's own estimator frame
+    link = FixedLink(VehicleTelemetry(position_ned_m=local, velocity_ned_m_s=np.array([1.0, 2.0, 0.0]),
+                                      lat_deg=lat, lon_deg=lon, alt_amsl_m=alt))
+    checked = HomeCheckedLink(link, PAPER, 1, max_offset_m=15.0)  # type: ignore[arg-type]
+    assert checked.telemetry().position_ned_m == pytest.approx(local)  # raw until checked
+    checked.wait_healthy()
+    assert checked.frame is not None
+    assert checked.telemetry().position_ned_m == pytest.approx(start, abs=0.05)
+    link.t = dataclasses.replace(link.t, position_ned_m=local + np.array([40.0, -5.0, -20.0]))
+    assert checked.telemetry().position_ned_m == pytest.approx(start + np.array([40.0, -5.0, -20.0]), abs=0.05)
+    assert checked.telemetry().velocity_ned_m_s == pytest.approx([1.0, 2.0, 0.0])  # NED velocity: unchanged
+    checked.set_velocity_ned(3.0, -1.0, 0.5)
+    assert link.commands == [(3.0, -1.0, 0.5)]  # commands go to the vehicle as they are
+
+
+def test_a_vehicle_far_away_is_refused_whatever_its_local_frame() -> None:
+    origin = GeoOrigin(PAPER.home.lat_deg, PAPER.home.lon_deg, PAPER.home.alt_m)
+    far_lat, far_lon, alt = origin.ned_to_geodetic(home_ned_m(PAPER, 1) + np.array([0.0, 60.0, 0.0]))
+    link = FixedLink(VehicleTelemetry(position_ned_m=home_ned_m(PAPER, 1), lat_deg=far_lat, lon_deg=far_lon,
+                                      alt_amsl_m=alt))
+    with pytest.raises(VehicleMismatchError, match=r"GPS fix .* is 60 m from"):
+        HomeCheckedLink(link, PAPER, 1, max_offset_m=15.0).wait_healthy()  # type: ignore[arg-type]
 
 
 @pytest.mark.network
