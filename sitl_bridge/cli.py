@@ -31,6 +31,10 @@ COMMAND_MODULES: dict[str, str] = {
     "relay": "sitl_bridge.commands.relay",
 }
 
+#: Commands that run deployed, many to a machine (one per UAV, the server): they pin their own
+#: BLAS/OpenMP pools to one thread before the parser's imports load numpy (issue 15).
+SINGLE_THREADED_COMMANDS = frozenset({"agent", "sitl"})
+
 log = logging.getLogger("swarmsearch")
 
 
@@ -70,6 +74,11 @@ def configure_logging(verbosity: int) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``swarmsearch`` console script."""
+    words = [w for w in (sys.argv[1:] if argv is None else argv) if not w.startswith("-")]
+    if words and words[0] in SINGLE_THREADED_COMMANDS:
+        from sitl_bridge.agent.thread_pools import pin_single_thread
+
+        pin_single_thread()
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(args.verbose)

@@ -37,6 +37,7 @@ import numpy as np
 
 from sim.geo import world_to_ned_m
 from sim.scenario import Scenario
+from sitl_bridge.agent.bus_timing import BusTiming
 from sitl_bridge.agent.config import ON_COMPLETE, AgentOptions
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
 from sitl_bridge.agent.eventlog import EventLog
@@ -44,6 +45,7 @@ from sitl_bridge.agent.obstacles import TrackedObstacles
 from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock
 from sitl_bridge.agent.team import TeamKnowledge
+from sitl_bridge.agent.thread_pools import blas_thread_counts
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
 from sitl_bridge.links.sequences import ensure_airborne
@@ -69,8 +71,14 @@ class AgentSummary:
     latency_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
     relaunches: int = 0
+    #: process CPU seconds and wall seconds from the first decision to the end (search only)
+    search_cpu_s: float = 0.0
+    search_wall_s: float = 0.0
+    bus_timing: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: ``search_cpu_fraction`` is the process's CPU time over wall time while it
+        searched (1.0 = one core); ``blas_threads`` the loaded BLAS/OpenMP pools' sizes."""
         lat = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
         return {"uav": self.uav, "outcome": self.outcome, "steps": self.steps,
                 "targets_found": self.targets_found, "mission_complete": self.mission_complete,
@@ -79,7 +87,15 @@ class AgentSummary:
                 "relaunches": self.relaunches,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-                "torch_imported": "torch" in sys.modules}
+                "torch_imported": "torch" in sys.modules,
+                "search_cpu_fraction": self.search_cpu_s / self.search_wall_s if self.search_wall_s > 0 else None,
+                "search_wall_s": self.search_wall_s, "blas_threads": blas_thread_counts(),
+                "bus_timing": self.bus_timing}
+
+
+def _process_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 class AgentRunner:
@@ -110,6 +126,8 @@ class AgentRunner:
         self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
                                           default_radius_m=0.5 * self._mpu)
         self.team = TeamKnowledge(scenario, options.uav)
+        self.bus_timing = BusTiming()
+        self._search_start: tuple[float, float] | None = None  # (wall monotonic s, process CPU s)
         self.summary = AgentSummary(uav=options.uav)
         self.stop_event = threading.Event()
         self._seq = 0
@@ -165,6 +183,7 @@ class AgentRunner:
             self._commanding = True
         self.summary.outcome = "searching"
         self.start_s = self.clock.now()
+        self._search_start = (time.monotonic(), _process_cpu_s())
 
     def _enter_offboard(self, attempts: int = 4, retry_wall_s: float = 0.5) -> None:
         """Stream a zero velocity and switch to OFFBOARD, retried on a refusal: a vehicle refuses
@@ -210,6 +229,10 @@ class AgentRunner:
             log.warning("could not hand the vehicle back: %s", exc)
         self._publish("done" if self.summary.mission_complete else "holding")
         self.summary.targets_found = len(self.team.found_targets)
+        if self._search_start is not None:
+            self.summary.search_wall_s = time.monotonic() - self._search_start[0]
+            self.summary.search_cpu_s = _process_cpu_s() - self._search_start[1]
+        self.summary.bus_timing = self.bus_timing.as_dict()
         self.events.write("summary", self.clock.now(), **self.summary.as_dict(), bus=self.bus.stats())
 
     def _complete_action(self) -> None:
@@ -315,9 +338,15 @@ class AgentRunner:
     def _ingest_bus(self, now: float, telemetry: VehicleTelemetry) -> None:
         for event in self.bus.poll_peer_events():
             self.team.peer_alive(event.uav, event.alive)
+            if not event.alive:
+                self.bus_timing.forget(event.uav)
             self.events.write("bus", now, peer=event.uav, alive=event.alive)
         for msg, heard in self.bus.poll_team():
             self.team.merge(msg, heard)
+            if msg.status == "searching":  # take-off and the end are silent by design: not gaps
+                self.bus_timing.record(msg.uav, msg.stamp_s, heard)
+            else:
+                self.bus_timing.forget(msg.uav)
         for radar, heard in self.bus.poll_radar():
             self.clock.observe(radar.stamp_s, heard)
             report = self.obstacles.ingest(radar, sensor_pos_m=telemetry.position_ned_m)

@@ -1,0 +1,97 @@
+"""Whether a swarm run held real time, and its worst figures (issue 15).
+
+A run holds real time when every agent that decided kept its decision latency p99 within
+``decision_p99_ms`` (20 ms, the bound issue 15 sets: 4 % of the shipped 0.5 s decision step,
+within one 50 ms setpoint period) and every vehicle received its setpoints at
+``setpoint_fraction`` (95 %) of the links' nominal stream rate
+(:data:`sitl_bridge.links.base.SETPOINT_RATE_HZ`, 20 Hz; both links re-send the last
+setpoint at that rate). :func:`real_time_figures` computes the verdict and the worst
+figures from the agents' summary records, the vehicles' tlogs and the launcher's process
+samples (:mod:`sitl_bridge.swarm.proc_sampler`), so a degraded run says so in its report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sitl_bridge.links.base import SETPOINT_RATE_HZ
+from sitl_bridge.swarm.tlogs import iter_frames
+
+#: SET_POSITION_TARGET_LOCAL_NED, the setpoint both links stream.
+SETPOINT_MSGID = 84
+
+
+@dataclass(frozen=True)
+class RealTimeBounds:
+    """decision_p99_ms: worst allowed per-agent p99 (ms); setpoint_fraction: least allowed
+    setpoint rate at a vehicle as a fraction of ``nominal_setpoint_hz``."""
+
+    decision_p99_ms: float = 20.0
+    setpoint_fraction: float = 0.95
+    nominal_setpoint_hz: float = SETPOINT_RATE_HZ
+
+
+def setpoint_rate_hz(tlog_path: Path, sysid: int) -> float | None:
+    """Setpoints per second vehicle ``sysid`` received (first to last; swarm seconds), or None
+    with fewer than two."""
+    times = np.array([t for t, src, msgid, _ in iter_frames(Path(tlog_path).read_bytes())
+                      if msgid == SETPOINT_MSGID and src != sysid])
+    if times.size < 2 or times[-1] <= times[0]:
+        return None
+    return float((times.size - 1) / (times[-1] - times[0]))
+
+
+def _worst(values: Sequence[float | None], pick: Any = max) -> float | None:
+    present = [v for v in values if v is not None]
+    return pick(present) if present else None
+
+
+def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates_hz: Sequence[float | None],
+                      processes: dict[str, dict[str, Any]], speed: float = 1.0,
+                      bounds: RealTimeBounds = RealTimeBounds()) -> dict[str, Any]:
+    """``holds_real_time`` and the worst figures: per-agent decision p50/p99 (ms), setpoint rate
+    (Hz, wall: the tlog's swarm seconds times ``speed``), agent CPU fraction and RSS (from the
+    agents' own summaries, else the process samples), the server's CPU fraction, and the bus's
+    team-message latency p50/p99 (ms, wall) and largest gap between two messages of a peer."""
+    decided = [s for s in summaries if s and s.get("steps")]
+    rates = [None if r is None else r / speed for r in setpoint_rates_hz]
+    agent_proc = [v for k, v in processes.items() if k.startswith("agent")]
+    cpu = [s.get("search_cpu_fraction") for s in decided] or [p.get("cpu_fraction") for p in agent_proc]
+    bus = [s.get("bus_timing") or {} for s in decided]
+    p99 = _worst([s.get("latency_ms_p99") for s in decided])
+    slowest_rate = _worst(rates, min)
+    holds = (len(decided) == len(summaries) and bool(summaries) and p99 is not None
+             and p99 <= bounds.decision_p99_ms and len([r for r in rates if r is not None]) == len(rates)
+             and slowest_rate is not None
+             and slowest_rate >= bounds.setpoint_fraction * bounds.nominal_setpoint_hz)
+    wall = 1.0 / speed
+    return {
+        "holds_real_time": bool(holds),
+        "bounds": {"decision_p99_ms": bounds.decision_p99_ms,
+                   "setpoint_hz_min": bounds.setpoint_fraction * bounds.nominal_setpoint_hz},
+        "agents_deciding": len(decided),
+        "decision_ms_p50_worst": _worst([s.get("latency_ms_p50") for s in decided]),
+        "decision_ms_p99_worst": p99,
+        "setpoint_hz_slowest": slowest_rate,
+        "agent_cpu_fraction_max": _worst(cpu),
+        "agent_cpu_fraction_mean": float(np.mean([c for c in cpu if c is not None])) if any(
+            c is not None for c in cpu) else None,
+        "agent_rss_mb_max": _worst([s.get("rss_peak_mb") for s in decided] or
+                                   [p.get("rss_mb_max") for p in agent_proc]),
+        "server_cpu_fraction": (processes.get("server") or {}).get("cpu_fraction"),
+        "server_rss_mb_max": (processes.get("server") or {}).get("rss_mb_max"),
+        "bus_latency_ms_p50_worst": _scaled(_worst([b.get("latency_ms_p50") for b in bus]), wall),
+        "bus_latency_ms_p99_worst": _scaled(_worst([b.get("latency_ms_p99") for b in bus]), wall),
+        "bus_max_gap_ms": _scaled(_worst([b.get("max_gap_ms") for b in bus]), wall),
+        "bus_team_late": int(sum(b.get("team_late", 0) for b in bus)),
+        "bus_team_received": int(sum(b.get("team_received", 0) for b in bus)),
+    }
+
+
+def _scaled(value: float | None, factor: float) -> float | None:
+    return None if value is None else value * factor

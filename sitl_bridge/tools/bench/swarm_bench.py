@@ -1,0 +1,124 @@
+"""``swarmsearch bench swarm``: what one machine holds in real time, team size by team size (issue 15).
+
+For each size N of ``--uavs``, the whole swarm as deployed: the autopilot server and one agent
+process per UAV (:func:`sitl_bridge.swarm.launcher.run_swarm`, ``--vehicles N``), at speed 1,
+each agent searching ``--seconds`` (its ``--max-mission-s``). From the run's report
+(:mod:`sitl_bridge.swarm.realtime`): per-agent decision latency p50/p99 (the worst agent's),
+the slowest setpoint stream at the vehicles (tlogs), CPU fraction per agent (its own
+``getrusage`` over its search) and of the server (``/proc`` samples, second half of the run),
+RSS per agent, the bus's team-message latency p50/p99 (publish stamp to receive stamp, both on
+the swarm clock) and largest gap between two messages of a peer, and ``holds_real_time``.
+``largest_realtime_uavs`` is the largest N that held. Every size is checked against the
+scenario's starts and the open-files limit before the first run starts.
+
+The default scenario is ``swarm32`` (32 starts) flown with ``--policy lawnmower`` (the
+baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet).
+The machine's load during the run is reported (``os.getloadavg`` before and after each size):
+on a shared machine, figures are upper bounds of the swarm's own cost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+HELP = "swarm figures: real-time decision latency, setpoint rate, CPU and RSS per agent, bus latency per team size"
+DESCRIPTION = """Fly the whole swarm (server + one agent process per UAV) at real time for each team size
+and report whether it held: every agent's decision p99 <= 20 ms and every vehicle's setpoints
+>= 95 % of 20 Hz.
+
+examples:
+  swarmsearch bench swarm --uavs 4,8 --seconds 20 --json
+  swarmsearch bench swarm --uavs 4,8,16,32 --seconds 60 --json
+  swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60"""
+
+log = logging.getLogger(__name__)
+#: Wall seconds allowed per UAV for start-up on top of the launcher's allowance (imports on few cores).
+STARTUP_S_PER_UAV = 4.0
+
+
+def parse_sizes(text: str) -> list[int]:
+    """``"4,8,16"`` -> [4, 8, 16]; raises ValueError naming ``--uavs`` for anything else."""
+    try:
+        sizes = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"--uavs {text!r}: give team sizes separated by commas, e.g. 4,8,16,32") from None
+    if not sizes or any(n < 1 for n in sizes):
+        raise ValueError(f"--uavs {text!r}: team sizes must be integers >= 1")
+    return sizes
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--uavs", default="4,8,16,32", help="team sizes, comma separated (default 4,8,16,32)")
+    parser.add_argument("--seconds", type=float, default=60.0, help="search seconds per agent and size (default 60)")
+    parser.add_argument("--scenario", default="swarm32", help="scenario with enough starts (default swarm32)")
+    parser.add_argument("--policy", default="lawnmower",
+                        help="policy name or path, or lawnmower (default lawnmower: any team size)")
+    parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
+                        help="the agents' MAVLink client (default mavsdk)")
+    parser.add_argument("--out", type=Path, default=None, help="keep each run's files here (default: a temp dir)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def preflight(scenario_name: str, sizes: list[int]) -> None:
+    """Every size fits the scenario's starts and the open-files limit; raises before any run."""
+    from sim.scenario import load_scenario
+    from sitl_bridge.swarm.preflight import check_open_files, check_team_size
+
+    scenario = load_scenario(scenario_name)
+    for n in sizes:
+        check_team_size(n, scenario.n_uav, scenario.name, flag="--uavs")
+    check_open_files(max(sizes))
+
+
+def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """One swarm of ``n`` UAVs at real time; the figures of its report."""
+    from sitl_bridge.swarm.launcher import STARTUP_ALLOWANCE_S, SwarmConfig, run_swarm
+
+    load_before = os.getloadavg()
+    wall0 = time.monotonic()
+    report = run_swarm(SwarmConfig(
+        scenario=args.scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
+        plots=False, progress_tty=False, agent_verbose=1,
+        timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
+        agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
+    rt = report["real_time"]
+    return {"uavs": n, **rt, "collisions": report["collisions"], "agents_failed": report["agents_failed"],
+            "stop_reason": report["run"]["stop_reason"], "wall_s": time.monotonic() - wall0,
+            "loadavg_1min_before": load_before[0], "loadavg_1min_after": os.getloadavg()[0],
+            "out_dir": str(out)}
+
+
+def run(args: argparse.Namespace) -> int:
+    sizes = parse_sizes(args.uavs)
+    preflight(args.scenario, sizes)
+    runs: list[dict[str, Any]] = []
+    # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
+    with tempfile.TemporaryDirectory(prefix="bench-swarm-") as tmp, contextlib.redirect_stdout(sys.stderr):
+        root = args.out or Path(tmp)
+        for n in sizes:
+            runs.append(run_size(n, args, root / f"uavs{n}"))
+            log.info("%d UAVs: holds_real_time=%s p99=%s", n, runs[-1]["holds_real_time"],
+                     runs[-1]["decision_ms_p99_worst"])
+    held = [r["uavs"] for r in runs if r["holds_real_time"]]
+    result = {"scenario": args.scenario, "policy": args.policy, "seconds": args.seconds, "cpu_count": os.cpu_count(),
+              "largest_realtime_uavs": max(held) if held else 0, "sizes": runs}
+    if args.json:
+        print(json.dumps(result, default=float))  # noqa: T201
+    else:
+        for r in runs:
+            print(f"{r['uavs']:3d} UAVs: holds_real_time={r['holds_real_time']} "  # noqa: T201
+                  f"decision p50/p99 {r['decision_ms_p50_worst']}/{r['decision_ms_p99_worst']} ms, "
+                  f"setpoints {r['setpoint_hz_slowest']} Hz, agent CPU max {r['agent_cpu_fraction_max']}, "
+                  f"server CPU {r['server_cpu_fraction']}, RSS max {r['agent_rss_mb_max']} MB, "
+                  f"bus p50/p99 {r['bus_latency_ms_p50_worst']}/{r['bus_latency_ms_p99_worst']} ms")
+        print(f"largest_realtime_uavs {result['largest_realtime_uavs']}")  # noqa: T201
+    return 0

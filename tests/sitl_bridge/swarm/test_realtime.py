@@ -1,0 +1,34 @@
+"""The real-time verdict of a swarm run and its worst figures (issue 15)."""
+
+from __future__ import annotations
+
+from sitl_bridge.swarm.realtime import RealTimeBounds, real_time_figures
+
+
+def _summary(p99: float, cpu: float = 0.05, bus_p99: float = 4.0, gap: float = 600.0) -> dict:
+    return {"steps": 40, "latency_ms_p50": p99 / 4, "latency_ms_p99": p99, "search_cpu_fraction": cpu,
+            "rss_peak_mb": 120.0, "bus_timing": {"latency_ms_p50": 1.0, "latency_ms_p99": bus_p99,
+                                                 "max_gap_ms": gap, "team_late": 0, "team_received": 80}}
+
+
+def test_holds_when_every_agent_and_vehicle_is_within_the_bounds() -> None:
+    rt = real_time_figures([_summary(8.0), _summary(19.9)], [20.1, 19.5], {"server": {"cpu_fraction": 0.2}})
+    assert rt["holds_real_time"] is True
+    assert rt["decision_ms_p99_worst"] == 19.9 and rt["setpoint_hz_slowest"] == 19.5
+    assert rt["server_cpu_fraction"] == 0.2 and rt["bus_team_received"] == 160
+
+
+def test_one_slow_agent_one_thin_stream_or_one_silent_agent_breaks_it_and_is_named() -> None:
+    assert real_time_figures([_summary(8.0), _summary(21.0)], [20.0, 20.0], {})["decision_ms_p99_worst"] == 21.0
+    assert not real_time_figures([_summary(8.0), _summary(21.0)], [20.0, 20.0], {})["holds_real_time"]
+    thin = real_time_figures([_summary(8.0), _summary(8.0)], [20.0, 18.9], {})
+    assert not thin["holds_real_time"] and thin["setpoint_hz_slowest"] == 18.9
+    assert not real_time_figures([_summary(8.0), None], [20.0, 20.0], {})["holds_real_time"]
+    assert not real_time_figures([_summary(8.0), _summary(8.0)], [20.0, None], {})["holds_real_time"]
+
+
+def test_sped_up_runs_compare_setpoints_and_bus_figures_in_wall_time() -> None:
+    # at speed 2 the tlog's swarm seconds run twice as fast: 10 setpoints per swarm second is 20 Hz
+    rt = real_time_figures([_summary(8.0, bus_p99=8.0)], [40.0], {}, speed=2.0,
+                           bounds=RealTimeBounds(decision_p99_ms=20.0))
+    assert rt["holds_real_time"] and rt["setpoint_hz_slowest"] == 20.0 and rt["bus_latency_ms_p99_worst"] == 4.0
