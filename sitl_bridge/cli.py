@@ -26,6 +26,8 @@ COMMAND_MODULES: dict[str, str] = {
     "agent": "sitl_bridge.commands.agent",
     "swarm": "sitl_bridge.commands.swarm",
     "view": "sitl_bridge.commands.view",
+    "web": "sitl_bridge.commands.web",
+    "replay": "sitl_bridge.commands.replay",
     "router": "sitl_bridge.commands.router",
     "fuzz": "sitl_bridge.commands.fuzz",
     "relay": "sitl_bridge.commands.relay",

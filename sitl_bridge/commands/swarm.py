@@ -22,9 +22,7 @@ output). A crashed agent is reported and the others fly on. Exit code 0 on missi
 examples:
   swarmsearch swarm --scenario paper --speed 4
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
-  swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
-  swarmsearch swarm --scenario large --speed 1 --out runs/large8
-  swarmsearch swarm --scenario paper --speed 4 --autopilot ardupilot --backend pymavlink   # ArduCopter swarm"""
+  swarmsearch swarm --scenario large --speed 1 --out runs/large8"""
 
 log = logging.getLogger(__name__)
 
@@ -32,17 +30,12 @@ log = logging.getLogger(__name__)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
-    parser.add_argument("--policy", default=None,
-                        help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
-                        "(default: the scenario's)")
+    parser.add_argument("--policy", default=None, help="shipped policy name or .npz path (default: the scenario's)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
     parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
                         help="the agents' MAVLink client (default mavsdk)")
-    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
-                        help="firmware the simulated vehicles behave as (default px4; ardupilot: ArduCopter, "
-                        "flown in GUIDED; MAVSDK does not fly ArduCopter offboard: use --backend pymavlink)")
     parser.add_argument("--timeout-s", type=float, default=None,
                         help="stop after this many wall seconds (default: the mission limit / speed + 90)")
     parser.add_argument("--px4-ports", action="store_true",
@@ -53,14 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="world-truth messages per simulated second, the report's resolution (default 10)")
     parser.add_argument("--sampled", action="store_true",
                         help="agents draw actions from the policy's distribution instead of the greedy choice, "
-                        "seeded from --seed and their UAV index (default: the policy's recommended mode)")
-    parser.add_argument("--greedy", action="store_true",
-                        help="agents take the policy's most probable action, whatever mode it recommends")
+                        "seeded from --seed and their UAV index")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
-    parser.add_argument("--web", action="store_true",
-                        help="also serve the live 3D page (swarmsearch web) on loopback and print its address")
-    parser.add_argument("--port", type=int, default=8765, help="with --web: the page's TCP port (default 8765; "
-                        "0 picks a free one)")
 
 
 def _ms(value: float | None) -> str:
@@ -76,11 +63,10 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or Path("runs") / f"swarm-{Path(args.scenario).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
     config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy, speed=args.speed,
-                         out_dir=out, seed=args.seed, backend=args.backend, autopilot=args.autopilot,
-                         timeout_s=args.timeout_s,
+                         out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
-                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None)
+                         sampled=args.sampled)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

@@ -44,8 +44,6 @@ from sitl_bridge.swarm.progress import ProgressDisplay
 from sitl_bridge.swarm.realtime import real_time_figures, setpoint_rate_hz
 from sitl_bridge.swarm.tlogs import read_tlog
 from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
-from sitl_bridge.web.live import LivePage
-from sitl_bridge.web.scenario_box import scenario_box_m
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +63,6 @@ class SwarmConfig:
     out_dir: Path = Path("runs/swarm")
     seed: int = 0
     backend: str = "mavsdk"
-    autopilot: str = "px4"  # the server's personality: px4 or ardupilot (ArduCopter)
     timeout_s: float | None = None
     px4_ports: bool = False
     on_complete: str = "hold"
@@ -76,10 +73,6 @@ class SwarmConfig:
     stop_grace_s: float = 5.0
     agent_extra_args: tuple[str, ...] = ()
     sampled: bool = False
-    greedy: bool = False
-    #: the live browser page (sitl_bridge.web): None for none, else its TCP port on web_host (0: a free one)
-    web_port: int | None = None
-    web_host: str = "127.0.0.1"
 
 
 @dataclass
@@ -101,19 +94,15 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     """Resolve and load the policy here, so a wrong one fails before anything starts;
     returns its path (the agents load the same file), or the name of the deployed lawnmower."""
     from policy.runtime.artifact import resolve_policy_path
-    from policy.runtime.loading import load_deployable_policy, policy_kind
+    from policy.runtime.numpy_runtime import PolicyRuntime
+    from sim.actions import action_set_for
     from sitl_bridge.agent.sweep_policy import is_sweep_policy
 
     if is_sweep_policy(config.policy):
         return str(config.policy)
-    spec = config.policy or scenario.name
-    kind = policy_kind(spec)
-    if kind == "npz":
-        spec = str(resolve_policy_path(spec))
-    elif kind == "onnx":
-        spec = str(Path(spec).resolve())
-    load_deployable_policy(spec, scenario)  # .npz, .onnx or python:...: the agents load the same
-    return spec
+    path = resolve_policy_path(config.policy or scenario.name)
+    PolicyRuntime.from_file(path, scenario=scenario, action_set=action_set_for(scenario.uav.action_set))
+    return str(path)
 
 
 def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
@@ -134,8 +123,7 @@ def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epo
         scenario=config.scenario, vehicles=n, speed=config.speed, base_port=base_port,
         bind_base_port=PX4_BIND_BASE_PORT if config.px4_ports else 0, gcs_bind_base_port=0, swarm_id=swarm_id,
         clock_epoch=epoch, tlog_dir=out / "tlogs", stats_json=out / "stats.json", seed=config.seed,
-        world_hz=config.world_hz, autopilot=None if config.autopilot == "px4" else config.autopilot,
-        zenoh=ZenohArgs.via_hub(hub)), verbose=1)
+        world_hz=config.world_hz, zenoh=ZenohArgs.via_hub(hub)), verbose=1)
 
 
 def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swarm_id: str, epoch: float,
@@ -145,19 +133,8 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
-        sample_seed=config.seed if config.sampled else None,
-        extra=(*_mode_args(config), *config.agent_extra_args)),
+        sample_seed=config.seed if config.sampled else None, extra=config.agent_extra_args),
         verbose=config.agent_verbose)
-
-
-def _mode_args(config: SwarmConfig) -> tuple[str, ...]:
-    """The agents' mode: --sampled (from ``sample_seed``), --greedy, or neither: the policy's
-    recommended mode, seeded from the swarm's seed should that be sampling."""
-    if config.sampled and config.greedy:
-        raise ValueError("--sampled and --greedy exclude each other")
-    if config.greedy:
-        return ("--greedy",)
-    return () if config.sampled else ("--sample-seed", str(config.seed))
 
 
 class _StopFlag:
@@ -271,7 +248,6 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
         with contextlib.suppress(FileNotFoundError):
             (out / stale).unlink()
     swarm_id = f"swarm-{uuid.uuid4().hex[:12]}"
-    page = LivePage(config.web_host, config.web_port) if config.web_port is not None else None  # port in use: here
     base_port = PX4_BASE_PORT if config.px4_ports else free_udp_block(n, "127.0.0.1")
     timeout_s = config.timeout_s if config.timeout_s is not None else default_timeout_s(scenario, config.speed)
     recorder = WorldRecorder(out / "world.jsonl")
@@ -286,9 +262,6 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
           f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub} --scenario {config.scenario}",
           flush=True)
-    if page is not None:
-        page.start(watcher, box_m=scenario_box_m(config.scenario), clock_origin_s=epoch, endpoints=hub)
-        print(f"swarmsearch swarm: watch in a browser: {page.url}", flush=True)  # noqa: T201
     try:
         with ProcessGroupSet() as children, _StopFlag() as stop:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
@@ -303,8 +276,6 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
             children.stop([a for a in agents if a.poll() is None], grace_s=config.stop_grace_s)
             children.stop([server], grace_s=config.stop_grace_s)
     finally:
-        if page is not None:
-            page.close()
         watcher.close()
         recorder.close()
     run_info.update(stop_reason=state.stop_reason, wall_s_total=time.monotonic() - wall0,

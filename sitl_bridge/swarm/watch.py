@@ -88,6 +88,17 @@ class SwarmWatcher:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def connected_peers(self) -> int | None:
+        """How many zenoh peers and routers the session is connected to now (None: not open)."""
+        session = self._session
+        if session is None:
+            return None
+        try:
+            return len(list(session.info.peers_zid())) + len(list(session.info.routers_zid()))
+        except Exception:  # a closing session: unknown, not an error
+            log.debug("zenoh session info failed", exc_info=True)
+            return None
+
     def snapshot(self) -> SwarmSnapshot:
         with self._lock:
             return SwarmSnapshot(self._world, dict(self._team), self._worlds, self._teams, dict(self._dropped))
