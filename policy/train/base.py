@@ -84,19 +84,24 @@ class BatchedTrainer:
     (``config.gamma`` or the scenario's), the batched env, and the network spec.
 
     Subclasses set ``algo`` and call ``super().__init__`` with how their networks are laid out
-    (``per_agent`` networks or one shared network with an ``agent_index`` input).
+    (``per_agent`` networks or one shared network with an ``agent_index`` input). ``env``, when
+    given, is trained in instead of the scenario's :class:`SearchEnv` (anything with its batched
+    interface: ``n_envs``, ``n_uav``, ``obs_dim``, ``action_set``, ``layout``, ``reset``, ``step``,
+    ``state.uav_active``; the tests' synthetic tasks); the scenario still gives the discount and
+    the run's identity.
     """
 
     algo = "abstract"
 
     def __init__(self, scenario: Any, config: Any, seed: int, device: torch.device | str, *,
-                 per_agent: bool, agent_index: bool) -> None:
+                 per_agent: bool, agent_index: bool, env: Any = None) -> None:
         self.scenario = scenario
         self.config = config
         self.seed = seed
         self.device = torch.device(device)
         self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
-        self.env = SearchEnv(scenario, n_envs=config.n_envs, seed=seed, ablate_avoidance=config.ablate_avoidance)
+        self.env = env if env is not None else SearchEnv(scenario, n_envs=config.n_envs, seed=seed,
+                                                         ablate_avoidance=config.ablate_avoidance)
         self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
                                 hidden=tuple(config.hidden), per_agent=per_agent, agent_index=agent_index)
 

@@ -123,8 +123,9 @@ class PPOTrainer(BatchedTrainer):
     algo = "ppo"
 
     def __init__(self, scenario: Scenario, config: PPOConfig, seed: int,
-                 device: torch.device | str = "cpu") -> None:
-        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True)
+                 device: torch.device | str = "cpu", env: SearchEnv | None = None) -> None:
+        """``env``: train in this env instead of the scenario's (see :class:`BatchedTrainer`)."""
+        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True, env=env)
         self.discrete = self.env.action_set.n is not None
         self.recurrent = config.memory != "none"
         if self.recurrent:
