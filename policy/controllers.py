@@ -3,6 +3,9 @@ becomes a controller factory (:func:`resolve_controller`, the one place to exten
 
 Trained policies act through :class:`policy.policy_controller.RuntimeController` (the numpy
 :class:`policy.runtime.numpy_runtime.PolicyRuntime`, no torch), checked against the scenario when loaded.
+Exported ONNX models and ``python:package.module:factory`` policies are loaded by
+:func:`policy.runtime.loading.load_deployable_policy` (the agent's own loader) and act through
+:class:`policy.deployable_controller.DeployableController`.
 """
 
 from __future__ import annotations
@@ -27,8 +30,9 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
                        mode: str = "greedy") -> Callable[[], Controller]:
     """A zero-argument factory of fresh controllers for ``name_or_path``.
 
-    Baseline names (:data:`~policy.baselines.BASELINE_NAMES`) come first; otherwise a shipped
-    policy name or a path to a ``.npz`` policy file, loaded once here (so a bad file fails before
+    Baseline names (:data:`~policy.baselines.BASELINE_NAMES`) come first; then ``*.onnx`` models
+    and ``python:...`` policies (checked against the scenario, as the agent checks them); otherwise
+    a shipped policy name or a path to a ``.npz`` policy file, loaded once here (so a bad file fails before
     any episode runs) and checked against ``scenario``. ``mode``: greedy (most probable action)
     or sampled (seeded). Raises ValueError naming the baselines and shipped policies for an
     unknown name.
@@ -37,10 +41,18 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
         raise ValueError(f"mode must be one of {list(MODES)}, got '{mode}'")
     if name_or_path in BASELINE_NAMES:
         return lambda: get_baseline(name_or_path, scenario, seed)
+    from policy.runtime.loading import load_deployable_policy, policy_kind
+
+    if policy_kind(name_or_path) != "npz":
+        from policy.deployable_controller import DeployableController
+
+        deployable = load_deployable_policy(name_or_path, scenario)
+        return lambda: DeployableController(deployable, greedy=mode == "greedy", seed=seed)
     path = Path(name_or_path)
     shipped = _shipped_policy_names()
     if not (path.suffix == ".npz" or path.exists() or name_or_path in shipped):
         raise ValueError(f"unknown policy '{name_or_path}': baselines are {list(BASELINE_NAMES)}, shipped "
-                         f"policies are {shipped}, or give a path to a .npz policy file")
+                         f"policies are {shipped}, or give a .npz policy file, an .onnx model or "
+                         "python:package.module:factory")
     loaded = RuntimeController.from_file(name_or_path, scenario, greedy=mode == "greedy", seed=seed)
     return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)

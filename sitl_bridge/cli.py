@@ -23,6 +23,7 @@ COMMAND_MODULES: dict[str, str] = {
     "keygen": "sitl_bridge.commands.keygen",
     "train": "sitl_bridge.commands.train",
     "plot": "sitl_bridge.commands.plot",
+    "export": "sitl_bridge.commands.export",
     "agent": "sitl_bridge.commands.agent",
     "swarm": "sitl_bridge.commands.swarm",
     "view": "sitl_bridge.commands.view",

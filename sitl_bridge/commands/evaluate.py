@@ -50,7 +50,8 @@ TABLE_COLUMNS = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, help="a shipped scenario name or a path to a .toml file")
     parser.add_argument("--policy", action="append", dest="policies", metavar="NAME_OR_PATH",
-                        help="a baseline, a shipped policy name or a .npz file; repeat to compare "
+                        help="a baseline, a shipped policy name, a .npz file, an .onnx model or "
+                        "python:package.module:factory; repeat to compare "
                         "(default: every baseline)")
     parser.add_argument("--episodes", type=int, default=100, help="episodes per policy (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (default 0)")

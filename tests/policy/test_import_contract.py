@@ -24,7 +24,7 @@ AGENT_PACKAGES = (
 )
 #: Single modules on the same path.
 AGENT_MODULES = ("sitl_bridge.cli", "policy.rollout", "policy.evaluate", "policy.policy_controller",
-                 "policy.controllers")
+                 "policy.controllers", "policy.deployable_controller")
 FORBIDDEN = ("torch", "matplotlib")
 
 _PROBE = """
