@@ -8,29 +8,39 @@ training uses, from the agent's own inputs converted to the world frame:
 - team knowledge: found targets, the merged visit grid, peers' positions;
 - the step count since the mission started.
 
-The policy's action becomes a world displacement per step through the scenario's action set,
-then a NED velocity in m/s, then passes the safety layer (:mod:`sitl_bridge.agent.safety`).
+The policy acts through the contract (:class:`policy.runtime.contract.DeployablePolicy`):
+``act(obs, state) -> (action, next state)``; the maker carries the state from one decision to
+the next (across a relink too: it lives as long as the process; a restarted agent starts from
+the policy's zeros). Its action becomes a world displacement per step through the scenario's
+action set, then a NED velocity in m/s, then passes the safety layer
+(:mod:`sitl_bridge.agent.safety`).
+
+The run-time guard: a decision whose policy raised (any exception, among them
+:class:`policy.runtime.errors.PolicyRuntimeError` for NaN outputs or a foreign policy's bad
+result), returned an action outside the action set or a non-finite state, or took longer than
+``decision_budget_s``, is *refused*: the decision is a hold (a zero velocity),
+``Decision.refusal`` says why, the state is left as it was, and ``refusals`` counts it.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any
 
 import numpy as np
 
+from policy.runtime.contract import DeployablePolicy
+from policy.runtime.loading import as_deployable
 from sim.actions import action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import ObservationInputs, build_observations
 from sim.scenario import Scenario
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig, apply_safety
 
-
-class Policy(Protocol):
-    """What the agent needs of a policy: one observation (D,) -> an action for UAV i."""
-
-    def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,
-            agent_index: int | None = None) -> np.ndarray: ...
+#: What the agent flies: a :class:`DeployablePolicy`, a numpy ``PolicyRuntime``, or an object with
+#: the older memoryless ``act(obs, greedy, rng, agent_index)`` (see ``policy.runtime.loading.as_deployable``).
+Policy = DeployablePolicy | Any
 
 
 @dataclass
@@ -51,13 +61,18 @@ class DecisionInputs:
 
 @dataclass
 class Decision:
-    """The outcome: the raw action, the policy's velocity and the safe one (m/s NED)."""
+    """The outcome: the raw action, the policy's velocity and the safe one (m/s NED).
+
+    refusal: why the policy's decision was refused (then ``action`` is -1 and the velocity a
+    hold), None when it was flown.
+    """
 
     action: np.ndarray
     policy_vel_ned_m_s: np.ndarray
     safe_vel_ned_m_s: np.ndarray
     safety_fired: list[str] = field(default_factory=list)
     observation: np.ndarray | None = None
+    refusal: str | None = None
 
 
 def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
@@ -81,12 +96,19 @@ def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
 
 
 class DecisionMaker:
-    """Builds the observation, asks the policy and applies the safety layer for UAV ``uav``."""
+    """Builds the observation, asks the policy and applies the safety layer for UAV ``uav``.
+
+    decision_budget_s: the longest a policy's ``act`` may take (wall seconds; None: no limit),
+    the decision period at the swarm's speed (the runner passes it).
+    """
 
     def __init__(self, scenario: Scenario, policy: Policy, uav: int, safety: SafetyConfig | None = None,
-                 greedy: bool = True, seed: int = 0) -> None:
+                 greedy: bool = True, seed: int = 0, decision_budget_s: float | None = None) -> None:
         self.scenario = scenario
-        self.policy = policy
+        self.policy = as_deployable(policy, scenario)
+        self.state = self.policy.initial_state()
+        self.decision_budget_s = decision_budget_s
+        self.refusals = 0
         self.uav = uav
         self.safety = safety or safety_config_for(scenario)
         self.action_set = action_set_for(scenario.uav.action_set)
@@ -118,11 +140,50 @@ class DecisionMaker:
         return build_observations(self.scenario, inputs)[0]
 
     def decide(self, inp: DecisionInputs) -> Decision:
-        """Observation -> policy -> NED velocity -> safety layer."""
+        """Observation -> policy (guarded, module docstring) -> NED velocity -> safety layer."""
         obs = self.observation(inp)
-        action = np.asarray(self.policy.act(obs, greedy=self.greedy, rng=self.rng, agent_index=self.uav))
+        t0 = time.perf_counter()
+        try:
+            action, new_state = self.policy.act(obs, self.state, agent_index=self.uav, greedy=self.greedy,
+                                                rng=self.rng)
+            action = np.asarray(action)
+            problem = self._check_result(action, np.asarray(new_state))
+        except Exception as exc:  # the guard: a policy must never take the agent down
+            problem = f"{type(exc).__name__}: {exc}"
+        elapsed_s = time.perf_counter() - t0
+        if problem is None and self.decision_budget_s is not None and elapsed_s > self.decision_budget_s:
+            problem = f"act took {elapsed_s * 1e3:.0f} ms, longer than the decision period " \
+                      f"({self.decision_budget_s * 1e3:.0f} ms)"
+        if problem is not None:
+            return self._refuse(inp, obs, problem)
+        self.state = np.asarray(new_state, np.float32)
         displacement = self.action_set.displacement(action[None], self.scenario.uav.speed)[0]
         vel = world_to_ned_m(displacement, self._mpu) / self._step_s
         result = apply_safety(inp.pos_ned_m, vel, inp.obstacles, inp.peers, self.safety)
         return Decision(action=action, policy_vel_ned_m_s=vel, safe_vel_ned_m_s=result.vel_ned_m_s,
                         safety_fired=result.fired, observation=obs)
+
+    def reset_state(self) -> None:
+        """Back to the policy's initial (zero) state, as at the start of a mission."""
+        self.state = self.policy.initial_state()
+
+    def _check_result(self, action: np.ndarray, state: np.ndarray) -> str | None:
+        """Why a policy's (action, next state) cannot be flown, or None."""
+        n = self.action_set.n
+        if n is not None:
+            if action.shape != () or not np.issubdtype(action.dtype, np.integer) or not 0 <= int(action) < n:
+                return f"action {action!r} is not an index of action set {self.action_set.name!r} (0..{n - 1})"
+        elif action.shape != (3,) or not np.all(np.isfinite(action.astype(np.float64))):
+            return f"action {action!r} is not a finite (3,) velocity"
+        if state.shape != self.state.shape or not np.all(np.isfinite(state.astype(np.float64))):
+            return f"next state of shape {state.shape} (or non-finite), expected {self.state.shape} finite values"
+        return None
+
+    def _refuse(self, inp: DecisionInputs, obs: np.ndarray, why: str) -> Decision:
+        """A hold: a zero velocity (through the safety layer, whose rules, like the world's, act
+        on moves only, so it stays a hold); the state stays as it was."""
+        self.refusals += 1
+        hold = np.zeros(3)
+        result = apply_safety(inp.pos_ned_m, hold, inp.obstacles, inp.peers, self.safety)
+        return Decision(action=np.int64(-1), policy_vel_ned_m_s=hold, safe_vel_ned_m_s=result.vel_ned_m_s,
+                        safety_fired=result.fired, observation=obs, refusal=why)

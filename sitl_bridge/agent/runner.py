@@ -8,8 +8,10 @@ Lifecycle (:meth:`AgentRunner.run`):
    zero-velocity setpoint (``--dry-run`` skips all of this: nothing is armed or sent);
 3. every decision step (the scenario's ``step_s`` of swarm time): read telemetry, feed the
    radar into the tracker (targets seen become found targets of the team), merge peers' team
-   messages and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`),
-   replace the streamed velocity setpoint, publish the team message, log the decision;
+   messages and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`, which
+   carries the policy's state and refuses a failed or late decision with a hold, logged as a
+   ``policy`` event and counted in the summary's ``policy_refusals``), replace the streamed
+   velocity setpoint, publish the team message, log the decision;
 4. when the team has found all targets: hold (or land / return to launch) and say so on the
    bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
 
@@ -71,6 +73,8 @@ class AgentSummary:
     latency_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
     relaunches: int = 0
+    #: decisions the policy failed (raised, NaN, bad action, too slow): each one a hold
+    policy_refusals: int = 0
     #: process CPU seconds and wall seconds from the first decision to the end (search only)
     search_cpu_s: float = 0.0
     search_wall_s: float = 0.0
@@ -84,7 +88,7 @@ class AgentSummary:
                 "targets_found": self.targets_found, "mission_complete": self.mission_complete,
                 "took_off": self.took_off, "link_losses": self.link_losses,
                 "safety_counts": self.safety_counts, "watchdog_stops": self.watchdog_stops,
-                "relaunches": self.relaunches,
+                "relaunches": self.relaunches, "policy_refusals": self.policy_refusals,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 "torch_imported": "torch" in sys.modules,
@@ -121,7 +125,8 @@ class AgentRunner:
         self.events = events
         self.maker = DecisionMaker(scenario, policy, options.uav,
                                    safety or safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy,
-                                   seed=options.sample_seed)
+                                   seed=options.sample_seed,
+                                   decision_budget_s=clock.wall_seconds(scenario.space.step_s))
         self._mpu = scenario.space.meters_per_unit
         self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
                                           default_radius_m=0.5 * self._mpu)
@@ -181,6 +186,7 @@ class AgentRunner:
             self.summary.took_off = ensure_airborne(self.link, self.start_altitude_m())
             self._enter_offboard()
             self._commanding = True
+        self._log_policy_start()
         self.summary.outcome = "searching"
         self.start_s = self.clock.now()
         self._search_start = (time.monotonic(), _process_cpu_s())
@@ -264,6 +270,8 @@ class AgentRunner:
             visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps)
         complete = self.team.all_found(self.scenario.n_targets)
         decision = self.maker.decide(inputs)
+        if decision.refusal is not None:
+            self._log_refusal(now, decision.refusal)
         if not complete and self._commanding:
             self.link.set_velocity_ned(*decision.safe_vel_ned_m_s.tolist())
             self._last_command_wall_s = time.monotonic()
@@ -288,6 +296,22 @@ class AgentRunner:
             return True
         self._publish("searching")
         return False
+
+    def _log_policy_start(self) -> None:
+        """Say how the policy starts: a fresh process (also an agent restarted mid-mission)
+        starts from the policy's initial state, zeros; a relink keeps the state it had."""
+        contract = self.maker.policy.contract
+        mode = "greedy" if self.maker.greedy else "sampled"
+        log.info("uav %d: policy (%s, %s) starts from its initial state (state_dim %d, zeros)",
+                 self.options.uav, contract.source, mode, contract.state_dim)
+        self.events.write("policy", self.clock.now(), event="start", source=contract.source, mode=mode,
+                          state_dim=contract.state_dim, state="zeros")
+
+    def _log_refusal(self, now: float, why: str) -> None:
+        """The decision guard refused the policy's decision: the vehicle holds; count and say why."""
+        self.summary.policy_refusals += 1
+        log.warning("uav %d: policy decision refused, holding: %s", self.options.uav, why)
+        self.events.write("policy", now, event="refused", step=self.summary.steps, reason=why)
 
     def _link_ok(self, telemetry: VehicleTelemetry) -> bool:
         if telemetry.link_alive:

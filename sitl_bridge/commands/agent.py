@@ -27,6 +27,8 @@ tcp://192.168.1.10:5760, udpout://10.0.0.2:14550).
 
 examples:
   swarmsearch agent --uav 0 --scenario paper --policy paper
+  swarmsearch agent --uav 0 --scenario paper --policy paper.onnx        # swarmsearch export, or any trainer
+  swarmsearch agent --uav 0 --scenario paper --policy python:my_pkg.policies:make_policy
   swarmsearch agent --uav 2 --scenario paper --policy paper --backend pymavlink --signing-key swarm.key
   swarmsearch agent --uav 0 --scenario paper --policy paper --connect serial:///dev/ttyACM0:921600 --dry-run"""
 
@@ -41,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--uav", type=int, required=True, help="this UAV's index I (0-based; MAVLink sysid I+1)")
     parser.add_argument("--scenario", default="paper", help="scenario name or .toml path (default: paper)")
     parser.add_argument("--policy", default=None,
-                        help="trained policy: shipped name or .npz path (default: the scenario's name), or 'lawnmower' "
+                        help="the policy: a shipped name or .npz path, an exported .onnx model (the onnx extra), "
+                        "or python:package.module:factory (default: the scenario's name), or 'lawnmower' "
                         "(the baseline's lanes flown through the decision path: any team size)")
     parser.add_argument("--connect", default=None, help="autopilot URL (default udpin://0.0.0.0:(14540+I))")
     parser.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
@@ -63,7 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(default: the scenario's max_steps * step_s)")
     parser.add_argument("--sampled", action="store_true",
                         help="draw actions from the policy's distribution instead of its most probable one "
-                        "(better for policies whose greedy choice loops, e.g. large: see policy/artifacts/README.md)")
+                        "(better for policies whose greedy choice loops, e.g. large: see policy/artifacts/README.md); "
+                        "default: the policy's recommended mode")
+    parser.add_argument("--greedy", action="store_true",
+                        help="take the policy's most probable action, whatever mode the policy recommends")
     parser.add_argument("--sample-seed", type=int, default=0,
                         help="seed of --sampled's draws, combined with --uav (default 0)")
     parser.add_argument("--dry-run", action="store_true",
@@ -127,15 +133,32 @@ def _install_sigterm() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_agent(agent_config_from_args(args))
+    if args.sampled and args.greedy:
+        raise ValueError("--sampled and --greedy exclude each other")
+    return run_agent(agent_config_from_args(args), mode_from_policy=not (args.sampled or args.greedy))
 
 
-def run_agent(config: AgentConfig) -> int:
-    """Load the scenario and policy, check the vehicle may be flown, build the link, bus and
-    tracker from ``config`` and fly (:class:`~sitl_bridge.agent.runner.AgentRunner`).
+def with_policy_mode(config: AgentConfig, policy: object) -> AgentConfig:
+    """``config`` flying the mode the policy recommends (its contract's ``recommended_mode``)."""
+    import dataclasses
+
+    contract = getattr(policy, "contract", None)
+    if contract is None:
+        return config
+    greedy = contract.recommended_mode == "greedy"
+    log.info("mode %s: the policy's recommended mode (--greedy / --sampled override it)",
+             "greedy" if greedy else "sampled")
+    return dataclasses.replace(config, flight=dataclasses.replace(config.flight, greedy=greedy))
+
+
+def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
+    """Load the scenario and policy (:func:`policy.runtime.loading.load_deployable_policy`:
+    checked against the scenario before anything is armed), check the vehicle may be flown,
+    build the link, bus and tracker from ``config`` and fly
+    (:class:`~sitl_bridge.agent.runner.AgentRunner`). ``mode_from_policy``: fly the policy's
+    recommended mode instead of ``config.flight.greedy`` (neither --greedy nor --sampled given).
     Returns the process exit code: 0 when the mission completed or was interrupted."""
-    from policy.runtime.numpy_runtime import PolicyRuntime
-    from sim.actions import action_set_for
+    from policy.runtime.loading import load_deployable_policy
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
     from sitl_bridge.agent.decision import safety_config_for
@@ -157,8 +180,9 @@ def run_agent(config: AgentConfig) -> int:
     if is_sweep_policy(config.policy):  # a baseline flown through the decision path (no policy file)
         policy: Any = LaneSweepPolicy(scenario, uav)
     else:
-        policy = PolicyRuntime.from_file(config.policy or scenario.name, scenario=scenario,
-                                         action_set=action_set_for(scenario.uav.action_set))
+        policy = load_deployable_policy(config.policy or scenario.name, scenario)
+    if mode_from_policy:
+        config = with_policy_mode(config, policy)
     hil.check_arm_consent(config.link.url, arm=config.hil.arm, dry_run=config.flight.dry_run,
                           force_real=config.hil.real_vehicle)
     safety = safety_config_for(scenario, config.flight.max_speed_m_s)

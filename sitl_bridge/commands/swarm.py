@@ -22,6 +22,7 @@ output). A crashed agent is reported and the others fly on. Exit code 0 on missi
 examples:
   swarmsearch swarm --scenario paper --speed 4
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
+  swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
   swarmsearch swarm --scenario large --speed 1 --out runs/large8"""
 
 log = logging.getLogger(__name__)
@@ -30,7 +31,9 @@ log = logging.getLogger(__name__)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
-    parser.add_argument("--policy", default=None, help="shipped policy name or .npz path (default: the scenario's)")
+    parser.add_argument("--policy", default=None,
+                        help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
+                        "(default: the scenario's)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
@@ -46,7 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="world-truth messages per simulated second, the report's resolution (default 10)")
     parser.add_argument("--sampled", action="store_true",
                         help="agents draw actions from the policy's distribution instead of the greedy choice, "
-                        "seeded from --seed and their UAV index")
+                        "seeded from --seed and their UAV index (default: the policy's recommended mode)")
+    parser.add_argument("--greedy", action="store_true",
+                        help="agents take the policy's most probable action, whatever mode it recommends")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
 
 
@@ -66,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
                          out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
-                         sampled=args.sampled)
+                         sampled=args.sampled, greedy=args.greedy)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

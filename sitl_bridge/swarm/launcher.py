@@ -73,6 +73,7 @@ class SwarmConfig:
     stop_grace_s: float = 5.0
     agent_extra_args: tuple[str, ...] = ()
     sampled: bool = False
+    greedy: bool = False
 
 
 @dataclass
@@ -94,15 +95,19 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     """Resolve and load the policy here, so a wrong one fails before anything starts;
     returns its path (the agents load the same file), or the name of the deployed lawnmower."""
     from policy.runtime.artifact import resolve_policy_path
-    from policy.runtime.numpy_runtime import PolicyRuntime
-    from sim.actions import action_set_for
+    from policy.runtime.loading import load_deployable_policy, policy_kind
     from sitl_bridge.agent.sweep_policy import is_sweep_policy
 
     if is_sweep_policy(config.policy):
         return str(config.policy)
-    path = resolve_policy_path(config.policy or scenario.name)
-    PolicyRuntime.from_file(path, scenario=scenario, action_set=action_set_for(scenario.uav.action_set))
-    return str(path)
+    spec = config.policy or scenario.name
+    kind = policy_kind(spec)
+    if kind == "npz":
+        spec = str(resolve_policy_path(spec))
+    elif kind == "onnx":
+        spec = str(Path(spec).resolve())
+    load_deployable_policy(spec, scenario)  # .npz, .onnx or python:...: the agents load the same
+    return spec
 
 
 def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
@@ -133,8 +138,19 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
-        sample_seed=config.seed if config.sampled else None, extra=config.agent_extra_args),
+        sample_seed=config.seed if config.sampled else None,
+        extra=(*_mode_args(config), *config.agent_extra_args)),
         verbose=config.agent_verbose)
+
+
+def _mode_args(config: SwarmConfig) -> tuple[str, ...]:
+    """The agents' mode: --sampled (from ``sample_seed``), --greedy, or neither: the policy's
+    recommended mode, seeded from the swarm's seed should that be sampling."""
+    if config.sampled and config.greedy:
+        raise ValueError("--sampled and --greedy exclude each other")
+    if config.greedy:
+        return ("--greedy",)
+    return () if config.sampled else ("--sample-seed", str(config.seed))
 
 
 class _StopFlag:
