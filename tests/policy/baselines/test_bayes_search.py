@@ -191,3 +191,11 @@ def test_bayes_search_finds_the_static_targets_of_paper_random() -> None:
     assert s["success_rate"] >= 0.9, s
     assert s["collisions_per_episode"] == 0.0 and s["border_crossings_per_episode"] == 0.0
     assert s["mean_steps_to_find_all"] < scenario.episode.time_limit_steps / 2
+
+
+@pytest.mark.parametrize("action_set", ["continuous", "paper5"])
+def test_bayes_search_works_with_every_action_set(action_set: str) -> None:
+    scenario = scenario_with("paper-random", uav={"action_set": action_set})
+    s = evaluate(scenario, lambda: get_baseline("bayes-search", scenario, 0), 16, 0, n_envs=16).summary
+    assert s["success_rate"] >= 0.8, s
+    assert s["collisions_per_episode"] == 0.0 and s["reflexes_per_episode"] == 0.0
