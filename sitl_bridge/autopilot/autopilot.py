@@ -6,7 +6,9 @@ gets back a :class:`Guidance` (what the controller should fly); messages the aut
 wants sent (STATUSTEXT) go to :attr:`Autopilot.outbox`.
 
 Frames: local NED metres around the world origin; ``home_ned_m`` is where this vehicle
-started, on the ground.
+started, on the ground. What the vehicle calls its local frame on the wire (LOCAL_POSITION_NED,
+HOME_POSITION x/y/z, SET_POSITION_TARGET_LOCAL_NED) is the world frame moved by
+:attr:`Autopilot.local_origin_ned_m`, the world NED point of its estimator's origin.
 """
 
 from __future__ import annotations
@@ -39,8 +41,9 @@ LANDED_LANDING = mavlink.MAV_LANDED_STATE_LANDING
 
 @dataclass
 class AutopilotConfig:
-    """Fixed facts of one vehicle: MAVLink ids, where it starts, when it is ready, and the
-    dialect its MAVLink edge speaks (modes on the wire, HEARTBEAT identity)."""
+    """Fixed facts of one vehicle: MAVLink ids, where it starts, when it is ready, the
+    dialect its MAVLink edge speaks (modes on the wire, HEARTBEAT identity) and where its local
+    frame's origin is at boot (world NED m; PX4: where the estimator started)."""
 
     sysid: int
     home_ned_m: tuple[float, float, float]
@@ -50,6 +53,7 @@ class AutopilotConfig:
     fence_min_ned_m: tuple[float, float, float] = (-math.inf, -math.inf, -math.inf)
     fence_max_ned_m: tuple[float, float, float] = (math.inf, math.inf, math.inf)
     dialect: Dialect = PX4
+    local_origin_ned_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -89,6 +93,21 @@ class Autopilot:
         # kept across reboots, as PX4 keeps them in its dataman storage
         self.mission_run: MissionRun | None = None
         self.geofence = Geofence()
+        self.local_origin_ned_m = config.local_origin_ned_m
+
+    def to_local(self, world_ned_m: tuple[float, float, float]) -> tuple[float, float, float]:
+        """A world NED point (m) in this vehicle's local frame."""
+        o = self.local_origin_ned_m
+        return (world_ned_m[0] - o[0], world_ned_m[1] - o[1], world_ned_m[2] - o[2])
+
+    def set_local_origin(self, origin_ned_m: tuple[float, float, float]) -> bool:
+        """SET_GPS_GLOBAL_ORIGIN: move the local frame's origin (world NED m). As PX4's EKF2
+        (``src/modules/ekf2/EKF2.cpp``, ``EKF2::Run``, ``VEHICLE_CMD_SET_GPS_GLOBAL_ORIGIN``) only
+        while not in the air; False when refused."""
+        if self.state.airborne:
+            return False
+        self.local_origin_ned_m = origin_ned_m
+        return True
 
     # ------------------------------------------------------------------ status
 

@@ -44,16 +44,20 @@ HOT_CLASSES = {msgid: mavlink.mavlink_map[msgid] for msgid in HOT_DTYPES}
 
 class TelemetrySnapshot:
     """The batch at one tick, converted for encoding: lists indexed by vehicle, and the
-    payloads of the 50 Hz streams for all vehicles (:meth:`payload`)."""
+    payloads of the 50 Hz streams for all vehicles (:meth:`payload`). ``local_origins_ned_m``
+    ((n, 3) world NED m, default all zero) moves each vehicle's LOCAL_POSITION_NED into its own
+    local frame; the geodetic position is the world's."""
 
-    def __init__(self, batch: MulticopterBatch, origin: GeoOrigin, now_s: float = 0.0) -> None:
+    def __init__(self, batch: MulticopterBatch, origin: GeoOrigin, now_s: float = 0.0,
+                 local_origins_ned_m: np.ndarray | None = None) -> None:
         pos, vel = batch.pos_ned_m, batch.vel_ned_m_s
         geo = origin.ned_to_geodetic(pos)
+        local = pos if local_origins_ned_m is None else pos - local_origins_ned_m
         roll, pitch = batch.roll_pitch_rad()
         yaw = batch.yaw_rad
         quat = euler_to_quaternion(roll, pitch, yaw)
         self._n, self._boot_ms = pos.shape[0], int(now_s * 1000.0) & 0xFFFFFFFF
-        self._arrays = {"pos": pos, "vel": vel, "rpy": np.stack((roll, pitch, yaw), axis=1),
+        self._arrays = {"pos": local, "vel": vel, "rpy": np.stack((roll, pitch, yaw), axis=1),
                         "yawspeed": batch.yaw_rate_rad_s, "q": quat}
         self._blobs: dict[int, bytes] = {}
         lat_e7, lon_e7 = np.rint(geo[:, 0] * 1e7).astype(np.int64), np.rint(geo[:, 1] * 1e7).astype(np.int64)
@@ -67,7 +71,7 @@ class TelemetrySnapshot:
         self.vx_cm, self.vy_cm, self.vz_cm = (vel_cm[:, k].tolist() for k in range(3))
         self.hdg_cdeg = hdg_cdeg.tolist()
         self.ground_speed_m_s = np.hypot(vel[:, 0], vel[:, 1]).tolist()
-        self.x, self.y, self.z = (pos[:, k].tolist() for k in range(3))
+        self.x, self.y, self.z = (local[:, k].tolist() for k in range(3))
         self.vx, self.vy, self.vz = (vel[:, k].tolist() for k in range(3))
         self.roll, self.pitch, self.yaw = roll.tolist(), pitch.tolist(), yaw.tolist()
         self.yawspeed = batch.yaw_rate_rad_s.tolist()
@@ -116,7 +120,7 @@ class MessageBuilder:
             tm.ATTITUDE_QUATERNION: self.attitude_quaternion, tm.LOCAL_POSITION_NED: self.local_position_ned,
             tm.GLOBAL_POSITION_INT: self.global_position_int, tm.VFR_HUD: self.vfr_hud,
             tm.BATTERY_STATUS: self.battery_status, tm.HOME_POSITION: self.home_position,
-            tm.EXTENDED_SYS_STATE: self.extended_sys_state,
+            tm.EXTENDED_SYS_STATE: self.extended_sys_state, tm.GPS_GLOBAL_ORIGIN: self.gps_global_origin,
             mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
         }
 
@@ -204,10 +208,18 @@ class MessageBuilder:
         if not self.ap.is_ready(now_s):
             return None
         lat, lon, alt = self._home_geo
-        n, e, d = self.ap.config.home_ned_m
+        n, e, d = self.ap.to_local(self.ap.config.home_ned_m)
         return mavlink.MAVLink_home_position_message(
             round(lat * 1e7), round(lon * 1e7), round(alt * 1000), n, e, d, [1.0, 0.0, 0.0, 0.0],
             0.0, 0.0, 0.0, int(now_s * 1e6))
+
+    def gps_global_origin(self, snap: TelemetrySnapshot, now_s: float) -> mavlink.MAVLink_message | None:
+        """Where the vehicle's local frame has its origin (none before the estimator is up)."""
+        if not self.ap.is_ready(now_s):
+            return None
+        lat, lon, alt = self.origin.ned_to_geodetic_scalar(*self.ap.local_origin_ned_m)
+        return mavlink.MAVLink_gps_global_origin_message(round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                                                         int(now_s * 1e6))
 
     def extended_sys_state(self, snap: TelemetrySnapshot, now_s: float) -> mavlink.MAVLink_message:
         return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, self.ap.landed_state())

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -56,6 +57,7 @@ class VehicleHandler:
             "COMMAND_INT": self._command_int,
             "SET_POSITION_TARGET_LOCAL_NED": self._setpoint,
             "SET_MODE": self._set_mode,
+            "SET_GPS_GLOBAL_ORIGIN": self._set_gps_global_origin,
             "PARAM_REQUEST_LIST": self._param_request_list,
             "PARAM_REQUEST_READ": self._param_request_read,
             "PARAM_SET": self._param_set,
@@ -117,12 +119,29 @@ class VehicleHandler:
         kin = self.ap.state.last_kin
         pos, yaw = (kin.pos_ned_m, kin.yaw_rad) if kin is not None else ((0.0, 0.0, 0.0), 0.0)
         try:
-            setpoint = parse_local_ned(msg, pos, yaw)
+            setpoint = parse_local_ned(msg, self.ap.to_local(pos), yaw)
         except SetpointRejectedError as exc:
             self.rejects["invalid_value"] += 1
             log.debug("vehicle %d: setpoint rejected: %s", self.sysid, exc)
             return
-        self.ap.on_setpoint(setpoint, now_s)
+        origin = self.ap.local_origin_ned_m  # the vehicle's local frame -> the world's
+        world = tuple(p + o for p, o in zip(setpoint.pos_ned_m, origin, strict=True))
+        self.ap.on_setpoint(replace(setpoint, pos_ned_m=world), now_s)
+
+    def _set_gps_global_origin(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        """SET_GPS_GLOBAL_ORIGIN: as PX4's ``MavlinkReceiver::handle_message_set_gps_global_origin``
+        (only for this system id, answered with GPS_GLOBAL_ORIGIN); the origin moves unless in
+        the air (:meth:`Autopilot.set_local_origin`). A latitude, longitude or altitude that is
+        no place is refused and counted."""
+        if msg.target_system != self.sysid:
+            self.ignored["other_system"] += 1
+            return
+        lat, lon, alt = msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0 and -1000.0 <= alt <= 10000.0):
+            self.rejects["invalid_value"] += 1
+        elif not self.ap.set_local_origin(tuple(self.origin.geodetic_to_ned((lat, lon, alt)).tolist())):
+            self.rejects["origin_in_air"] += 1
+        self.deferred_requests.append(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
 
     def _set_mode(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if msg.target_system not in (0, self.sysid):

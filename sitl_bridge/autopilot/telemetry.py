@@ -3,8 +3,9 @@ otherwise with SET_MESSAGE_INTERVAL.
 
 Times are simulated seconds. Default rates (Hz): position and attitude (GLOBAL_POSITION_INT,
 LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION) 50; SYS_STATUS, EXTENDED_SYS_STATE,
-GPS_RAW_INT 5; HEARTBEAT, HOME_POSITION, BATTERY_STATUS, SYSTEM_TIME 1. VFR_HUD is available
-but off until asked for. Message building lives in :mod:`.messages`.
+GPS_RAW_INT 5; HEARTBEAT, HOME_POSITION, BATTERY_STATUS, SYSTEM_TIME 1; GPS_GLOBAL_ORIGIN 0.1
+(ours; PX4 also answers SET_GPS_GLOBAL_ORIGIN with it). VFR_HUD is available but off until asked
+for. Message building lives in :mod:`.encoders`.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ VFR_HUD = mavlink.MAVLINK_MSG_ID_VFR_HUD
 BATTERY_STATUS = mavlink.MAVLINK_MSG_ID_BATTERY_STATUS
 HOME_POSITION = mavlink.MAVLINK_MSG_ID_HOME_POSITION
 EXTENDED_SYS_STATE = mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+GPS_GLOBAL_ORIGIN = mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
 
 #: msgid -> default rate in Hz (0: available, off by default).
 DEFAULT_RATES_HZ: dict[int, float] = {
@@ -39,6 +41,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     HOME_POSITION: 1.0,
     BATTERY_STATUS: 1.0,
     SYSTEM_TIME: 1.0,
+    GPS_GLOBAL_ORIGIN: 0.1,
     VFR_HUD: 0.0,
 }
 

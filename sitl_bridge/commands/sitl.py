@@ -77,6 +77,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink 2 signing key file (from swarmsearch keygen): sign and require signatures")
     parser.add_argument("--signing-state", type=Path, default=None,
                         help="signing timestamp state file (default: KEY.sitl.state next to the key)")
+    parser.add_argument("--origin", choices=("per-vehicle", "scenario"), default="per-vehicle",
+                        help="where each vehicle's local NED frame has its origin: its own start, as a real PX4 "
+                        "(default), or the scenario's corner for all (LOCAL_POSITION_NED in world metres)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--stats-json", type=Path, default=None, help="write run statistics here on exit")
     add_zenoh_arguments(parser)
@@ -151,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
     signing_key, signing_state = _signing(args)
     config = ServerConfig(
         fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain,
+                          origin=args.origin,
                           autopilot=args.autopilot),
         speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
         target_host=args.target_host, base_port=args.base_port,

@@ -2,7 +2,9 @@
 
 No sockets and no clock: :meth:`Fleet.step` advances everything by ``dt_s`` simulated
 seconds. Frames: local NED metres around the world origin (the scenario's home); vehicle i
-starts on the ground below the scenario's start i (extra vehicles on a lattice).
+starts on the ground below the scenario's start i (extra vehicles on a lattice). What each
+vehicle reports as its own local frame has its origin at its start (``origin="per-vehicle"``,
+as PX4) or at the world origin (``"scenario"``).
 
 Per step: each autopilot reads its kinematics and says what to fly; the batched controller
 turns position targets into velocity setpoints; the dynamics advance; positions are
@@ -77,16 +79,27 @@ def separation_contacts(pos_ned_m: np.ndarray, separation_m: float) -> np.ndarra
     return d <= separation_m
 
 
+#: Where each vehicle's local NED frame has its origin: its own start (as a real PX4, whose
+#: estimator starts where the vehicle is) or the scenario's world origin for all.
+ORIGINS = ("per-vehicle", "scenario")
+
+
 @dataclass(frozen=True)
 class FleetConfig:
     """n_vehicles of ``scenario``; ready_after_s: simulated boot time before arming is
-    allowed; battery_drain_pct_per_min: charge used per minute with motors on (0: none)."""
+    allowed; battery_drain_pct_per_min: charge used per minute with motors on (0: none);
+    origin: one of :data:`ORIGINS`."""
 
     scenario: Scenario
     n_vehicles: int
     ready_after_s: float = 1.0
     battery_drain_pct_per_min: float = 0.0
     autopilot: str = "px4"  # the personality (sitl_bridge.sitl.personalities): "px4" or "ardupilot"
+    origin: str = "per-vehicle"
+
+    def __post_init__(self) -> None:
+        if self.origin not in ORIGINS:
+            raise ValueError(f"origin must be one of {ORIGINS}, got {self.origin!r}")
 
 
 class Fleet:
@@ -114,15 +127,20 @@ class Fleet:
         home = tuple(self.starts_ned_m[i].tolist())
         ready_s = boot_s + self.config.ready_after_s
         personality = personality_named(self.config.autopilot)
+        local_origin = (home[0], home[1], 0.0) if self.config.origin == "per-vehicle" else (0.0, 0.0, 0.0)
         cfg = AutopilotConfig(sysid=i + 1, home_ned_m=home, ready_after_s=ready_s,  # type: ignore[arg-type]
                               fence_min_ned_m=tuple(self.fence_min.tolist()),  # type: ignore[arg-type]
                               fence_max_ned_m=tuple(self.fence_max.tolist()),  # type: ignore[arg-type]
-                              dialect=personality.dialect)
+                              dialect=personality.dialect, local_origin_ned_m=local_origin)
         return personality.autopilot(cfg, personality.param_table(personality.specs(i + 1, float(-self.fence_min[2]))))
 
     @property
     def n(self) -> int:
         return len(self.autopilots)
+
+    def local_origins_ned_m(self) -> np.ndarray:
+        """(n, 3) world NED metres of each vehicle's local frame origin."""
+        return np.array([ap.local_origin_ned_m for ap in self.autopilots], dtype=np.float64)
 
     def step(self, now_s: float, dt_s: float) -> None:
         """Advance every vehicle from ``now_s`` by ``dt_s`` simulated seconds."""
@@ -205,6 +223,7 @@ class Fleet:
                 fresh = self._make_autopilot(i, boot_s=now_s)
                 fresh.params = ap.params  # parameters survive a reboot
                 ap.state, ap.config = fresh.state, fresh.config
+                ap.local_origin_ned_m = fresh.local_origin_ned_m  # the estimator starts again here
                 ap.boots += 1
                 self.batch.pos_ned_m[i] = self.starts_ned_m[i]
                 self.batch.vel_ned_m_s[i] = 0.0

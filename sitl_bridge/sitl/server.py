@@ -165,7 +165,8 @@ class SitlServer:
         except OSError:
             self.close()
             raise
-        self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin)
+        self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin,
+                                           local_origins_ned_m=self.fleet.local_origins_ned_m())
         self.wall_start_s: float | None = None
 
     def _signing_session(self) -> SigningSession | None:
@@ -277,7 +278,8 @@ class SitlServer:
         now = self.sim_time_s
         if self.publisher is not None:
             self.publisher.on_tick(now, self.swarm_stamp_s(), self.fleet)
-        snap = self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin, now)
+        snap = self._snapshot = TelemetrySnapshot(self.fleet.batch, self.fleet.origin, now,
+                                                  self.fleet.local_origins_ned_m())
         unix_us = self.unix_us()
         battery = self.fleet.battery_pct.tolist()
         for vio in self.vehicles:

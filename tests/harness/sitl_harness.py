@@ -45,8 +45,9 @@ class FleetHarness:
     by the vehicle's real frame decoder: the autopilot logic without sockets or clock."""
 
     def __init__(self, n: int = 1, scenario: Scenario | None = None, world: WorldTruth | None = None,
-                 ready_after_s: float = 1.0, dt_s: float = 0.01) -> None:
-        self.fleet = Fleet(FleetConfig(scenario or load_scenario("paper"), n, ready_after_s=ready_after_s), world)
+                 ready_after_s: float = 1.0, dt_s: float = 0.01, origin: str = "scenario") -> None:
+        self.fleet = Fleet(FleetConfig(scenario or load_scenario("paper"), n, ready_after_s=ready_after_s,
+                                       origin=origin), world)
         self.now_s, self.dt_s = 0.0, dt_s
         self.handlers = []
         for i, ap in enumerate(self.fleet.autopilots):
@@ -128,9 +129,10 @@ class FleetHarness:
 def running_sitl(target_ports: list[int], speed: float = 1.0, scenario: Scenario | None = None,
                  **config: Any) -> Iterator[SitlServer]:
     """A real server on loopback in a thread, vehicle i sending to ``target_ports[i]``;
-    always stopped and closed."""
-    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min", "autopilot"}
-    fleet_kw = {k: config.pop(k) for k in list(config) if k in fleet_keys}
+    always stopped and closed. Vehicles share the scenario's local origin unless ``origin``
+    says ``"per-vehicle"`` (the CLI's default)."""
+    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min", "autopilot", "origin"}
+    fleet_kw = {"origin": "scenario"} | {k: config.pop(k) for k in list(config) if k in fleet_keys}
     fleet = FleetConfig(scenario or load_scenario("paper"), len(target_ports), **fleet_kw)
     server = SitlServer(ServerConfig(fleet, speed=speed, bind_host="127.0.0.1", bind_base_port=0,
                                      target_ports=tuple(target_ports), **config))
