@@ -87,6 +87,10 @@ def _track_air_ground(ap: Autopilot, kin: Kinematics, now_s: float) -> None:
 
 
 def _auto_disarm(ap: Autopilot, now_s: float) -> None:
+    """PX4's auto-disarm (``src/modules/commander/Commander.cpp``, the ``_auto_disarm_landed``
+    hysteresis): COM_DISARM_LAND seconds landed after a takeoff since arming, else
+    COM_DISARM_PRFLT seconds since arming without one (<= 0 off). A takeoff command switches
+    to Takeoff and climbs at once, so it never waits on the pad for this timer."""
     s, p = ap.state, ap.params
     if not s.armed or s.airborne:
         return
