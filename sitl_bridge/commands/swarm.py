@@ -53,6 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--greedy", action="store_true",
                         help="agents take the policy's most probable action, whatever mode it recommends")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
+    parser.add_argument("--web", action="store_true",
+                        help="also serve the live 3D page (swarmsearch web) on loopback and print its address")
+    parser.add_argument("--port", type=int, default=8765, help="with --web: the page's TCP port (default 8765; "
+                        "0 picks a free one)")
 
 
 def _ms(value: float | None) -> str:
@@ -71,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
                          out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
-                         sampled=args.sampled, greedy=args.greedy)
+                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

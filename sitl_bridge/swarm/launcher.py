@@ -44,6 +44,8 @@ from sitl_bridge.swarm.progress import ProgressDisplay
 from sitl_bridge.swarm.realtime import real_time_figures, setpoint_rate_hz
 from sitl_bridge.swarm.tlogs import read_tlog
 from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
+from sitl_bridge.web.live import LivePage
+from sitl_bridge.web.scenario_box import scenario_box_m
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +76,9 @@ class SwarmConfig:
     agent_extra_args: tuple[str, ...] = ()
     sampled: bool = False
     greedy: bool = False
+    #: the live browser page (sitl_bridge.web): None for none, else its TCP port on web_host (0: a free one)
+    web_port: int | None = None
+    web_host: str = "127.0.0.1"
 
 
 @dataclass
@@ -264,6 +269,7 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
         with contextlib.suppress(FileNotFoundError):
             (out / stale).unlink()
     swarm_id = f"swarm-{uuid.uuid4().hex[:12]}"
+    page = LivePage(config.web_host, config.web_port) if config.web_port is not None else None  # port in use: here
     base_port = PX4_BASE_PORT if config.px4_ports else free_udp_block(n, "127.0.0.1")
     timeout_s = config.timeout_s if config.timeout_s is not None else default_timeout_s(scenario, config.speed)
     recorder = WorldRecorder(out / "world.jsonl")
@@ -278,6 +284,9 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
           f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub} --scenario {config.scenario}",
           flush=True)
+    if page is not None:
+        page.start(watcher, box_m=scenario_box_m(config.scenario), clock_origin_s=epoch, endpoints=hub)
+        print(f"swarmsearch swarm: watch in a browser: {page.url}", flush=True)  # noqa: T201
     try:
         with ProcessGroupSet() as children, _StopFlag() as stop:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
@@ -292,6 +301,8 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
             children.stop([a for a in agents if a.poll() is None], grace_s=config.stop_grace_s)
             children.stop([server], grace_s=config.stop_grace_s)
     finally:
+        if page is not None:
+            page.close()
         watcher.close()
         recorder.close()
     run_info.update(stop_reason=state.stop_reason, wall_s_total=time.monotonic() - wall0,

@@ -107,6 +107,10 @@ class HeadlessPage:
                 return reply["result"]
         raise TimeoutError(f"{method}: no reply in 30 s")
 
+    def navigate(self, url: str) -> None:
+        """Open ``url`` in the page (returns once the navigation is committed)."""
+        self.command("Page.navigate", url=url)
+
     def evaluate(self, expression: str) -> Any:
         """The value of a JavaScript expression in the page (JSON-able values only)."""
         result = self.command("Runtime.evaluate", expression=expression, returnByValue=True)
@@ -118,10 +122,14 @@ class HeadlessPage:
         """The text of the element with ``element_id`` ("" when there is none)."""
         return str(self.evaluate(f"(document.getElementById({element_id!r}) || {{}}).textContent || ''"))
 
-    def screenshot(self, path: Path | None = None, scale: float = 1.0) -> bytes:
-        """A PNG of the viewport, ``scale`` times its CSS size (also written to ``path`` if given)."""
-        size = self.evaluate("[window.innerWidth, window.innerHeight]")
-        clip = {"x": 0, "y": 0, "width": size[0], "height": size[1], "scale": scale}
+    def screenshot(self, path: Path | None = None, scale: float = 1.0,
+                   region: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 1.0)) -> bytes:
+        """A PNG of the viewport, or of ``region`` (x0, y0, x1, y1 as fractions of it), at
+        ``scale`` times its CSS size (also written to ``path`` if given)."""
+        width, height = self.evaluate("[window.innerWidth, window.innerHeight]")
+        x0, y0, x1, y1 = region
+        clip = {"x": x0 * width, "y": y0 * height, "width": (x1 - x0) * width, "height": (y1 - y0) * height,
+                "scale": scale}
         png = base64.b64decode(self.command("Page.captureScreenshot", format="png", clip=clip)["data"])
         if path is not None:
             Path(path).write_bytes(png)

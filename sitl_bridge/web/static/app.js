@@ -153,8 +153,9 @@ function uavFailed(uav) {
   const team = state.team[uav];
   if (!team) return false;  // never heard from: shown as (silent), not as failed
   if (team.status === 'failsafe') return true;
-  const settled = team.status === 'done' || team.status === 'landing' || team.mission_complete;
-  return !settled && silentMs(uav) > SILENT_AFTER_MS;
+  // A searching UAV publishes every decision step; one that is starting (taking off), holding,
+  // done or landing may be quiet for long.
+  return team.status === 'searching' && !team.mission_complete && silentMs(uav) > SILENT_AFTER_MS;
 }
 
 function drawWorld(world) {
