@@ -77,6 +77,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="MAVLink 2 signing key file (from swarmsearch keygen): sign and require signatures")
     parser.add_argument("--signing-state", type=Path, default=None,
                         help="signing timestamp state file (default: KEY.sitl.state next to the key)")
+    parser.add_argument("--serial-pty", action="store_true",
+                        help="also expose every vehicle on a pseudo-terminal (its /dev/pts path is printed), as a "
+                        "flight controller's serial port: connect with serial:///dev/pts/N:BAUD")
+    parser.add_argument("--serial-baud", type=int, default=57600,
+                        help="with --serial-pty: bytes pass at BAUD/10 per second each way (default 57600, a "
+                        "telemetry radio; 921600 for USB)")
     parser.add_argument("--origin", choices=("per-vehicle", "scenario"), default="per-vehicle",
                         help="where each vehicle's local NED frame has its origin: its own start, as a real PX4 "
                         "(default), or the scenario's corner for all (LOCAL_POSITION_NED in world metres)")
@@ -161,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,
         tlog_dir=args.tlog_dir, clock_epoch_unix_s=args.clock_epoch,
         signing_key=signing_key, signing_state_path=signing_state,
+        serial_baud=args.serial_baud if args.serial_pty else None,
     )
     feed, publisher = _open_feed(args, world, radar_rng)
     try:
@@ -175,6 +182,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"swarmsearch sitl: {n} {args.autopilot} vehicles of scenario '{scenario.name}' at speed {args.speed:g}; "  # noqa: T201
           f"vehicle 1 (sysid 1) on udp {local[0][0]}:{local[0][1]} -> "
           f"{args.target_host}:{args.base_port}{' (MAVLink 2 signed)' if signing_key else ''}", flush=True)
+    for vio in server.vehicles:
+        for link in vio.links[1:]:
+            if hasattr(link, "device"):
+                print(f"swarmsearch sitl: vehicle {vio.ap.config.sysid} serial port {link.device} at "  # noqa: T201
+                      f"{args.serial_baud} baud", flush=True)
     wall0, cpu0 = time.monotonic(), time.process_time()
     try:
         server.serve(args.duration)

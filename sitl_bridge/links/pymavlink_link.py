@@ -41,6 +41,7 @@ from sitl_bridge.links.base import (
 from sitl_bridge.links.pymavlink_commands import CommandChannel
 from sitl_bridge.links.pymavlink_io import MavlinkIO
 from sitl_bridge.links.state import LinkMonitor, TelemetryStore
+from sitl_bridge.links.stream_budget import interval_us, stream_rates_hz
 from sitl_bridge.mavlink.dialects import PX4, AltitudeReference, Dialect, ParamRole, dialect_for
 from sitl_bridge.mavlink.urls import LinkUrl
 
@@ -117,9 +118,9 @@ class PymavlinkLink(AutopilotLink):
     def _request_streams(self) -> None:
         commands = self._require_commands()
         commands.send_long(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION)
-        rates_hz = self._dialect.stream_rates_hz
+        rates_hz = stream_rates_hz(self.url, self._dialect)  # fewer, slower streams on a slow serial line
         for msgid, rate_hz in rates_hz.items():
-            commands.send_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / rate_hz)
+            commands.send_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, interval_us(rate_hz))
         if mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE not in rates_hz and "EXTENDED_SYS_STATE" not in self._seen:
             commands.send_long(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                                1e6 / EXTENDED_SYS_STATE_HZ)

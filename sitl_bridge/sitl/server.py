@@ -40,6 +40,7 @@ from sitl_bridge.mavlink.tlog import TlogWriter
 from sitl_bridge.sitl.fleet import Fleet, FleetConfig, WorldTruth
 from sitl_bridge.sitl.pacing_clock import Clock, SystemClock
 from sitl_bridge.sitl.personalities import personality_of
+from sitl_bridge.sitl.serial_pty import SerialPtyLink
 from sitl_bridge.sitl.udp_link import MAX_DATAGRAM_BYTES, UdpLink
 
 if TYPE_CHECKING:
@@ -78,6 +79,8 @@ class ServerConfig:
     clock_epoch_unix_s: float | None = None
     signing_key: bytes | None = field(default=None, repr=False)
     signing_state_path: Path | None = None
+    #: also expose every vehicle on a pseudo-terminal paced at this baud rate (sitl.serial_pty); None: no
+    serial_baud: int | None = None
 
     def __post_init__(self) -> None:
         if not 0.01 <= self.speed <= 100.0:
@@ -117,6 +120,10 @@ class VehicleIO:
         if config.gcs is not None:
             gcs_port = config.gcs_bind_base_port + index if config.gcs_bind_base_port else 0
             self._add_link("gcs", (config.bind_host, gcs_port), config.gcs)
+        if config.serial_baud:
+            serial = SerialPtyLink(f"vehicle{ap.config.sysid}-serial", config.serial_baud)
+            self.links.append(serial)  # type: ignore[arg-type]
+            self.decoders[serial.fileno()] = FrameDecoder(self.signing)
         if config.tlog_dir is not None:
             self.tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle{ap.config.sysid}.tlog")
 

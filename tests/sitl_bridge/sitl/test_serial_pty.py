@@ -1,0 +1,82 @@
+"""A vehicle over a serial line, as on hardware: the server's pseudo-terminal paced at a
+baud rate, flown with the pymavlink link over ``serial:///dev/pts/N:BAUD``; the streams the
+link asks for fit the line (bytes per second measured each way)."""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_bridge.links import ensure_airborne, open_link
+from sitl_bridge.links.stream_budget import SLOW_LINK_RATES_HZ, downlink_bytes_per_s
+from sitl_bridge.sitl.serial_pty import SerialPtyLink, frame_length
+from tests.harness.ports import free_udp_port
+from tests.harness.sitl_harness import running_sitl
+from tests.harness.waiting import wait_until
+
+log = logging.getLogger(__name__)
+pytestmark = [pytest.mark.network, pytest.mark.timeout(240)]
+
+
+def test_the_pty_paces_bytes_at_the_baud_rate_and_cuts_the_stream_into_frames():
+    link = SerialPtyLink("test", 9600)  # 960 bytes/s
+    client = os.open(link.device, os.O_RDWR | os.O_NOCTTY)
+    try:
+        link.send(b"\xaa" * 480)
+        t0 = time.monotonic()
+        got = b""
+        while len(got) < 480 and time.monotonic() - t0 < 5:
+            got += os.read(client, 480)
+        took = time.monotonic() - t0
+        assert got == b"\xaa" * 480 and 0.35 <= took <= 1.5  # half a second of the line's capacity
+        link.send(b"\xbb" * 2000)  # more than QUEUE_SECONDS of capacity: dropped whole
+        assert link.bytes_dropped == 2000
+        heartbeat = bytes(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 255, 190)))
+        assert frame_length(heartbeat, 0) == len(heartbeat)
+        os.write(client, b"junk" + heartbeat + heartbeat[:5])
+        frames = wait_until(lambda: [f for f, _ in link.receive()] or None, 3.0, "the frames")
+        while len(frames) < 2:
+            frames += [f for f, _ in link.receive()]
+        assert frames[:2] == [b"junk", heartbeat]  # the garbage for the decoder to count, then the frame
+        os.write(client, heartbeat[5:])
+        assert wait_until(lambda: [f for f, _ in link.receive()], 3.0) == [heartbeat]  # completed later
+    finally:
+        os.close(client)
+        link.close()
+
+
+@pytest.mark.parametrize("baud", [57600, 921600])
+def test_pymavlink_flies_over_the_serial_line_within_its_bandwidth(baud: int):
+    port = free_udp_port()
+    with running_sitl([port], speed=1.0, serial_baud=baud) as server:  # real time: bytes/s as on hardware
+        serial = server.vehicles[0].links[-1]
+        assert isinstance(serial, SerialPtyLink)
+        link = open_link("pymavlink", f"serial://{serial.device}:{baud}", connect_timeout_s=15)
+        try:
+            link.wait_healthy(20)
+            ensure_airborne(link, altitude_m=10.0)
+            sent0, received0, t0 = serial.bytes_sent, serial.bytes_received, time.monotonic()
+            dropped0 = serial.bytes_dropped  # PX4's default streams overflow the radio until the link's requests land
+            link.start_offboard((3.0, 0.0, 0.0))
+            time.sleep(4.0)
+            wall = time.monotonic() - t0
+            down, up = (serial.bytes_sent - sent0) / wall, (serial.bytes_received - received0) / wall
+            log.warning("serial %d baud: vehicle->agent %.0f B/s, agent->vehicle %.0f B/s, dropped %d bytes",
+                        baud, down, up, serial.bytes_dropped)
+            north = link.telemetry().position_ned_m[0]
+            assert link.telemetry().velocity_ned_m_s[0] == pytest.approx(3.0, abs=0.5)
+            capacity = baud / 10
+            assert down < 0.5 * capacity and up < 0.5 * capacity  # the requested streams fit the line
+            assert up > 500  # 20 Hz setpoints are getting through
+            assert serial.bytes_dropped == dropped0  # nothing dropped while flying
+            if baud < 460_800:
+                assert downlink_bytes_per_s(SLOW_LINK_RATES_HZ) < 0.25 * capacity
+            link.hold()
+            link.land(timeout_s=60)
+            assert link.telemetry().position_ned_m[0] > north - 1.0
+        finally:
+            link.close()
