@@ -70,8 +70,7 @@ def _set_mode(h: VehicleHandler, c: Command, now_s: float) -> int:
     autopilot ignores param1 (every client sets the flag)."""
     mode = mode_from_set_mode(c.params[1], c.params[2], h.ap.config.dialect)
     if mode is None:
-        if not _finite(c.params[1], c.params[2]):
-            h.rejects["invalid_value"] += 1
+        h.rejects["invalid_value" if not _finite(c.params[1], c.params[2]) else "unknown_mode"] += 1
         return UNSUPPORTED
     return h.ap.set_mode(mode, now_s)
 

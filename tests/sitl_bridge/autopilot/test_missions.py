@@ -226,3 +226,12 @@ def test_takeoff_below_the_current_altitude_stays_there():
     assert "Already higher than takeoff altitude" in h.ap().state.texts
     h.run_until(lambda: h.custom_mode() == PX4_HOLD, 10.0)
     assert -h.pos()[2] == pytest.approx(6.0, abs=0.3)
+
+
+def test_unknown_mode_numbers_are_unsupported_and_counted():
+    h = FleetHarness()
+    h.run(1.1)
+    assert h.set_mode(99, 0) == mavlink.MAV_RESULT_UNSUPPORTED
+    assert h.set_mode(4, 42) == mavlink.MAV_RESULT_UNSUPPORTED
+    assert h.handlers[0].rejects["unknown_mode"] == 2
+    assert h.custom_mode() == PX4_HOLD
