@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 
 def add_page_arguments(parser: argparse.ArgumentParser) -> None:
     """--host and --port of the page's server (shared with ``swarmsearch replay``)."""
-    from sitl_bridge.web.server import DEFAULT_HOST, DEFAULT_PORT
+    from sitl_bridge.web.address import DEFAULT_HOST, DEFAULT_PORT
 
     parser.add_argument("--port", type=int, default=DEFAULT_PORT,
                         help=f"TCP port of the page (default {DEFAULT_PORT}; 0 picks a free one)")

@@ -19,7 +19,8 @@ from typing import Any
 from sitl_bridge.bus.topics import world_key
 from sitl_bridge.swarm.watch import SwarmSnapshot, SwarmWatcher
 from sitl_bridge.web import pages
-from sitl_bridge.web.server import DEFAULT_HOST, PageServer
+from sitl_bridge.web.address import DEFAULT_HOST
+from sitl_bridge.web.server import PageServer
 
 log = logging.getLogger(__name__)
 

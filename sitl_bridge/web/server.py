@@ -27,14 +27,14 @@ from http import HTTPStatus
 from pathlib import Path
 from typing import Any
 
+from sitl_bridge.web.address import DEFAULT_HOST, DEFAULT_PORT
+
 log = logging.getLogger(__name__)
 #: websockets' own log (one INFO line per HTTP request): warnings and errors only
 _WEBSOCKETS_LOG = logging.getLogger(__name__ + ".websockets")
 _WEBSOCKETS_LOG.setLevel(logging.WARNING)
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
 WEBSOCKET_PATH = "/ws"
 _CONTENT_TYPES = {".js": "text/javascript; charset=utf-8", ".html": "text/html; charset=utf-8",
                   ".css": "text/css; charset=utf-8", ".md": "text/plain; charset=utf-8"}
