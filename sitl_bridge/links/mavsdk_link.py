@@ -42,6 +42,21 @@ _AUTOPILOT_NAMES = {0: "unknown", 1: PX4.name, 2: ARDUPILOT.name, 3: "generic"}
 #: MAVSDK reports every autopilot's mode by its own ``FlightMode`` names, the PX4 dialect's names.
 OFFBOARD_MODE, HOLD_MODE = PX4.offboard_mode, PX4.hold_mode
 
+#: The telemetry streams an agent asks for (MAVSDK ``Telemetry.set_rate_<name>``, which sends
+#: MAV_CMD_SET_MESSAGE_INTERVAL) and the rate it needs, Hz of vehicle time: local position and
+#: velocity (LOCAL_POSITION_NED) five times per 0.5 s decision step; global position
+#: (GLOBAL_POSITION_INT: the home check and heading) at 5 Hz; the attitude streams (ATTITUDE,
+#: ATTITUDE_QUATERNION), which the agent never reads, at 0.1 Hz (MAVSDK's rate 0 asks for the
+#: vehicle's default rate, measured: the stream stayed at 50 Hz). The simulated PX4 streams
+#: all four at 50 Hz on a new link: 200 messages a second per vehicle that every agent would
+#: decode for nothing (issue 15).
+STREAM_RATES_HZ: dict[str, float] = {
+    "position_velocity_ned": 10.0,
+    "position": 5.0,
+    "attitude_euler": 0.1,
+    "attitude_quaternion": 0.1,
+}
+
 
 class MavsdkLink(AutopilotLink):
     """An :class:`AutopilotLink` over MAVSDK. ``system_id`` None takes the first autopilot."""
@@ -84,6 +99,7 @@ class MavsdkLink(AutopilotLink):
         self._sysid = self._system.get_system_id()
         self._make_plugins()
         self._subscribe()
+        self._request_streams()
         self._monitor.start()
         self._store.wait_for(lambda t: t.link_alive, min(timeout_s, 5.0), "the first HEARTBEAT")
         log.info("mavsdk link: connected to system %d on %s", self._sysid, self.url)
@@ -151,6 +167,15 @@ class MavsdkLink(AutopilotLink):
         tel.subscribe_health(on_health)
         tel.subscribe_home(on_home)
         self._direct.subscribe_message("HEARTBEAT", on_heartbeat)
+
+    def _request_streams(self) -> None:
+        """Ask for :data:`STREAM_RATES_HZ`; a vehicle that refuses keeps its defaults (logged):
+        more traffic, never less telemetry."""
+        for name, rate_hz in STREAM_RATES_HZ.items():
+            try:
+                getattr(self._telemetry, f"set_rate_{name}")(rate_hz)
+            except Exception as exc:  # TelemetryError: the stream stays at the vehicle's rate
+                log.warning("mavsdk link: could not set the %s rate to %g Hz: %s", name, rate_hz, exc)
 
     def wait_healthy(self, timeout_s: float = 30.0) -> None:
         def healthy(t: VehicleTelemetry) -> bool:

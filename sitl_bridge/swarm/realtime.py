@@ -5,7 +5,10 @@ A run holds real time when every agent that decided kept its decision latency p9
 within one 50 ms setpoint period) and every vehicle received its setpoints at
 ``setpoint_fraction`` (95 %) of the links' nominal stream rate
 (:data:`sitl_bridge.links.base.SETPOINT_RATE_HZ`, 20 Hz; both links re-send the last
-setpoint at that rate). :func:`real_time_figures` computes the verdict and the worst
+setpoint at that rate), and the server's clock kept up with the wall clock (its real-time
+factor, simulated over wall seconds, at least ``server_rtf_min``, 0.95: a server that falls
+behind stretches every swarm second, and rates counted on its clock look faster than they
+are). :func:`real_time_figures` computes the verdict and the worst
 figures from the agents' summary records, the vehicles' tlogs and the launcher's process
 samples (:mod:`sitl_bridge.swarm.proc_sampler`), so a degraded run says so in its report.
 """
@@ -34,6 +37,7 @@ class RealTimeBounds:
     decision_p99_ms: float = 20.0
     setpoint_fraction: float = 0.95
     nominal_setpoint_hz: float = SETPOINT_RATE_HZ
+    server_rtf_min: float = 0.95
 
 
 def setpoint_rate_hz(tlog_path: Path, sysid: int) -> float | None:
@@ -53,11 +57,13 @@ def _worst(values: Sequence[float | None], pick: Any = max) -> float | None:
 
 def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates_hz: Sequence[float | None],
                       processes: dict[str, dict[str, Any]], speed: float = 1.0,
-                      bounds: RealTimeBounds = RealTimeBounds()) -> dict[str, Any]:
+                      bounds: RealTimeBounds = RealTimeBounds(),
+                      server_stats: dict[str, Any] | None = None) -> dict[str, Any]:
     """``holds_real_time`` and the worst figures: per-agent decision p50/p99 (ms), setpoint rate
     (Hz, wall: the tlog's swarm seconds times ``speed``), agent CPU fraction and RSS (from the
     agents' own summaries, else the process samples), the server's CPU fraction, and the bus's
-    team-message latency p50/p99 (ms, wall) and largest gap between two messages of a peer."""
+    team-message latency p50/p99 (ms, wall) and largest gap between two messages of a peer.
+    ``server_stats``: the server's ``--stats-json`` (real-time factor; None: not checked)."""
     decided = [s for s in summaries if s and s.get("steps")]
     rates = [None if r is None else r / speed for r in setpoint_rates_hz]
     agent_proc = [v for k, v in processes.items() if k.startswith("agent")]
@@ -65,15 +71,20 @@ def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates
     bus = [s.get("bus_timing") or {} for s in decided]
     p99 = _worst([s.get("latency_ms_p99") for s in decided])
     slowest_rate = _worst(rates, min)
-    holds = (len(decided) == len(summaries) and bool(summaries) and p99 is not None
-             and p99 <= bounds.decision_p99_ms and len([r for r in rates if r is not None]) == len(rates)
-             and slowest_rate is not None
-             and slowest_rate >= bounds.setpoint_fraction * bounds.nominal_setpoint_hz)
+    rtf = None if server_stats is None else server_stats.get("real_time_factor")
+    all_rates = all(r is not None for r in rates)
+    holds = (bool(summaries) and len(decided) == len(summaries) and p99 is not None
+             and p99 <= bounds.decision_p99_ms and all_rates and slowest_rate is not None
+             and slowest_rate >= bounds.setpoint_fraction * bounds.nominal_setpoint_hz
+             and (rtf is None or rtf >= bounds.server_rtf_min))
     wall = 1.0 / speed
     return {
         "holds_real_time": bool(holds),
         "bounds": {"decision_p99_ms": bounds.decision_p99_ms,
-                   "setpoint_hz_min": bounds.setpoint_fraction * bounds.nominal_setpoint_hz},
+                   "setpoint_hz_min": bounds.setpoint_fraction * bounds.nominal_setpoint_hz,
+                   "server_real_time_factor_min": bounds.server_rtf_min},
+        "server_real_time_factor": rtf,
+        "server_lag_resets": None if server_stats is None else server_stats.get("lag_resets"),
         "agents_deciding": len(decided),
         "decision_ms_p50_worst": _worst([s.get("latency_ms_p50") for s in decided]),
         "decision_ms_p99_worst": p99,

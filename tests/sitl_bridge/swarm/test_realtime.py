@@ -32,3 +32,10 @@ def test_sped_up_runs_compare_setpoints_and_bus_figures_in_wall_time() -> None:
     rt = real_time_figures([_summary(8.0, bus_p99=8.0)], [40.0], {}, speed=2.0,
                            bounds=RealTimeBounds(decision_p99_ms=20.0))
     assert rt["holds_real_time"] and rt["setpoint_hz_slowest"] == 20.0 and rt["bus_latency_ms_p99_worst"] == 4.0
+
+
+def test_a_server_that_fell_behind_the_wall_clock_does_not_hold_real_time() -> None:
+    agents, rates = [_summary(8.0)], [20.0]
+    lagging = real_time_figures(agents, rates, {}, server_stats={"real_time_factor": 0.6, "lag_resets": 12})
+    assert not lagging["holds_real_time"] and lagging["server_real_time_factor"] == 0.6
+    assert real_time_figures(agents, rates, {}, server_stats={"real_time_factor": 0.99})["holds_real_time"]
