@@ -50,15 +50,17 @@ def _run_info(run_dir: Path):
 
 
 def _trajectory(run_dir: Path, seed: int, want_collision: bool):
+    from policy.policy_controller import RuntimeController
     from policy.rollout import record_episode
     from policy.runtime.numpy_runtime import PolicyRuntime
 
     record, scenario = _run_info(run_dir)
-    runtime = PolicyRuntime.from_file(run_dir / "policy.npz", scenario=scenario)
+    # greedy, as before; a controller carries a recurrent policy's state through the episode
+    runtime = RuntimeController(PolicyRuntime.from_file(run_dir / "policy.npz", scenario=scenario))
     ablate = bool(record.get("ablate_avoidance"))
     first = None
     for s in range(seed, seed + (50 if want_collision else 1)):
-        traj = record_episode(scenario, runtime.act, s, ablate_avoidance=ablate)
+        traj = record_episode(scenario, runtime, s, ablate_avoidance=ablate)
         first = first or traj
         if not want_collision or traj.episode["collisions"] > 0:
             return traj, scenario, s
