@@ -4,15 +4,14 @@ command's answer to a folder without one."""
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import pytest
 
 from sitl_bridge.bus.messages import TargetTruth, VehicleTruth, WorldMessage, encode
+from sitl_bridge.cli import main
 from sitl_bridge.web.replay import load_recording, replay_greeting
 from sitl_bridge.web.scenario_box import scenario_box_m
-from tests.harness.swarm_harness import REPO, swarm_cli
 
 
 def _run_dir(tmp_path: Path, *, report: bool = True) -> Path:
@@ -47,13 +46,13 @@ def test_without_a_report_the_folder_names_the_run_and_the_world_spans_the_box(t
     assert hello["box_m"] is None and hello["world_key"] == "swarmsearch/my-run/world"
 
 
-def test_a_folder_without_a_recording_is_refused(tmp_path: Path) -> None:
+def test_a_folder_without_a_recording_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(FileNotFoundError, match="no recorded world truth"):
         load_recording(tmp_path)
     (tmp_path / "world.jsonl").write_text("not json\n")
     with pytest.raises(ValueError, match="no valid world message"):
         load_recording(tmp_path)
-    result = subprocess.run(swarm_cli("replay", str(tmp_path / "nothing-here"), "--port", "0"), cwd=REPO,
-                            check=False, capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "no recorded world truth" in result.stderr
-    assert "watch in a browser" not in result.stdout
+    assert main(["replay", str(tmp_path / "nothing-here"), "--port", "0"]) == 2
+    out, err = capsys.readouterr()
+    assert "swarmsearch replay: error:" in err and "no recorded world truth" in err
+    assert "watch in a browser" not in out

@@ -6,9 +6,7 @@ from __future__ import annotations
 import json
 import re
 import socket
-import subprocess
 import threading
-import time
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -30,11 +28,11 @@ from sitl_bridge.bus.messages import (
     team_key,
     world_key,
 )
+from sitl_bridge.cli import main
 from sitl_bridge.swarm.watch import SwarmWatcher
 from sitl_bridge.web.live import LivePage
 from sitl_bridge.web.server import STATIC_DIR, PageServer, PortInUseError
 from tests.harness.ports import free_tcp_port
-from tests.harness.swarm_harness import REPO, swarm_cli
 from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.network
@@ -107,19 +105,17 @@ def test_several_pages_get_the_greeting_and_every_broadcast() -> None:
         wait_until(lambda: server.client_count == 0, 10, "the pages to leave")
 
 
-def test_a_port_in_use_is_a_clear_error_before_anything_starts() -> None:
+def test_a_port_in_use_is_a_clear_error_before_anything_starts(capsys: pytest.CaptureFixture[str]) -> None:
     with socket.socket() as holder:
         holder.bind(("127.0.0.1", 0))
         holder.listen(1)
         port = holder.getsockname()[1]
         with pytest.raises(PortInUseError, match=f"port {port} on 127.0.0.1 is already in use"):
             PageServer("127.0.0.1", port)
-        started = time.monotonic()
-        result = subprocess.run(swarm_cli("web", "--swarm-id", "demo", "--port", str(port), "--no-multicast-scouting"),
-                                cwd=REPO, check=False, capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert f"swarmsearch web: error: port {port} on 127.0.0.1 is already in use" in result.stderr
-    assert "watch in a browser" not in result.stdout and time.monotonic() - started < 30
+        assert main(["web", "--swarm-id", "demo", "--port", str(port), "--no-multicast-scouting"]) == 2
+    out, err = capsys.readouterr()
+    assert f"swarmsearch web: error: port {port} on 127.0.0.1 is already in use" in err
+    assert "watch in a browser" not in out
 
 
 @contextmanager
