@@ -11,6 +11,7 @@ import urllib.error
 import urllib.request
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -116,6 +117,17 @@ def test_a_port_in_use_is_a_clear_error_before_anything_starts(capsys: pytest.Ca
     out, err = capsys.readouterr()
     assert f"swarmsearch web: error: port {port} on 127.0.0.1 is already in use" in err
     assert "watch in a browser" not in out
+
+
+def test_swarm_web_on_a_port_in_use_starts_no_process(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen(1)
+        port = holder.getsockname()[1]
+        rc = main(["swarm", "--scenario", "paper", "--web", "--port", str(port), "--out", str(tmp_path / "run")])
+    out, err = capsys.readouterr()
+    assert rc == 2 and f"swarmsearch swarm: error: port {port} on 127.0.0.1 is already in use" in err
+    assert "swarm id" not in out and not (tmp_path / "run" / "world.jsonl").exists()  # no hub, no children
 
 
 @contextmanager
