@@ -23,7 +23,8 @@ examples:
   swarmsearch swarm --scenario paper --speed 4
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
   swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
-  swarmsearch swarm --scenario large --speed 1 --out runs/large8"""
+  swarmsearch swarm --scenario large --speed 1 --out runs/large8
+  swarmsearch swarm --scenario paper --speed 4 --autopilot ardupilot --backend pymavlink   # ArduCopter swarm"""
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
     parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
                         help="the agents' MAVLink client (default mavsdk)")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                        help="firmware the simulated vehicles behave as (default px4; ardupilot: ArduCopter, "
+                        "flown in GUIDED; MAVSDK does not fly ArduCopter offboard: use --backend pymavlink)")
     parser.add_argument("--timeout-s", type=float, default=None,
                         help="stop after this many wall seconds (default: the mission limit / speed + 90)")
     parser.add_argument("--px4-ports", action="store_true",
@@ -72,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or Path("runs") / f"swarm-{Path(args.scenario).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
     config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy, speed=args.speed,
-                         out_dir=out, seed=args.seed, backend=args.backend, timeout_s=args.timeout_s,
+                         out_dir=out, seed=args.seed, backend=args.backend, autopilot=args.autopilot,
+                         timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
                          sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None)

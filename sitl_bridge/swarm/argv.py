@@ -61,7 +61,8 @@ def sitl_argv(*, scenario: str, vehicles: int | None = None, speed: float | None
               swarm_id: str | None = None, clock_epoch: float | None = None, seed: int | None = None,
               world_hz: float | None = None, rate_hz: float | None = None, ready_after: float | None = None,
               tlog_dir: Path | None = None, stats_json: Path | None = None, duration: float | None = None,
-              no_obstacles: bool = False, zenoh: ZenohArgs | None = None, extra: Sequence[str] = ()) -> list[str]:
+              no_obstacles: bool = False, autopilot: str | None = None, zenoh: ZenohArgs | None = None,
+              extra: Sequence[str] = ()) -> list[str]:
     """``sitl ...``: the simulated autopilots (see ``swarmsearch sitl --help`` for each flag)."""
     return ["sitl", *_flags([
         ("--scenario", scenario), ("--vehicles", vehicles), ("--speed", speed), ("--base-port", base_port),
@@ -69,7 +70,7 @@ def sitl_argv(*, scenario: str, vehicles: int | None = None, speed: float | None
         ("--gcs-bind-base-port", gcs_bind_base_port), ("--swarm-id", swarm_id), ("--clock-epoch", clock_epoch),
         ("--seed", seed), ("--world-hz", world_hz), ("--rate-hz", rate_hz), ("--ready-after", ready_after),
         ("--tlog-dir", tlog_dir), ("--stats-json", stats_json), ("--duration", duration),
-        ("--no-obstacles", no_obstacles)]), *(zenoh.argv() if zenoh else ()), *extra]
+        ("--no-obstacles", no_obstacles), ("--autopilot", autopilot)]), *(zenoh.argv() if zenoh else ()), *extra]
 
 
 def agent_argv(*, uav: int, scenario: str, policy: str | None = None, connect: str | None = None,

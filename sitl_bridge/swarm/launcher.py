@@ -65,6 +65,7 @@ class SwarmConfig:
     out_dir: Path = Path("runs/swarm")
     seed: int = 0
     backend: str = "mavsdk"
+    autopilot: str = "px4"  # the server's personality: px4 or ardupilot (ArduCopter)
     timeout_s: float | None = None
     px4_ports: bool = False
     on_complete: str = "hold"
@@ -133,7 +134,8 @@ def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epo
         scenario=config.scenario, vehicles=n, speed=config.speed, base_port=base_port,
         bind_base_port=PX4_BIND_BASE_PORT if config.px4_ports else 0, gcs_bind_base_port=0, swarm_id=swarm_id,
         clock_epoch=epoch, tlog_dir=out / "tlogs", stats_json=out / "stats.json", seed=config.seed,
-        world_hz=config.world_hz, zenoh=ZenohArgs.via_hub(hub)), verbose=1)
+        world_hz=config.world_hz, autopilot=None if config.autopilot == "px4" else config.autopilot,
+        zenoh=ZenohArgs.via_hub(hub)), verbose=1)
 
 
 def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swarm_id: str, epoch: float,

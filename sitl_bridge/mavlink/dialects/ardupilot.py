@@ -39,8 +39,8 @@ MODES = {"STABILIZE": 0, "ACRO": 1, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOIT
          "SYSTEMID": 25, "AUTOROTATE": 26}
 
 #: Streams the link needs, msgid -> Hz (ArduPilot sends them only when asked).
-STREAM_RATES_HZ = {mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 20.0,
-                   mavlink.MAVLINK_MSG_ID_ATTITUDE: 20.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+STREAM_RATES_HZ = {mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+                   mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
                    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0}
 
 
