@@ -100,3 +100,17 @@ def test_export_command_writes_a_model_that_fits_the_scenario(tmp_path, capsys) 
     policy = load_deployable_policy(str(out), load_scenario("paper"))
     assert policy.contract.n_agents == 4 and policy.contract.source == "onnx"
     assert main(["export", "--policy", str(tmp_path / "absent.npz"), "--out", str(tmp_path / "x.onnx")]) == 2
+
+
+def test_eval_flies_the_exported_model_on_the_same_episodes_as_the_npz(tmp_path) -> None:
+    from policy.controllers import resolve_controller
+    from policy.evaluate import evaluate
+    from sim.scenario import load_scenario
+
+    scenario = load_scenario("paper")
+    export_onnx(PolicyRuntime.from_file("paper"), tmp_path / "paper.onnx")
+    names = ("paper", str(tmp_path / "paper.onnx"))
+    summaries = [evaluate(scenario, resolve_controller(name, scenario, seed=0), 4, 0, n_envs=4).summary
+                 for name in names]
+    assert summaries[0]["success_rate"] == 1.0
+    assert summaries[0] == summaries[1]
