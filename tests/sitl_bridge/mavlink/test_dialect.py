@@ -121,7 +121,7 @@ def test_heartbeat_identity_and_command_semantics() -> None:
     assert PX4.takeoff_altitude is AltitudeReference.AMSL and PX4.land_by_command and PX4.arm_in_mode is None
     assert ARDUPILOT.takeoff_altitude is AltitudeReference.HOME and not ARDUPILOT.land_by_command
     assert ARDUPILOT.arm_in_mode == "GUIDED"
-    assert ARDUPILOT.stream_rates_hz[mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED] == 20.0 and not PX4.stream_rates_hz
+    assert ARDUPILOT.stream_rates_hz[mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED] == 50.0 and not PX4.stream_rates_hz
 
 
 def test_parameter_names_and_units_differ() -> None:
