@@ -42,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the agents' MAVLink client (default mavsdk)")
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                         help="firmware the simulated vehicles behave as (default px4; ardupilot: ArduCopter, "
-                        "flown in GUIDED; MAVSDK does not fly ArduCopter offboard: use --backend pymavlink)")
+                        "flown in GUIDED; use --backend pymavlink: MAVSDK does not ask for the streams its health "
+                        "check needs)")
     parser.add_argument("--timeout-s", type=float, default=None,
                         help="stop after this many wall seconds (default: the mission limit / speed + 90)")
     parser.add_argument("--px4-ports", action="store_true",
