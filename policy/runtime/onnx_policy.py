@@ -169,3 +169,18 @@ class OnnxPolicy:
             raise PolicyRuntimeError(f"{self.path}: the model returned NaN or infinite values")
         log_std = np.asarray(results[OUTPUT_LOG_STD])[0] if OUTPUT_LOG_STD in results else None
         return choose_action(out, self._discrete, greedy, rng, log_std), new_state
+
+
+def write_contract_metadata(path: str | Path, contract: PolicyContract) -> Path:
+    """Put ``contract`` into the ONNX model at ``path`` (its ``metadata_props``, replacing any
+    ``swarmsearch.*`` entries) and check the model; needs the ``onnx`` package."""
+    import onnx
+
+    model = onnx.load(str(path))
+    kept = [(p.key, p.value) for p in model.metadata_props if not p.key.startswith("swarmsearch.")]
+    del model.metadata_props[:]
+    for key, value in [*kept, *contract.as_metadata().items()]:
+        model.metadata_props.add(key=key, value=value)
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return Path(path)

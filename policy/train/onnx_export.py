@@ -30,6 +30,7 @@ from policy.runtime.onnx_policy import (
     OUTPUT_LOG_STD,
     OUTPUT_LOGITS,
     OUTPUT_STATE,
+    write_contract_metadata,
 )
 
 log = logging.getLogger(__name__)
@@ -140,8 +141,6 @@ class RecurrentExport(nn.Module):
 
 def export_onnx(runtime: PolicyRuntime, out_path: str | Path, opset: int = 17) -> Path:
     """Write ``runtime``'s policy to ``out_path`` as ONNX with its contract in metadata_props."""
-    import onnx
-
     out_path = Path(out_path)
     spec, dim = runtime.spec, runtime.obs_dim
     obs = torch.zeros(2, dim)
@@ -164,12 +163,8 @@ def export_onnx(runtime: PolicyRuntime, out_path: str | Path, opset: int = 17) -
         warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript exporter's own notices
         torch.onnx.export(module, args, str(out_path), input_names=inputs, output_names=outputs,
                           dynamic_axes=dynamic, opset_version=opset, dynamo=False)
-    model = onnx.load(str(out_path))
     contract = dataclasses.replace(runtime.contract, source="onnx")
-    for key, value in contract.as_metadata().items():
-        model.metadata_props.add(key=key, value=value)
-    onnx.checker.check_model(model)
-    onnx.save(model, str(out_path))
+    write_contract_metadata(out_path, contract)
     log.info("wrote %s (%s)", out_path, ", ".join(f"{k}={v}" for k, v in contract.as_metadata().items()))
     return out_path
 

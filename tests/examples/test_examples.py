@@ -35,7 +35,8 @@ def _example(name: str, *args: str, timeout_s: float = 120.0) -> list[str]:
 
 def test_every_example_is_short_documented_and_tested() -> None:
     scripts = sorted(p.name for p in EXAMPLES.glob("*.py"))
-    assert scripts == ["evaluate_policy.py", "fly_offboard.py", "publish_radar.py"]  # a new one gets a test here
+    # a new one gets a test here
+    assert scripts == ["evaluate_policy.py", "fly_offboard.py", "publish_radar.py", "train_sb3_onnx.py"]
     for name in scripts:
         text = (EXAMPLES / name).read_text(encoding="utf-8")
         assert text.startswith('"""') and "python examples/" + name in text, f"{name}: docstring with its command"
@@ -108,3 +109,26 @@ def test_evaluate_policy_prints_a_success_rate_for_the_episodes_asked() -> None:
     low, high = results["paper"]["success_ci95"]
     assert results["paper"]["success_rate"] >= 0.95 and low <= results["paper"]["success_rate"] <= high
     assert results["paper"]["collisions_per_episode"] == 0.0
+
+
+@pytest.mark.timeout(450)
+def test_train_sb3_onnx_trains_exports_and_flies(tmp_path: Path) -> None:
+    """Stable-Baselines3 PPO (a small seeded budget) -> ONNX -> one agent of ``swarmsearch swarm``
+    flying it: the model fits the scenario and every decision is the model's (none refused)."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("onnxruntime")
+    from policy.runtime.loading import load_deployable_policy
+    from sim.scenario import load_scenario
+    from sitl_bridge.agent.eventlog import read_events
+
+    lines = _example("train_sb3_onnx.py", "--timesteps", "1024", "--seed", "0", "--vehicles", "1",
+                     "--out", str(tmp_path), timeout_s=400.0)
+    assert f"exported {tmp_path / 'policy.onnx'}" in lines
+    policy = load_deployable_policy(str(tmp_path / "policy.onnx"), load_scenario("paper"))
+    assert policy.contract.n_agents is None and policy.contract.recommended_mode == "sampled"
+    report = json.loads((tmp_path / "swarm" / "report.json").read_text())
+    assert report["agents_failed"] == [] and report["vehicles"] == 1
+    records = read_events(tmp_path / "swarm" / "agent0.jsonl")
+    summary = next(r for r in records if r["kind"] == "summary")
+    assert summary["steps"] > 10 and summary["policy_refusals"] == 0 and not summary["torch_imported"]
+    assert next(r for r in records if r["kind"] == "policy")["source"] == "onnx"
