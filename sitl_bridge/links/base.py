@@ -1,7 +1,8 @@
 """The agent's autopilot link: one small interface, two implementations (MAVSDK, pymavlink).
 
-Frames and units: positions are local NED metres around the vehicle's local origin (the
-scenario's world origin mapped to its home lat/lon/alt), velocities NED m/s, yaw degrees
+Frames and units: positions are local NED metres around the vehicle's own local origin
+(where its estimator started; the agent maps them into the scenario's frame with
+:class:`sitl_bridge.agent.hil.ScenarioFrame`), velocities NED m/s, yaw degrees
 clockwise from north, global position WGS84 degrees and metres AMSL. Times are seconds on
 the link's injectable monotonic clock.
 
