@@ -10,21 +10,26 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-from sitl_bridge.tracking.config import TrackerConfig
-from sitl_bridge.tracking.protocol import Tracker
-from sitl_bridge.tracking.tracker import ObstacleTracker
+if TYPE_CHECKING:  # the trackers (filterpy, scipy) load when one is made, not when the names are listed
+    from sitl_bridge.tracking.config import TrackerConfig
+    from sitl_bridge.tracking.protocol import Tracker
 
-TrackerFactory = Callable[[TrackerConfig], Tracker]
+TrackerFactory = Callable[["TrackerConfig"], "Tracker"]
 
 
 def _imm(config: TrackerConfig) -> Tracker:
     """Interacting multiple models: constant velocity from quiet to manoeuvre (filterpy IMM)."""
+    from sitl_bridge.tracking.tracker import ObstacleTracker
+
     return ObstacleTracker(dataclasses.replace(config, model="imm"))
 
 
 def _cv(config: TrackerConfig) -> Tracker:
     """One constant-velocity Kalman filter per track."""
+    from sitl_bridge.tracking.tracker import ObstacleTracker
+
     return ObstacleTracker(dataclasses.replace(config, model="cv"))
 
 

@@ -39,16 +39,15 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.stats import chi2
 
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.bus.messages import RadarDetection
-from sitl_bridge.tools.bench.tracking_truth import after_turn, bounce_truth, moving_spec, patrol_truth, switching_truth
-from sitl_bridge.tracking import ObstacleTracker, TrackerConfig, TrackEstimate
-from sitl_bridge.tracking.config import tracker_config_for
+
+if TYPE_CHECKING:  # the tracker (filterpy, scipy) loads when a benchmark runs, not when the CLI parser is built
+    from sitl_bridge.tracking import ObstacleTracker, TrackerConfig, TrackEstimate
 
 HELP = "obstacle tracker RMSE / NEES over seeded runs and its cost per scan (issue 4)"
 DESCRIPTION = """Feed the obstacle tracker seeded radar scans of a scenario's moving obstacle and of
@@ -115,6 +114,8 @@ def _run_one(tracker: ObstacleTracker, times_s: np.ndarray, pos: np.ndarray, vel
 
 def _nees_summary(prefix: str, by_scan: dict[int, list[float]], flat: np.ndarray, turn: np.ndarray,
                   dof: int, n_runs: int) -> dict[str, Any]:
+    from scipy.stats import chi2
+
     lo, hi = (float(b) for b in chi2.ppf([0.025, 0.975], dof * n_runs) / n_runs)
     full = [float(np.mean(vs)) for vs in by_scan.values() if len(vs) == n_runs]
     mean = float(np.mean(flat)) if flat.size else math.nan
@@ -160,6 +161,9 @@ def _vel_sigma(scenario: Scenario) -> float | None:
 
 def _moving_obstacle_case(scenario: Scenario, n_runs: int, seed: int, config: TrackerConfig,
                           n_scans: int, with_velocity: bool) -> dict[str, Any]:
+    from sitl_bridge.tools.bench.tracking_truth import after_turn, bounce_truth, moving_spec, patrol_truth
+    from sitl_bridge.tracking import ObstacleTracker
+
     mpu, step_s = scenario.space.meters_per_unit, scenario.space.step_s
     spec = moving_spec(scenario)
     truth = patrol_truth if spec.motion == "patrol" else bounce_truth
@@ -180,6 +184,9 @@ def _moving_obstacle_case(scenario: Scenario, n_runs: int, seed: int, config: Tr
 
 def _model_matched_case(scenario: Scenario, n_runs: int, seed: int, config: TrackerConfig,
                         n_scans: int) -> dict[str, Any]:
+    from sitl_bridge.tools.bench.tracking_truth import switching_truth
+    from sitl_bridge.tracking import ObstacleTracker
+
     step_s = scenario.space.step_s
     sigma_m = scenario.sensing.position_noise_sigma * scenario.space.meters_per_unit
     scores = _Scores()
@@ -198,6 +205,8 @@ def tracking_bench(scenario: str | Scenario = "paper", n_runs: int = 50, seed: i
     """RMSE and NEES of the tracker on ``scenario`` over ``n_runs`` seeded runs of
     ``n_scans`` scans (default: the scenario's ``max_steps``). Returns a JSON-ready dict
     (keys in the module docstring); seeded, so it repeats exactly."""
+    from sitl_bridge.tracking.config import tracker_config_for
+
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     config = tracker_config_for(sc, **config_overrides)
     scans = n_scans or sc.episode.max_steps
@@ -217,6 +226,10 @@ def tracking_scan_cost(scenario: str | Scenario = "paper", n_scans: int = 2000, 
     message: ``update`` (predict, gate, associate, update, manage) plus ``predict_to`` of
     every confirmed track. Three obstacles: the scenario's moving one and two straight runs
     20 m and 40 m off it, with the radar's position and velocity noise. Milliseconds."""
+    from sitl_bridge.tools.bench.tracking_truth import bounce_truth, moving_spec, patrol_truth
+    from sitl_bridge.tracking import ObstacleTracker
+    from sitl_bridge.tracking.config import tracker_config_for
+
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     config = tracker_config_for(sc, **config_overrides)
     mpu, step_s = sc.space.meters_per_unit, sc.space.step_s
