@@ -30,7 +30,6 @@ from typing import Any
 
 import numpy as np
 
-from policy.runtime.contract import DeployablePolicy
 from policy.runtime.loading import as_deployable
 from sim.actions import action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
@@ -40,7 +39,7 @@ from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfi
 
 #: What the agent flies: a :class:`DeployablePolicy`, a numpy ``PolicyRuntime``, or an object with
 #: the older memoryless ``act(obs, greedy, rng, agent_index)`` (see ``policy.runtime.loading.as_deployable``).
-Policy = DeployablePolicy | Any
+Policy = Any
 
 
 @dataclass
