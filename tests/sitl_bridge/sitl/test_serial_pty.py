@@ -1,6 +1,6 @@
 """A vehicle over a serial line, as on hardware: the server's pseudo-terminal paced at a
-baud rate, flown with the pymavlink link over ``serial:///dev/pts/N:BAUD``; the streams the
-link asks for fit the line (bytes per second measured each way)."""
+baud rate, flown with the pymavlink and the MAVSDK link over ``serial:///dev/pts/N:BAUD``; the
+streams each link asks for fit the line (bytes per second measured each way)."""
 
 from __future__ import annotations
 
@@ -50,14 +50,15 @@ def test_the_pty_paces_bytes_at_the_baud_rate_and_cuts_the_stream_into_frames():
 
 
 @pytest.mark.parametrize("baud", [57600, 921600])
-def test_pymavlink_flies_over_the_serial_line_within_its_bandwidth(baud: int):
+@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+def test_the_links_fly_over_the_serial_line_within_its_bandwidth(backend: str, baud: int):
     port = free_udp_port()
     with running_sitl([port], speed=1.0, serial_baud=baud) as server:  # real time: bytes/s as on hardware
         serial = server.vehicles[0].links[-1]
         assert isinstance(serial, SerialPtyLink)
-        link = open_link("pymavlink", f"serial://{serial.device}:{baud}", connect_timeout_s=15)
+        link = open_link(backend, f"serial://{serial.device}:{baud}", connect_timeout_s=40)
         try:
-            link.wait_healthy(20)
+            link.wait_healthy(40)
             ensure_airborne(link, altitude_m=10.0)
             sent0, received0, t0 = serial.bytes_sent, serial.bytes_received, time.monotonic()
             dropped0 = serial.bytes_dropped  # PX4's default streams overflow the radio until the link's requests land
@@ -65,8 +66,8 @@ def test_pymavlink_flies_over_the_serial_line_within_its_bandwidth(baud: int):
             time.sleep(4.0)
             wall = time.monotonic() - t0
             down, up = (serial.bytes_sent - sent0) / wall, (serial.bytes_received - received0) / wall
-            log.warning("serial %d baud: vehicle->agent %.0f B/s, agent->vehicle %.0f B/s, dropped %d bytes",
-                        baud, down, up, serial.bytes_dropped)
+            log.warning("%s, serial %d baud: vehicle->agent %.0f B/s, agent->vehicle %.0f B/s, dropped %d bytes",
+                        backend, baud, down, up, serial.bytes_dropped)
             north = link.telemetry().position_ned_m[0]
             assert link.telemetry().velocity_ned_m_s[0] == pytest.approx(3.0, abs=0.5)
             capacity = baud / 10
