@@ -76,7 +76,9 @@ def target_prior(scenario: Scenario, grid: BeliefGrid) -> np.ndarray:
 
 class BayesSearch:
     """See the module docstring. ``keep_fraction``: a goal is kept while its expected detection
-    stays above this share of its value when chosen; ``margin``: obstacle keep-out margin."""
+    stays above this share of its value when chosen; ``margin``: obstacle keep-out margin (world
+    units); ``look_steps``: the steps a look costs in ``M(c) / (look_steps + travel steps)``.
+    The defaults were the strongest of those tried on ``large`` and its moving-target variant."""
 
     def __init__(self, keep_fraction: float = 0.5, margin: float = 0.1, look_steps: float = 1.0) -> None:
         self.keep_fraction = float(keep_fraction)
