@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.cache import per_scenario
+from sim.motion_codes import MOTION_CODES
 from sim.scenario import ObstacleSpec, RandomLayout, Scenario, TargetSpec
-from sim.state import MOTION_CODES, WorldState, allocate_state
+from sim.state import WorldState, allocate_state
 
 _MAX_TRIES = 2000
 

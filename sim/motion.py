@@ -1,6 +1,6 @@
 """Motion of obstacles and targets, one step at a time, batched.
 
-Models (codes in :data:`sim.state.MOTION_CODES`):
+Models (codes in :data:`sim.motion_codes.MOTION_CODES`):
 
 - static: never moves.
 - bounce: constant velocity; a component flips when the object would leave the space
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.state import MOTION_CODES
+from sim.motion_codes import MOTION_CODES
 
 _BOUNCE = MOTION_CODES["bounce"]
 _PATROL = MOTION_CODES["patrol"]

@@ -27,14 +27,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from sim.actions import ACTION_SETS
+from sim.motion_codes import OBSTACLE_MOTIONS, TARGET_MOTIONS
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
-ACTION_SETS = ("paper5", "axis6+hover", "continuous")
-OBSTACLE_MOTIONS = ("static", "bounce", "patrol", "random_walk")
-TARGET_MOTIONS = ("static", "bounce", "random_walk")
 LAYOUTS = ("fixed", "random")
 
 
@@ -234,11 +234,6 @@ class Scenario:
         return len(self.obstacles)
 
     @property
-    def step_m(self) -> float:
-        """Distance flown per step at full speed, metres."""
-        return self.uav.speed * self.space.meters_per_unit
-
-    @property
     def speed_m_s(self) -> float:
         """Full UAV speed in metres per second."""
         return self.uav.speed * self.space.meters_per_unit / self.space.step_s
@@ -379,7 +374,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
     team = UavTeam(
         starts=tuple(starts),  # type: ignore[arg-type]
         speed=r.number("speed", lo=0.0, lo_open=True),
-        action_set=r.string("action_set", choices=ACTION_SETS),
+        action_set=r.string("action_set", choices=tuple(ACTION_SETS)),
         radar_range=r.number("radar_range", lo=0.0, lo_open=True),
         avoid_distance=r.number("avoid_distance", lo=0.0),
         separation=r.number("separation", lo=0.0),

@@ -13,9 +13,6 @@ import numpy as np
 
 from sim.scenario import Scenario
 
-#: Motion codes stored in ``obstacle_motion`` / ``target_motion``.
-MOTION_CODES = {"static": 0, "bounce": 1, "patrol": 2, "random_walk": 3}
-
 
 @dataclass
 class WorldState:
@@ -23,7 +20,7 @@ class WorldState:
 
     uav_pos (E,U,3), uav_vel (E,U,3): position and last displacement per step.
     uav_active (E,U) bool: False once a UAV has crashed (it stays put, senses nothing).
-    obstacle_pos/vel (E,O,3), obstacle_radius (E,O), obstacle_motion (E,O) int8 (MOTION_CODES),
+    obstacle_pos/vel (E,O,3), obstacle_radius (E,O), obstacle_motion (E,O) int8 (:data:`sim.motion_codes.MOTION_CODES`),
     obstacle_speed (E,O), obstacle_turn_sigma (E,O) rad/step, obstacle_waypoints (E,O,2,3)
     and obstacle_to_second (E,O) bool (a patrol heading for waypoint 1).
     target_pos/vel (E,T,3), target_found (E,T) bool, target_motion (E,T), target_speed (E,T),

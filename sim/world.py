@@ -126,16 +126,6 @@ def obstacle_surface_distance(pos: np.ndarray, obstacle_pos: np.ndarray,
     return _surface_t(pos.T, obstacle_pos.T, obstacle_radius.T).transpose(2, 0, 1)
 
 
-def _uav_separation_hits(pos: np.ndarray, active: np.ndarray, separation: float) -> np.ndarray:
-    """(E,U) bool: an active UAV within ``separation`` of another active UAV."""
-    U = pos.shape[1]
-    if U < 2 or separation <= 0:
-        return np.zeros(active.shape, bool)
-    pos_t = pos.T
-    not_self = ~np.eye(U, dtype=bool)[:, :, None]
-    return (_separation_t(pair_sq_distances_t(pos_t, pos_t), active.T, separation ** 2, not_self) & active.T).T
-
-
 def _separation_t(dist_sq: np.ndarray, active_t: np.ndarray, separation_sq: float,
                   not_self: np.ndarray) -> np.ndarray:
     """(U,E) bool from UAV-UAV squared distances (U,U,E): within separation of another active

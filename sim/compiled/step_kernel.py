@@ -23,16 +23,59 @@ notices changes to the file of the function it compiled, not to the files of its
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from sim.state import MOTION_CODES
+from sim.motion_codes import MOTION_CODES
 from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT  # globals: numba compiles them in as constants
 
 _BOUNCE = MOTION_CODES["bounce"]
 _PATROL = MOTION_CODES["patrol"]
 _WALK = MOTION_CODES["random_walk"]
+
+
+class WorldArrays(NamedTuple):
+    """The :class:`~sim.state.WorldState` arrays as the kernel takes them, one field per state
+    field, same names, same order (:mod:`sim.compiled.stepper` checks it)."""
+
+    uav_pos: np.ndarray
+    uav_vel: np.ndarray
+    uav_active: np.ndarray
+    obstacle_pos: np.ndarray
+    obstacle_vel: np.ndarray
+    obstacle_radius: np.ndarray
+    obstacle_motion: np.ndarray
+    obstacle_speed: np.ndarray
+    obstacle_turn_sigma: np.ndarray
+    obstacle_waypoints: np.ndarray
+    obstacle_to_second: np.ndarray
+    target_pos: np.ndarray
+    target_vel: np.ndarray
+    target_found: np.ndarray
+    target_motion: np.ndarray
+    target_speed: np.ndarray
+    target_turn_sigma: np.ndarray
+    visits: np.ndarray
+    step: np.ndarray
+
+
+class EventArrays(NamedTuple):
+    """What one step writes per UAV, (E,U) unless noted: the fields of
+    :class:`sim.world.StepEvents` plus ``active_before`` (flying at the start of the step)."""
+
+    active_before: np.ndarray
+    moved: np.ndarray
+    reflex: np.ndarray
+    collided: np.ndarray
+    border: np.ndarray
+    visit_count: np.ndarray  # int32
+    newly_found: np.ndarray  # (E,U,T)
+    new_targets: np.ndarray  # int64
+    all_found_now: np.ndarray  # (E,)
+    displacement: np.ndarray  # (E,U,3)
+    cell: np.ndarray  # intp
 
 
 @njit(cache=True)
@@ -356,11 +399,12 @@ def _detect(e: int, pos: np.ndarray, active: np.ndarray, target_pos: np.ndarray,
 
 @njit(cache=True)
 def _reward(e: int, constants: np.ndarray, time_limit: int, step_index: int, all_found_now: bool,
-            active: np.ndarray, events: tuple, log_table: np.ndarray, reward: np.ndarray, sums: tuple) -> None:
+            active: np.ndarray, events: EventArrays, log_table: np.ndarray, reward: np.ndarray, sums: tuple) -> None:
     """Eq. 10-19 for world e (:func:`sim.reward.reward_terms`, :func:`sim.reward.combine`) and
     :meth:`sim.metrics.EpisodeTracker.record`. ``constants``: r0..r6 (r3, r4 zero when
     ablated), delta1..delta5."""
-    _, moved, reflex, collided, border, visit_count, _, new_targets, _, flown, _ = events
+    moved, reflex, collided, border = events.moved, events.reflex, events.collided, events.border
+    visit_count, new_targets, flown = events.visit_count, events.new_targets, events.displacement
     returns, collisions, borders, reflexes, path, found_at = sums
     r0, r1, r2, r3, r4, r5, r6 = constants[0], constants[1], constants[2], constants[3], constants[4], \
         constants[5], constants[6]
@@ -418,32 +462,33 @@ def _update_views(e: int, visits: np.ndarray, cell: np.ndarray, first_visit: np.
 
 
 @njit(cache=True)
-def step_worlds(world: tuple, displacement: np.ndarray, draws: tuple, params: tuple,
-                reward_constants: np.ndarray, sums: tuple, views: tuple, events: tuple, reward: np.ndarray,
+def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, params: tuple,
+                reward_constants: np.ndarray, sums: tuple, views: tuple, events: EventArrays, reward: np.ndarray,
                 terminated: np.ndarray, truncated: np.ndarray) -> tuple[int, int]:
     """One env step for every world, in place (see the module docstring).
 
-    world: the :class:`~sim.state.WorldState` arrays in field order; displacement (E,U,3) as
+    world: the :class:`~sim.state.WorldState` arrays; displacement (E,U,3) as
     the action set gives it; draws: (obstacle normals (n,3), target normals (m,3), target
     uniforms (U,T,E) float32); params: (size (3,), avoid_distance,
     reflex_enabled, peer reflex threshold^2 (<= 0: off), separation^2, radar^2, cell_size,
     target prob < 1, target prob as float32, time_limit_steps, max_steps); sums: the
     tracker's (returns, collisions, borders, reflexes, path, found_at); views: (visit code,
-    slabs, blocks, log(n + 1) table); events: (active_before, moved, reflex, collided,
-    border, visit_count, newly_found, new_targets, all_found_now, displacement, cell) filled.
+    slabs, blocks, log(n + 1) table); events: filled.
     reward (E,U) float32, terminated and truncated (E,) filled. Returns (worlds that ended,
     largest visit count now in a visited cell)."""
-    (uav_pos, uav_vel, uav_active, obstacle_pos, obstacle_vel, obstacle_radius, obstacle_motion, obstacle_speed,
-     obstacle_turn_sigma, obstacle_waypoints, obstacle_to_second, target_pos, target_vel, target_found, target_motion,
-     target_speed, target_turn_sigma, visits, step) = world
+    uav_pos, uav_vel, uav_active, visits, step = world.uav_pos, world.uav_vel, world.uav_active, world.visits, \
+        world.step
+    obstacle_pos, obstacle_radius = world.obstacle_pos, world.obstacle_radius
+    target_pos, target_found = world.target_pos, world.target_found
     size, avoid, reflex_on, peer_sq, separation_sq, radar_sq, cell_size, use_prob, prob, time_limit, max_steps = params
-    active, moved, reflex, collided, border, visit_count, newly_found, new_targets, all_now, flown, cell = events
+    active, reflex, collided, border = events.active_before, events.reflex, events.collided, events.border
+    visit_count, cell, all_now = events.visit_count, events.cell, events.all_found_now
     code, slabs, blocks, log_table = views
-    _move_objects(obstacle_pos, obstacle_vel, obstacle_radius, obstacle_motion, obstacle_speed, obstacle_turn_sigma,
-                  size, draws[0], obstacle_waypoints, obstacle_to_second)
+    _move_objects(obstacle_pos, world.obstacle_vel, obstacle_radius, world.obstacle_motion, world.obstacle_speed,
+                  world.obstacle_turn_sigma, size, draws[0], world.obstacle_waypoints, world.obstacle_to_second)
     E, T = target_pos.shape[0], target_pos.shape[1]  # targets: points (radius 0) that never patrol
-    _move_objects(target_pos, target_vel, np.zeros((E, T)), target_motion, target_speed, target_turn_sigma, size,
-                  draws[1], np.zeros((E, T, 2, 3)), np.zeros((E, T), np.bool_))
+    _move_objects(target_pos, world.target_vel, np.zeros((E, T)), world.target_motion, world.target_speed,
+                  world.target_turn_sigma, size, draws[1], np.zeros((E, T, 2, 3)), np.zeros((E, T), np.bool_))
     U = uav_active.shape[1]
     disp, proposed, new_column = np.empty((U, 3)), np.empty((U, 3)), np.empty(U, np.bool_)
     ended, largest = 0, 0
@@ -454,11 +499,11 @@ def step_worlds(world: tuple, displacement: np.ndarray, draws: tuple, params: tu
                  proposed, reflex)
         if peer_sq > 0:
             _peer_reflex(e, uav_pos, active, peer_sq, disp, proposed, reflex)
-        _fly(e, uav_pos, uav_vel, active, size, disp, proposed, border, moved, flown)
+        _fly(e, uav_pos, uav_vel, active, size, disp, proposed, border, events.moved, events.displacement)
         _collide(e, uav_pos, active, obstacle_pos, obstacle_radius, separation_sq, collided)
         largest = max(largest, _count_visits(e, uav_pos, active, visits, cell_size, visit_count, cell, new_column))
         all_now[e] = _detect(e, uav_pos, active, target_pos, target_found, radar_sq, use_prob, prob, draws[2],
-                             newly_found, new_targets)
+                             events.newly_found, events.new_targets)
         flying = False
         for u in range(U):
             uav_active[e, u] = active[e, u] and not collided[e, u]

@@ -14,24 +14,32 @@ Importing this module imports numba; :mod:`sim.compiled` decides whether to.
 from __future__ import annotations
 
 import dataclasses
-import operator
 
 import numpy as np
 
 from sim.actions import ActionSet
 from sim.compiled import COMPILED_LAYOUT, layout_supported
 from sim.compiled.observe_kernel import observe_worlds
-from sim.compiled.step_kernel import baked_constants, discrete_displacement, motion_counts, step_worlds
+from sim.compiled.step_kernel import (
+    EventArrays,
+    WorldArrays,
+    baked_constants,
+    discrete_displacement,
+    motion_counts,
+    step_worlds,
+)
 from sim.metrics import EpisodeTracker
+from sim.motion_codes import MOTION_CODES
 from sim.observation import K_OBSTACLES, M_PEERS, ObservationLayout
 from sim.observation import _constants as _observation_constants
 from sim.scenario import Scenario
 from sim.sensing import standard_normal_f32
-from sim.state import MOTION_CODES, WorldState
+from sim.state import WorldState
 from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT, VisitViews
 from sim.world import StepEvents
 
-_STATE_FIELDS = operator.attrgetter(*(f.name for f in dataclasses.fields(WorldState)))
+if WorldArrays._fields != tuple(f.name for f in dataclasses.fields(WorldState)):  # pragma: no cover - a dev error
+    raise ImportError("sim.compiled.step_kernel.WorldArrays must list the fields of sim.state.WorldState in order")
 #: Layout parts the observation kernel writes, in the order it takes their starts.
 _PARTS = ("own_pos", "own_vel", "obstacles", "found_fraction", "time_fraction", "visit_patch", "unvisited_dir",
           "coverage_blocks", "peers")
@@ -55,10 +63,11 @@ class CompiledStepper:
         self.scenario, self.action_set, self.n_envs, self.n_uav = scenario, action_set, E, U
         self._tracker, self._views, self._dim = tracker, views, layout.dim
         self._disp = np.zeros((E, U, 3))
-        self._events = (np.zeros((E, U), bool), np.zeros((E, U), bool), np.zeros((E, U), bool),
-                        np.zeros((E, U), bool), np.zeros((E, U), bool), np.zeros((E, U), np.int32),
-                        np.zeros((E, U, T), bool), np.zeros((E, U), np.int64), np.zeros(E, bool),
-                        np.zeros((E, U, 3)), np.zeros((E, U), np.intp))
+        self._events = EventArrays(
+            active_before=np.zeros((E, U), bool), moved=np.zeros((E, U), bool), reflex=np.zeros((E, U), bool),
+            collided=np.zeros((E, U), bool), border=np.zeros((E, U), bool), visit_count=np.zeros((E, U), np.int32),
+            newly_found=np.zeros((E, U, T), bool), new_targets=np.zeros((E, U), np.int64),
+            all_found_now=np.zeros(E, bool), displacement=np.zeros((E, U, 3)), cell=np.zeros((E, U), np.intp))
         self._no_normals = np.zeros((0, 3))
         self._target_prob_lt1 = sensing.target_detection_prob < 1.0
         self._no_target_uniforms = np.zeros((U, T, E), np.float32)
@@ -110,12 +119,13 @@ class CompiledStepper:
         E, U = self.n_envs, self.n_uav
         reward, terminated, truncated = np.empty((E, U), np.float32), np.empty(E, bool), np.empty(E, bool)
         views = (self._views.code, self._views.slabs, self._views.blocks, self._log_table)
-        ended, largest = step_worlds(_STATE_FIELDS(state), displacement, draws, self._params,
+        world = WorldArrays(**{name: getattr(state, name) for name in WorldArrays._fields})
+        ended, largest = step_worlds(world, displacement, draws, self._params,
                                      self._reward_constants, self._tracker.running_sums(), views, self._events,
                                      reward, terminated, truncated)
         if largest >= self._log_table.shape[0]:  # past U * max_steps visits (no autoreset): a longer table
             self._log_table = _log_table(2 * largest + 1)
-        return reward, terminated, truncated, self._events[0].copy(), ended
+        return reward, terminated, truncated, self._events.active_before.copy(), ended
 
     def _displacement(self, actions: np.ndarray) -> np.ndarray:
         """(E,U,3) float64 world units per step, as :meth:`ActionSet.displacement` gives it."""
@@ -144,11 +154,9 @@ class CompiledStepper:
 
     def events(self) -> StepEvents:
         """Copies of the last step's events (what ``step_world`` returns on the numpy path)."""
-        _, moved, reflex, collided, border, visit_count, newly_found, new_targets, all_now, flown, cell = (
-            a.copy() for a in self._events)
-        return StepEvents(moved=moved, reflex=reflex, collided=collided, border=border, visit_count=visit_count,
-                          newly_found=newly_found, new_targets=new_targets, all_found_now=all_now,
-                          displacement=flown, cell=cell)
+        copies = {name: getattr(self._events, name).copy() for name in EventArrays._fields}
+        del copies["active_before"]
+        return StepEvents(**copies)
 
 
 def _log_table(n: int) -> np.ndarray:
