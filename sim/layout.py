@@ -83,7 +83,7 @@ def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
     for _ in range(rl.n_targets):
         point = draw(0.0)
         targets.append(TargetSpec(position=tuple(point), motion=rl.target_motion,  # type: ignore[arg-type]
-                                  speed=rl.target_speed,
+                                  speed=rl.target_speed, turn_sigma_rad=rl.target_turn_sigma_rad,
                                   velocity=tuple(_initial_velocity("random_walk", (), rl.target_speed, rng))
                                   if rl.target_motion == "bounce" else (0, 0, 0)))
     return obstacles, targets

@@ -6,8 +6,13 @@ Models (codes in :data:`sim.motion_codes.MOTION_CODES`):
 - bounce: constant velocity; a component flips when the object would leave the space
   (spheres keep their radius inside the walls).
 - patrol: straight back and forth between two waypoints at constant speed.
-- random_walk: the velocity direction is perturbed by Gaussian noise of ``turn_sigma`` rad
-  per step (seeded), speed kept, then bounced at the walls like ``bounce``.
+- random_walk: a smooth, correlated random walk: each step the velocity gets an isotropic
+  Gaussian kick of ``turn_sigma * speed`` per axis (seeded) and is scaled back to ``speed``, then
+  flown and bounced at the walls like ``bounce``. Steps are always ``speed`` long (inside the
+  walls) and the heading persists: for small ``turn_sigma`` the turn angle per step is about
+  ``turn_sigma`` times a Rayleigh(1) variable (mean ``turn_sigma * sqrt(pi / 2)``), so the
+  heading decorrelates over about ``1 / turn_sigma**2`` steps. Targets' speeds may be given as
+  a fraction of the UAV speed (``random_layout.target_speed_frac``).
 """
 
 from __future__ import annotations

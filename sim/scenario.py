@@ -179,7 +179,13 @@ class RandomLayout:
     Positions are uniform in the space shrunk by ``margin`` on every side, rejected while
     closer than ``clearance`` (plus radii) to a UAV start or to each other. The first
     ``n_moving_obstacles`` obstacles move with ``moving_obstacle_motion`` at
-    ``moving_obstacle_speed``.
+    ``moving_obstacle_speed``. Targets move with ``target_motion`` at ``target_speed`` world
+    units per step, given in the file either as ``target_speed`` or as ``target_speed_frac``, a
+    fraction of the UAV speed (kept here as given; ``target_speed`` then holds the product);
+    random walkers turn by ``target_turn_sigma_rad`` per step (see :mod:`sim.motion`).
+
+    Fields added after the shipped policies were trained are ``repr=False``: the scenario's
+    sha256 covers them only when they differ from their defaults (:func:`scenario_digest`).
     """
 
     n_targets: int
@@ -192,6 +198,8 @@ class RandomLayout:
     target_speed: float
     margin: float
     clearance: float
+    target_turn_sigma_rad: float = dataclasses.field(default=0.3, repr=False)
+    target_speed_frac: float | None = dataclasses.field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -472,11 +480,23 @@ def _parse_target(r: _Reader, size: Sequence[float]) -> TargetSpec:
     return spec
 
 
-def _parse_random_layout(r: _Reader) -> RandomLayout:
+def _parse_target_speed(r: _Reader, uav_speed: float) -> tuple[float, float | None]:
+    """(target_speed, target_speed_frac) from one of ``target_speed`` (world units per step) or
+    ``target_speed_frac`` (a fraction of the UAV speed)."""
+    if r.has("target_speed") and r.has("target_speed_frac"):
+        raise r.fail("target_speed_frac", "and 'target_speed' both set the target speed: give one of them")
+    if r.has("target_speed_frac"):
+        frac = r.number("target_speed_frac", lo=0.0)
+        return frac * uav_speed, frac
+    return r.number("target_speed", 0.0, lo=0.0), None
+
+
+def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
     radius_range = r.vector("obstacle_radius_range", 2)
     if not 0 < radius_range[0] <= radius_range[1]:
         raise r.fail("obstacle_radius_range", f"must be 0 < low <= high, got {radius_range}")
     n_obstacles = r.integer("n_obstacles", lo=0)
+    target_speed, target_speed_frac = _parse_target_speed(r, uav_speed)
     layout = RandomLayout(
         n_targets=r.integer("n_targets", lo=1),
         n_obstacles=n_obstacles,
@@ -486,16 +506,19 @@ def _parse_random_layout(r: _Reader) -> RandomLayout:
                                         choices=("bounce", "random_walk")),
         moving_obstacle_speed=r.number("moving_obstacle_speed", 0.0, lo=0.0),
         target_motion=r.string("target_motion", "static", choices=TARGET_MOTIONS),
-        target_speed=r.number("target_speed", 0.0, lo=0.0),
+        target_speed=target_speed,
         margin=r.number("margin", 0.5, lo=0.0),
         clearance=r.number("clearance", 0.5, lo=0.0),
+        target_turn_sigma_rad=r.number("target_turn_sigma_rad", 0.3, lo=0.0),
+        target_speed_frac=target_speed_frac,
     )
     if layout.n_moving_obstacles > n_obstacles:
         raise r.fail("n_moving_obstacles", f"must be <= n_obstacles ({n_obstacles})")
     if layout.n_moving_obstacles and layout.moving_obstacle_speed <= 0:
         raise r.fail("moving_obstacle_speed", "must be > 0 when obstacles move")
     if layout.target_motion != "static" and layout.target_speed <= 0:
-        raise r.fail("target_speed", "must be > 0 when targets move")
+        raise r.fail("target_speed_frac" if target_speed_frac is not None else "target_speed",
+                     "must be > 0 when targets move")
     r.done()
     return layout
 
@@ -521,7 +544,7 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     targets = tuple(_parse_target(t, space.size) for t in r.table_list("targets", []))
     random_layout = None
     if layout == "random":
-        random_layout = _parse_random_layout(r.table("random_layout"))
+        random_layout = _parse_random_layout(r.table("random_layout"), uav.speed)
     else:
         if r.has("random_layout"):
             raise r.fail("random_layout", "is only allowed with layout = \"random\"")
@@ -533,8 +556,38 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
         episode=episode, reward=reward, training=training, layout=layout, obstacles=obstacles,
         targets=targets, random_layout=random_layout, source=source, sha256="",
     )
-    digest = hashlib.sha256(repr(dataclasses.replace(scenario, source="")).encode()).hexdigest()
-    return dataclasses.replace(scenario, sha256=digest)
+    return dataclasses.replace(scenario, sha256=scenario_digest(scenario))
+
+
+def scenario_digest(scenario: Scenario) -> str:
+    """sha256 (hex) of what a scenario means, whatever file it came from: the repr of its
+    dataclasses (``source`` and ``sha256`` left out), then each ``repr=False`` field (those
+    added after the shipped policies were trained) that differs from its default, by dotted
+    path. A scenario that uses none of them hashes as it did before they existed."""
+    text = repr(dataclasses.replace(scenario, source="", sha256=""))
+    extensions = _extension_fields(scenario, "")
+    if extensions:
+        text += "|" + ";".join(extensions)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _extension_fields(value: Any, path: str) -> list[str]:
+    """``path=repr`` of the non-default ``repr=False`` fields inside ``value``, depth first."""
+    found: list[str] = []
+    if isinstance(value, tuple):
+        for i, item in enumerate(value):
+            found += _extension_fields(item, f"{path}[{i}]")
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if not f.repr:
+                default = f.default if f.default is not dataclasses.MISSING else (
+                    f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+                if item != default:
+                    found.append(f"{path}.{f.name}={item!r}")
+            else:
+                found += _extension_fields(item, f"{path}.{f.name}")
+    return found
 
 
 def scenario_names() -> list[str]:
