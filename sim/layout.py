@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.cache import per_scenario
-from sim.motion_codes import MOTION_CODES
+from sim.motion_codes import MOTION_CODES, TURNING_MOTIONS
 from sim.scenario import ObstacleSpec, RandomLayout, Scenario, TargetSpec
 from sim.state import WorldState, allocate_state
 
@@ -21,7 +21,7 @@ def _initial_velocity(motion: str, velocity: tuple[float, ...], speed: float,
     """Velocity (3,) world units/step at episode start for one moving object."""
     if motion == "bounce":
         return np.asarray(velocity, float)
-    if motion == "random_walk":
+    if motion in TURNING_MOTIONS:
         direction = rng.standard_normal(3)
         direction[2] *= 0.3  # mostly horizontal wandering
         return direction / max(np.linalg.norm(direction), 1e-9) * speed
@@ -42,12 +42,16 @@ def _write_obstacle(state: WorldState, e: int, k: int, spec: ObstacleSpec, rng: 
     state.obstacle_to_second[e, k] = True
 
 
-def _write_target(state: WorldState, e: int, k: int, spec: TargetSpec, rng: np.random.Generator) -> None:
+def _write_target(state: WorldState, e: int, k: int, spec: TargetSpec, rng: np.random.Generator,
+                  uav_speed: float) -> None:
     state.target_pos[e, k] = spec.position
     state.target_motion[e, k] = MOTION_CODES[spec.motion]
     state.target_speed[e, k] = spec.speed if spec.motion != "bounce" else np.linalg.norm(spec.velocity)
     state.target_turn_sigma[e, k] = spec.turn_sigma_rad
     state.target_vel[e, k] = _initial_velocity(spec.motion, spec.velocity, spec.speed, rng)
+    evasive = spec.motion == "evasive"
+    state.target_sense_range[e, k] = spec.sense_range if evasive else 0.0
+    state.target_flee_speed[e, k] = spec.flee_speed_frac * uav_speed if evasive else 0.0
 
 
 def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
@@ -84,6 +88,7 @@ def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
         point = draw(0.0)
         targets.append(TargetSpec(position=tuple(point), motion=rl.target_motion,  # type: ignore[arg-type]
                                   speed=rl.target_speed, turn_sigma_rad=rl.target_turn_sigma_rad,
+                                  sense_range=rl.target_sense_range, flee_speed_frac=rl.target_flee_speed_frac,
                                   velocity=tuple(_initial_velocity("random_walk", (), rl.target_speed, rng))
                                   if rl.target_motion == "bounce" else (0, 0, 0)))
     return obstacles, targets
@@ -92,7 +97,7 @@ def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
 @dataclass(frozen=True)
 class _FixedLayout:
     """A fixed layout's start-of-episode arrays, (K, ...) per obstacle or target; the
-    random-walk objects, whose start velocity is drawn, are listed in ``*_walk``."""
+    random-walk (and evasive) objects, whose start velocity is drawn, are listed in ``*_walk``."""
 
     obstacles: dict[str, np.ndarray]
     targets: dict[str, np.ndarray]
@@ -111,20 +116,22 @@ def _fixed_layout(scenario: Scenario) -> _FixedLayout:
         _write_obstacle(state, 0, k, dataclasses.replace(spec, motion="static") if walk else spec, unused)
         state.obstacle_motion[0, k] = MOTION_CODES[spec.motion]
     for k, tspec in enumerate(scenario.targets):
-        walk = tspec.motion == "random_walk"
-        _write_target(state, 0, k, dataclasses.replace(tspec, motion="static") if walk else tspec, unused)
-        state.target_motion[0, k] = MOTION_CODES[tspec.motion]
+        walk = tspec.motion in TURNING_MOTIONS
+        _write_target(state, 0, k, tspec, unused, scenario.uav.speed)
+        if walk:  # the start heading is drawn at each reset
+            state.target_vel[0, k] = 0.0
     obstacles = {name: getattr(state, name)[0] for name in _OBSTACLE_FIELDS}
     targets = {name: getattr(state, name)[0] for name in _TARGET_FIELDS}
     return _FixedLayout(
         obstacles, targets,
         tuple((k, o) for k, o in enumerate(scenario.obstacles) if o.motion == "random_walk"),
-        tuple((k, t) for k, t in enumerate(scenario.targets) if t.motion == "random_walk"))
+        tuple((k, t) for k, t in enumerate(scenario.targets) if t.motion in TURNING_MOTIONS))
 
 
 _OBSTACLE_FIELDS = ("obstacle_pos", "obstacle_vel", "obstacle_radius", "obstacle_motion", "obstacle_speed",
                     "obstacle_turn_sigma", "obstacle_waypoints", "obstacle_to_second")
-_TARGET_FIELDS = ("target_pos", "target_vel", "target_motion", "target_speed", "target_turn_sigma")
+_TARGET_FIELDS = ("target_pos", "target_vel", "target_motion", "target_speed", "target_turn_sigma",
+                  "target_sense_range", "target_flee_speed")
 
 
 def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
@@ -150,7 +157,7 @@ def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
             for k, spec in enumerate(obstacles):
                 _write_obstacle(state, int(e), k, spec, rng)
             for k, tspec in enumerate(targets):
-                _write_target(state, int(e), k, tspec, rng)
+                _write_target(state, int(e), k, tspec, rng, scenario.uav.speed)
         return
     fixed = _fixed_layout(scenario)
     for name, value in (fixed.obstacles | fixed.targets).items():

@@ -13,6 +13,8 @@ Models (codes in :data:`sim.motion_codes.MOTION_CODES`):
   ``turn_sigma`` times a Rayleigh(1) variable (mean ``turn_sigma * sqrt(pi / 2)``), so the
   heading decorrelates over about ``1 / turn_sigma**2`` steps. Targets' speeds may be given as
   a fraction of the UAV speed (``random_layout.target_speed_frac``).
+- evasive (targets only): turns like random_walk here; :mod:`sim.evasion` then moves it (it
+  flees the UAVs it senses, else wanders along that heading).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from sim.motion_codes import MOTION_CODES
 _BOUNCE = MOTION_CODES["bounce"]
 _PATROL = MOTION_CODES["patrol"]
 _WALK = MOTION_CODES["random_walk"]
+_EVADE = MOTION_CODES["evasive"]
 
 
 def _reflect(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, size: np.ndarray) -> None:
@@ -55,14 +58,15 @@ def move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: n
 
     pos, vel (E,K,3) world units and units/step; radius, speed, turn_sigma (E,K); motion (E,K)
     int codes; size (3,). waypoints (E,K,2,3) and to_second (E,K) bool are needed for patrols.
-    On return ``vel`` holds the displacement of this step. Random draws (random walks only):
-    (n, 3) standard normals for the n walking objects in (e, k) order.
+    On return ``vel`` holds the displacement of this step, except for evasive objects, whose
+    ``vel`` is only turned (:mod:`sim.evasion` moves them). Random draws (random walks and
+    evasive objects): (n, 3) standard normals for the n turning objects in (e, k) order.
     """
     if not motion.any():
         return
     present = np.bincount(motion.reshape(-1), minlength=len(MOTION_CODES))
-    if present[_WALK]:
-        walk = np.nonzero(motion == _WALK)
+    if present[_WALK] or present[_EVADE]:
+        walk = np.nonzero((motion == _WALK) | (motion == _EVADE)) if present[_EVADE] else np.nonzero(motion == _WALK)
         vel[walk] = _turn(vel[walk], speed[walk], turn_sigma[walk], rng)
     if present[_BOUNCE] or present[_WALK]:
         free = np.nonzero((motion == _BOUNCE) | (motion == _WALK))

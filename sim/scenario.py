@@ -163,13 +163,18 @@ class ObstacleSpec:
 
 @dataclass(frozen=True)
 class TargetSpec:
-    """A hostile drone to find. motion: static | bounce | random_walk (as obstacles)."""
+    """A hostile drone to find. motion: static | bounce | random_walk (as obstacles) | evasive
+    (:mod:`sim.evasion`: it senses the UAVs within ``sense_range`` world units and flies away
+    at ``flee_speed_frac`` times the UAV speed, at most 1; otherwise it wanders as a random
+    walk at ``speed``, at most the UAV speed)."""
 
     position: tuple[float, float, float]
     motion: str = "static"
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     speed: float = 0.0
     turn_sigma_rad: float = 0.3
+    sense_range: float = dataclasses.field(default=0.0, repr=False)
+    flee_speed_frac: float = dataclasses.field(default=0.8, repr=False)
 
 
 @dataclass(frozen=True)
@@ -182,7 +187,9 @@ class RandomLayout:
     ``moving_obstacle_speed``. Targets move with ``target_motion`` at ``target_speed`` world
     units per step, given in the file either as ``target_speed`` or as ``target_speed_frac``, a
     fraction of the UAV speed (kept here as given; ``target_speed`` then holds the product);
-    random walkers turn by ``target_turn_sigma_rad`` per step (see :mod:`sim.motion`).
+    random walkers turn by ``target_turn_sigma_rad`` per step (see :mod:`sim.motion`). Evasive
+    targets sense UAVs within ``target_sense_range`` and flee at ``target_flee_speed_frac`` times
+    the UAV speed (:class:`TargetSpec`).
 
     Fields added after the shipped policies were trained are ``repr=False``: the scenario's
     sha256 covers them only when they differ from their defaults (:func:`scenario_digest`).
@@ -200,6 +207,8 @@ class RandomLayout:
     clearance: float
     target_turn_sigma_rad: float = dataclasses.field(default=0.3, repr=False)
     target_speed_frac: float | None = dataclasses.field(default=None, repr=False)
+    target_sense_range: float = dataclasses.field(default=0.0, repr=False)
+    target_flee_speed_frac: float = dataclasses.field(default=0.8, repr=False)
 
 
 @dataclass(frozen=True)
@@ -464,20 +473,43 @@ def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
     return spec
 
 
-def _parse_target(r: _Reader, size: Sequence[float]) -> TargetSpec:
+def _parse_target(r: _Reader, size: Sequence[float], uav_speed: float) -> TargetSpec:
     position = r.vector("position", 3)
     _inside(r, "position", position, size)
+    motion = r.string("motion", "static", choices=TARGET_MOTIONS)
+    velocity = r.vector("velocity", 3, (0.0, 0.0, 0.0))
+    speed = r.number("speed", 0.0, lo=0.0)
+    turn_sigma_rad = r.number("turn_sigma_rad", 0.3, lo=0.0)
+    sense_range, flee_speed_frac = _parse_evasion(r, motion, "sense_range", "flee_speed_frac")  # last: see _Reader.raw
     spec = TargetSpec(
         position=position,  # type: ignore[arg-type]
-        motion=r.string("motion", "static", choices=TARGET_MOTIONS),
-        velocity=r.vector("velocity", 3, (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
-        speed=r.number("speed", 0.0, lo=0.0),
-        turn_sigma_rad=r.number("turn_sigma_rad", 0.3, lo=0.0),
+        motion=motion,
+        velocity=velocity,  # type: ignore[arg-type]
+        speed=speed,
+        turn_sigma_rad=turn_sigma_rad,
+        sense_range=sense_range,
+        flee_speed_frac=flee_speed_frac,
     )
-    if spec.motion == "random_walk" and spec.speed <= 0:
-        raise r.fail("speed", "must be > 0 for motion 'random_walk'")
+    if spec.motion in ("random_walk", "evasive") and spec.speed <= 0:
+        raise r.fail("speed", f"must be > 0 for motion '{spec.motion}'")
+    if spec.motion == "evasive" and spec.speed > uav_speed:
+        raise r.fail("speed", f"must be <= the UAV speed ({uav_speed}) for an evasive target, got {spec.speed}")
     r.done()
     return spec
+
+
+def _parse_evasion(r: _Reader, motion: str, range_key: str, frac_key: str) -> tuple[float, float]:
+    """(sense range, flee speed fraction) of evasive targets; the keys only go with them."""
+    if motion != "evasive":
+        for key in (range_key, frac_key):
+            if r.has(key):
+                raise r.fail(key, f"only applies to evasive targets (motion is '{motion}')")
+        return 0.0, 0.8
+    flee_speed_frac = r.number(frac_key, 0.8, lo=0.0, lo_open=True)
+    sense_range = r.number(range_key, lo=0.0, lo_open=True)
+    if flee_speed_frac > 1.0:
+        raise r.fail(frac_key, f"must be <= 1 (evasive targets fly at most at the UAV speed), got {flee_speed_frac}")
+    return sense_range, flee_speed_frac
 
 
 def _parse_target_speed(r: _Reader, uav_speed: float) -> tuple[float, float | None]:
@@ -512,13 +544,20 @@ def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
         target_turn_sigma_rad=r.number("target_turn_sigma_rad", 0.3, lo=0.0),
         target_speed_frac=target_speed_frac,
     )
+    # Read last: a missing required key is reported as a typo of a key not read yet (_Reader.raw).
+    sense_range, flee_speed_frac = _parse_evasion(r, layout.target_motion, "target_sense_range",
+                                                  "target_flee_speed_frac")
+    layout = dataclasses.replace(layout, target_sense_range=sense_range, target_flee_speed_frac=flee_speed_frac)
     if layout.n_moving_obstacles > n_obstacles:
         raise r.fail("n_moving_obstacles", f"must be <= n_obstacles ({n_obstacles})")
     if layout.n_moving_obstacles and layout.moving_obstacle_speed <= 0:
         raise r.fail("moving_obstacle_speed", "must be > 0 when obstacles move")
+    speed_key = "target_speed_frac" if target_speed_frac is not None else "target_speed"
     if layout.target_motion != "static" and layout.target_speed <= 0:
-        raise r.fail("target_speed_frac" if target_speed_frac is not None else "target_speed",
-                     "must be > 0 when targets move")
+        raise r.fail(speed_key, "must be > 0 when targets move")
+    if layout.target_motion == "evasive" and layout.target_speed > uav_speed:
+        raise r.fail(speed_key, f"must not exceed the UAV speed ({uav_speed}) for evasive targets, "
+                                f"got {layout.target_speed:g} units/step")
     r.done()
     return layout
 
@@ -541,7 +580,7 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     training = _parse_training(r.table("training"))
     layout = r.string("layout", "fixed", choices=LAYOUTS)
     obstacles = tuple(_parse_obstacle(o, space.size) for o in r.table_list("obstacles", []))
-    targets = tuple(_parse_target(t, space.size) for t in r.table_list("targets", []))
+    targets = tuple(_parse_target(t, space.size, uav.speed) for t in r.table_list("targets", []))
     random_layout = None
     if layout == "random":
         random_layout = _parse_random_layout(r.table("random_layout"), uav.speed)

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.reflex import pair_sq_distances_t
 from sim.scenario import Scenario
 from sim.state import WorldState
-from sim.world import pair_sq_distances_t
 
 #: Sample count from which :func:`standard_normal_f32` uses Box-Muller.
 BOX_MULLER_MIN = 4096

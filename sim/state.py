@@ -24,7 +24,8 @@ class WorldState:
     obstacle_speed (E,O), obstacle_turn_sigma (E,O) rad/step, obstacle_waypoints (E,O,2,3)
     and obstacle_to_second (E,O) bool (a patrol heading for waypoint 1).
     target_pos/vel (E,T,3), target_found (E,T) bool, target_motion (E,T), target_speed (E,T),
-    target_turn_sigma (E,T).
+    target_turn_sigma (E,T); for evasive targets (:mod:`sim.evasion`, 0 for others)
+    target_sense_range (E,T) world units and target_flee_speed (E,T) units/step.
     visits (E,gx,gy,gz) int32: team visit counts n_p (eq. 11), C-contiguous.
     step (E,) int32: steps taken in the current episode.
 
@@ -50,6 +51,8 @@ class WorldState:
     target_motion: np.ndarray
     target_speed: np.ndarray
     target_turn_sigma: np.ndarray
+    target_sense_range: np.ndarray
+    target_flee_speed: np.ndarray
     visits: np.ndarray
     step: np.ndarray
 
@@ -95,5 +98,6 @@ def allocate_state(scenario: Scenario, n_envs: int) -> WorldState:
         target_pos=z((E, T, 3), 0.0), target_vel=z((E, T, 3), 0.0),
         target_found=z((E, T), False, bool), target_motion=z((E, T), 0, np.int8),
         target_speed=z((E, T), 0.0), target_turn_sigma=z((E, T), 0.0),
+        target_sense_range=z((E, T), 0.0), target_flee_speed=z((E, T), 0.0),
         visits=np.zeros((E, gx, gy, gz), np.int32), step=np.zeros(E, np.int32),
     )

@@ -6,7 +6,9 @@ Pure numpy: no I/O, no clock. Randomness comes from the Generator passed in.
 
 Order within a step (documented because reward terms depend on it):
 
-1. Obstacles and targets move (:func:`sim.motion.move_objects`).
+1. Obstacles and targets move (:func:`sim.motion.move_objects`); evasive targets flee the UAVs
+   they sense (where the UAVs are now) or wander, through the same obstacle reflex as step 2
+   (:mod:`sim.evasion`).
 2. Each active UAV proposes ``pos + displacement``. If the proposed position comes within
    ``avoid_distance`` (d_s) of an obstacle's surface, kappa1 = 1 and the action is reversed
    (eq. 14): the UAV flies ``pos - displacement`` instead. If that reversed position comes
@@ -37,9 +39,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.cache import per_scenario
+from sim.evasion import evade_t
 from sim.motion import move_objects
+from sim.motion_codes import MOTION_CODES
+from sim.reflex import obstacle_reflex_t, pair_sq_distances_t, surface_distances_t
 from sim.scenario import Scenario
 from sim.state import WorldState
+
+_EVADE = MOTION_CODES["evasive"]
 
 
 @dataclass
@@ -98,32 +105,13 @@ def cell_index(pos: np.ndarray, cell_size: float, grid_shape: tuple[int, int, in
     return np.clip(idx, 0, np.asarray(grid_shape) - 1)
 
 
-# Kernels below work on "world-last" arrays: the reverse-axes view ``a.T`` of a state array,
-# e.g. (3, U, E) for uav_pos, whose memory is contiguous for states from ``allocate_state``,
-# so every loop runs over the worlds innermost. Any layout gives the same numbers.
-
-def pair_sq_distances_t(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Squared distances (A, B, E) between points a (3, A, E) and b (3, B, E), world-last,
-    summed x, y, z in that order."""
-    diff = a[:, :, None, :] - b[:, None, :, :]
-    diff *= diff
-    total = diff[0] + diff[1]
-    total += diff[2]
-    return total
-
-
-def _surface_t(points: np.ndarray, obstacles: np.ndarray, radius: np.ndarray) -> np.ndarray:
-    """Distance (A, O, E) from points (3, A, E) to obstacle surfaces (3, O, E) / (O, E),
-    world-last; <= 0 inside."""
-    surface = np.sqrt(pair_sq_distances_t(points, obstacles))
-    surface -= radius[None]
-    return surface
-
+# Kernels below work on "world-last" arrays (see :mod:`sim.reflex`): every loop runs over the
+# worlds innermost. Any layout gives the same numbers.
 
 def obstacle_surface_distance(pos: np.ndarray, obstacle_pos: np.ndarray,
                               obstacle_radius: np.ndarray) -> np.ndarray:
     """Distance from UAVs (E,U,3) to obstacle surfaces (E,O,3)/(E,O): (E,U,O), <= 0 inside."""
-    return _surface_t(pos.T, obstacle_pos.T, obstacle_radius.T).transpose(2, 0, 1)
+    return surface_distances_t(pos.T, obstacle_pos.T, obstacle_radius.T).transpose(2, 0, 1)
 
 
 def _separation_t(dist_sq: np.ndarray, active_t: np.ndarray, separation_sq: float,
@@ -153,35 +141,25 @@ def _peer_reflex_t(old: np.ndarray, proposed: np.ndarray, disp: np.ndarray, acti
     return hit
 
 
-def _escape_t(old: np.ndarray, disp: np.ndarray, obstacles: np.ndarray, radius: np.ndarray,
-              cornered: np.ndarray, size_t: np.ndarray) -> None:
-    """Step 2's escape, in place on ``disp`` (3,U,E) for the ``cornered`` (U,E) UAVs: their
-    step length straight away from the centre of the obstacle (3,O,E), radius (O,E), whose
-    surface is nearest to ``old`` (3,U,E); straight up when a UAV sits on that centre. A
-    component that would take the UAV out of the space (``size_t`` (3,1,1)) is dropped."""
-    nearest = np.argmin(_surface_t(old, obstacles, radius), axis=1)  # (U,E), the first on ties
-    centre = np.take_along_axis(obstacles, np.broadcast_to(nearest[None], old.shape), axis=1)
-    away = old - centre
-    norm = np.sqrt((away[0] * away[0] + away[1] * away[1]) + away[2] * away[2])
-    step = np.sqrt((disp[0] * disp[0] + disp[1] * disp[1]) + disp[2] * disp[2])
-    on_centre = norm <= 1e-9
-    escape = away / np.where(on_centre, 1.0, norm) * step
-    escape[:, on_centre] = 0.0
-    escape[2][on_centre] = step[on_centre]
-    reached = old + escape
-    escape[(reached < 0.0) | (reached >= size_t)] = 0.0
-    np.copyto(disp, escape, where=cornered[None])
-
-
-def move_world_objects(size: np.ndarray, state: WorldState, rng: np.random.Generator) -> None:
+def move_world_objects(size: np.ndarray, state: WorldState, rng: np.random.Generator,
+                       avoid_distance: float = 0.0) -> None:
     """Step 1 of :func:`step_world`: obstacles, then (if any move) targets, one step, in place.
-    ``size`` (3,) is the space in world units. The autopilot server's world uses this too."""
+    ``size`` (3,) is the space in world units. Evasive targets (:mod:`sim.evasion`) flee the
+    flying UAVs where ``state.uav_pos`` has them now and avoid obstacles with the reflex at
+    ``avoid_distance`` (the scenario's ``uav.avoid_distance``). The autopilot server's world
+    uses this too."""
     move_objects(state.obstacle_pos, state.obstacle_vel, state.obstacle_radius, state.obstacle_motion,
                  state.obstacle_speed, state.obstacle_turn_sigma, size, rng,
                  state.obstacle_waypoints, state.obstacle_to_second)
     if state.target_motion.any():
         move_objects(state.target_pos, state.target_vel, np.zeros(state.target_speed.shape),
                      state.target_motion, state.target_speed, state.target_turn_sigma, size, rng)
+        evasive = state.target_motion.T == _EVADE
+        if evasive.any():
+            target_pos, target_vel = state.target_pos.T, state.target_vel.T  # written through
+            evade_t(target_pos, target_vel, evasive, state.target_sense_range.T, state.target_flee_speed.T,
+                    state.uav_pos.T, state.uav_active.T, state.obstacle_pos.T, state.obstacle_radius.T,
+                    avoid_distance, np.asarray(size, float)[:, None, None])
 
 
 def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
@@ -192,27 +170,17 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     Random draws: the moving objects' (:func:`sim.motion.move_objects`), then, when the
     target detection probability is below 1, (U,T,E) float32 uniforms."""
     c = _constants(scenario)
-    move_world_objects(c.size_t[:, 0, 0], state, rng)
+    move_world_objects(c.size_t[:, 0, 0], state, rng, scenario.uav.avoid_distance)
 
     active = state.uav_active.T  # (U,E)
     old = state.uav_pos.T  # (3,U,E)
     obstacles, radius = state.obstacle_pos.T, state.obstacle_radius.T  # (3,O,E), (O,E)
     n_obstacles = obstacles.shape[1]
     disp = np.multiply(displacement.T, active, order="C")  # crashed UAVs do not move
-    proposed = old + disp
     if reflex_enabled and n_obstacles:
-        avoid = scenario.uav.avoid_distance
-        reflex = np.logical_or.reduce(_surface_t(proposed, obstacles, radius) <= avoid, axis=1)
-        reflex &= np.logical_or.reduce(disp != 0.0, axis=0)
-        if reflex.any():
-            np.negative(disp, out=disp, where=reflex)
-            proposed = old + disp
-            cornered = np.logical_or.reduce(_surface_t(proposed, obstacles, radius) <= avoid, axis=1)
-            cornered &= reflex
-            if cornered.any():
-                _escape_t(old, disp, obstacles, radius, cornered, c.size_t)
-                proposed = old + disp
+        proposed, reflex = obstacle_reflex_t(old, disp, obstacles, radius, scenario.uav.avoid_distance, c.size_t)
     else:
+        proposed = old + disp
         reflex = np.zeros(active.shape, bool)
     if c.peer_reflex_sq > 0:
         toward_peer = _peer_reflex_t(old, proposed, disp, active, c.peer_reflex_sq, c.not_self)

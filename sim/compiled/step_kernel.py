@@ -34,6 +34,7 @@ from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT  # globals: numba compile
 _BOUNCE = MOTION_CODES["bounce"]
 _PATROL = MOTION_CODES["patrol"]
 _WALK = MOTION_CODES["random_walk"]
+_EVADE = MOTION_CODES["evasive"]
 
 
 class WorldArrays(NamedTuple):
@@ -57,6 +58,8 @@ class WorldArrays(NamedTuple):
     target_motion: np.ndarray
     target_speed: np.ndarray
     target_turn_sigma: np.ndarray
+    target_sense_range: np.ndarray
+    target_flee_speed: np.ndarray
     visits: np.ndarray
     step: np.ndarray
 
@@ -80,7 +83,7 @@ class EventArrays(NamedTuple):
 
 @njit(cache=True)
 def _sq(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
-    """|a - b|^2 summed x, y, z in that order (as :func:`sim.world.pair_sq_distances_t`)."""
+    """|a - b|^2 summed x, y, z in that order (as :func:`sim.reflex.pair_sq_distances_t`)."""
     dx, dy, dz = ax - bx, ay - by, az - bz
     return (dx * dx + dy * dy) + dz * dz
 
@@ -89,18 +92,19 @@ def _sq(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> flo
 def baked_constants() -> tuple:
     """The other modules' constants compiled into the cached kernels (motion codes, blocks per
     axis, the visit-code table), for :mod:`sim.compiled.stepper` to compare with today's."""
-    return _BOUNCE, _PATROL, _WALK, BLOCKS_PER_AXIS, VISIT_CODE_LUT.copy()
+    return _BOUNCE, _PATROL, _WALK, _EVADE, BLOCKS_PER_AXIS, VISIT_CODE_LUT.copy()
 
 
 @njit(cache=True)
 def motion_counts(obstacle_motion: np.ndarray, target_motion: np.ndarray) -> tuple[int, int]:
-    """Random-walking obstacles and targets (E,O)/(E,T): the rows of normals step 1 draws."""
+    """Random-walking obstacles and targets (E,O)/(E,T), evasive targets included: the rows of
+    normals step 1 draws."""
     n_obstacles = 0
     for m in obstacle_motion.flat:
         n_obstacles += m == _WALK
     n_targets = 0
     for m in target_motion.flat:
-        n_targets += m == _WALK
+        n_targets += m == _WALK or m == _EVADE  # noqa: PLR1714 - what numba compiles best
     return n_obstacles, n_targets
 
 
@@ -126,12 +130,12 @@ def discrete_displacement(actions: np.ndarray, directions: np.ndarray, speed: fl
 @njit(cache=True)
 def _turn_walkers(vel: np.ndarray, motion: np.ndarray, speed: np.ndarray, sigma: np.ndarray,
                   normals: np.ndarray) -> None:
-    """:func:`sim.motion._turn` for the random walkers, row i of ``normals`` (n,3) for the
-    i-th walker in (e, k) order."""
+    """:func:`sim.motion._turn` for the random walkers and evasive objects, row i of ``normals``
+    (n,3) for the i-th of them in (e, k) order."""
     i = 0
     for e in range(motion.shape[0]):
         for k in range(motion.shape[1]):
-            if motion[e, k] != _WALK:
+            if motion[e, k] != _WALK and motion[e, k] != _EVADE:
                 continue
             scale = sigma[e, k] * speed[e, k]
             t0 = vel[e, k, 0] + normals[i, 0] * scale
@@ -204,6 +208,65 @@ def _move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: 
     _patrol(pos, vel, speed, waypoints, to_second, motion)
 
 
+@njit(cache=True)
+def _evade(world: WorldArrays, size: np.ndarray, avoid: float) -> None:
+    """:func:`sim.evasion.evade_t`: evasive targets flee the flying UAVs they sense (or wander
+    along their turned heading), through the UAVs' obstacle reflex, components leaving the
+    space dropped."""
+    target_pos, target_vel, motion = world.target_pos, world.target_vel, world.target_motion
+    uav_pos, uav_active = world.uav_pos, world.uav_active
+    obstacle_pos, obstacle_radius = world.obstacle_pos, world.obstacle_radius
+    T, U = target_pos.shape[1], uav_pos.shape[1]
+    disp, proposed = np.zeros((T, 3)), np.zeros((T, 3))
+    for e in range(target_pos.shape[0]):
+        for t in range(T):
+            if motion[e, t] != _EVADE:
+                continue
+            range_sq = world.target_sense_range[e, t] * world.target_sense_range[e, t]
+            a0, a1, a2 = 0.0, 0.0, 0.0
+            fleeing = False
+            for u in range(U):
+                d0 = target_pos[e, t, 0] - uav_pos[e, u, 0]
+                d1 = target_pos[e, t, 1] - uav_pos[e, u, 1]
+                d2 = target_pos[e, t, 2] - uav_pos[e, u, 2]
+                dist_sq = (d0 * d0 + d1 * d1) + d2 * d2
+                if dist_sq <= range_sq and uav_active[e, u]:
+                    fleeing = True
+                    if dist_sq > 0.0:
+                        a0 += d0 / dist_sq
+                        a1 += d1 / dist_sq
+                        a2 += d2 / dist_sq
+            if fleeing:
+                norm = math.sqrt((a0 * a0 + a1 * a1) + a2 * a2)
+                speed = world.target_flee_speed[e, t]
+                if norm > 1e-12:
+                    disp[t, 0], disp[t, 1], disp[t, 2] = a0 / norm * speed, a1 / norm * speed, a2 / norm * speed
+                else:
+                    disp[t, 0], disp[t, 1], disp[t, 2] = 0.0, 0.0, 0.0
+            else:
+                for j in range(3):
+                    disp[t, j] = target_vel[e, t, j]
+            moving = False
+            for j in range(3):
+                proposed[t, j] = target_pos[e, t, j] + disp[t, j]
+                moving |= disp[t, j] != 0.0
+            if moving and _near_obstacle(e, proposed[t, 0], proposed[t, 1], proposed[t, 2], obstacle_pos,
+                                         obstacle_radius, avoid):
+                for j in range(3):
+                    disp[t, j] = -disp[t, j]
+                    proposed[t, j] = target_pos[e, t, j] + disp[t, j]
+                if _near_obstacle(e, proposed[t, 0], proposed[t, 1], proposed[t, 2], obstacle_pos, obstacle_radius,
+                                  avoid):
+                    _escape(e, t, target_pos, obstacle_pos, obstacle_radius, size, disp, proposed)
+            for j in range(3):
+                reached = target_pos[e, t, j] + disp[t, j]
+                if reached < 0.0 or reached >= size[j]:
+                    disp[t, j] = 0.0
+            for j in range(3):
+                target_pos[e, t, j] = target_pos[e, t, j] + disp[t, j]
+                target_vel[e, t, j] = disp[t, j]
+
+
 # ------------------------------------------------------------------ steps 2-6: the UAVs
 
 @njit(cache=True)
@@ -253,7 +316,7 @@ def _near_obstacle(e: int, x: float, y: float, z: float, obstacle_pos: np.ndarra
 @njit(cache=True)
 def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
             size: np.ndarray, disp: np.ndarray, proposed: np.ndarray) -> None:
-    """Step 2's escape for UAV u of world e (:func:`sim.world._escape_t`): its step length
+    """Step 2's escape for UAV u of world e (:func:`sim.reflex.escape_t`): its step length
     straight away from the centre of the obstacle whose surface is nearest (up if on it), less
     any component that would leave the space (3,)."""
     best, nearest = math.inf, 0
@@ -489,6 +552,7 @@ def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, para
     E, T = target_pos.shape[0], target_pos.shape[1]  # targets: points (radius 0) that never patrol
     _move_objects(target_pos, world.target_vel, np.zeros((E, T)), world.target_motion, world.target_speed,
                   world.target_turn_sigma, size, draws[1], np.zeros((E, T, 2, 3)), np.zeros((E, T), np.bool_))
+    _evade(world, size, avoid)
     U = uav_active.shape[1]
     disp, proposed, new_column = np.empty((U, 3)), np.empty((U, 3)), np.empty(U, np.bool_)
     ended, largest = 0, 0

@@ -168,7 +168,7 @@ def _check_cache() -> None:
     """The cached kernels were compiled with today's constants of sim.state and sim.visits
     (numba's disk cache only notices edits to the kernel's own file)."""
     *codes, blocks, lut = baked_constants()
-    today = [MOTION_CODES[name] for name in ("bounce", "patrol", "random_walk")]
+    today = [MOTION_CODES[name] for name in ("bounce", "patrol", "random_walk", "evasive")]
     if codes != today or blocks != BLOCKS_PER_AXIS or not np.array_equal(lut, VISIT_CODE_LUT):
         raise RuntimeError("the cached numba kernels were compiled with other constants of sim/state.py or "
                            "sim/visits.py: delete sim/compiled/__pycache__ (or $NUMBA_CACHE_DIR) to recompile")

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import sim.compiled
+import sim.reflex
 from sim.env import SearchEnv
 from sim.scenario import Scenario, load_scenario
 from tests.conftest import scenario_with
@@ -101,7 +102,7 @@ def test_paper_successes_equal_the_reference() -> None:
     assert ends["success"] >= 3
 
 
-@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets"])
+@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets", "evasive"])
 def test_random_layouts_and_walkers_equal_the_reference(name: str) -> None:
     ends = _lockstep(load_scenario(name), 3, 1300)
     assert sum(ends.values()) >= 2
@@ -253,10 +254,8 @@ def test_a_pickled_env_resumes_on_whichever_backend_loads_it(monkeypatch: pytest
 
 def test_reflex_escapes_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> None:
     """Fast moving obstacles and a wide d_s corner UAVs often: the escape branch of step 2."""
-    import sim.world
-
     escapes = Counter[str]()
-    reference_escape = sim.world._escape_t
+    reference_escape = sim.reflex.escape_t
 
     def counting_escape(old, disp, obstacles, radius, cornered, size_t):
         escapes["uavs"] += int(cornered.sum())
@@ -264,8 +263,37 @@ def test_reflex_escapes_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> 
         step = np.sqrt((disp * disp).sum(axis=0))
         escapes["cut_at_the_border"] += int((cornered & (step < 0.2 - 1e-9)).sum())
 
-    monkeypatch.setattr(sim.world, "_escape_t", counting_escape)
+    monkeypatch.setattr(sim.reflex, "escape_t", counting_escape)
     scenario = scenario_with("paper-random", uav={"avoid_distance": 0.8},
                              random_layout={"n_obstacles": 6, "n_moving_obstacles": 6, "moving_obstacle_speed": 0.3})
     _lockstep(scenario, 14, 800)
     assert escapes["uavs"] >= 20 and escapes["cut_at_the_border"] >= 3
+
+
+def test_evasive_targets_fleeing_into_walls_and_obstacles_equal_the_reference(monkeypatch: pytest.MonkeyPatch) -> None:
+    """UAVs pursuing targets that sense them from far, among fast moving obstacles: the flights,
+    pincers, walls, reflexes and escapes of sim/evasion.py all happen, in both backends alike."""
+    import sim.evasion
+    from tests.sim.test_evasion import pursue
+
+    counts = Counter[str]()
+    reference_reflex = sim.evasion.obstacle_reflex_t
+    reference_escape = sim.reflex.escape_t
+
+    def counting_reflex(old, disp, obstacles, radius, avoid, size_t):
+        proposed, reflex = reference_reflex(old, disp, obstacles, radius, avoid, size_t)
+        counts["reflexes"] += int(reflex.sum())
+        return proposed, reflex
+
+    def counting_escape(old, disp, obstacles, radius, cornered, size_t):
+        counts["escapes" if old.shape[1] == scenario.n_targets else "uav escapes"] += int(cornered.sum())
+        reference_escape(old, disp, obstacles, radius, cornered, size_t)
+
+    monkeypatch.setattr(sim.evasion, "obstacle_reflex_t", counting_reflex)
+    monkeypatch.setattr(sim.reflex, "escape_t", counting_escape)
+    scenario = scenario_with("evasive", uav={"avoid_distance": 0.5},
+                             random_layout={"target_sense_range": 10.0, "n_moving_obstacles": 8,
+                                            "moving_obstacle_speed": 0.3})
+    ends = _lockstep(scenario, 15, 900, pursue, n_envs=2)
+    assert counts["reflexes"] >= 20 and counts["escapes"] >= 1 and sum(ends.values()) >= 1
+    assert counts["uav escapes"] >= 0
