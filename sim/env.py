@@ -6,11 +6,14 @@ Contract (the env's spec; the PettingZoo wrapper in :mod:`sim.pettingzoo_env` bu
 - ``step(actions)`` -> ``(obs, reward, terminated, truncated, info)``:
   actions (E, U) int for discrete action sets or (E, U, 3) float world units/step for
   ``continuous``; reward (E, U) float32, eq. 19 per UAV; terminated (E,) the team found all
-  targets (or every UAV crashed); truncated (E,) ``max_steps`` reached.
+  targets (or every UAV crashed or failed); truncated (E,) ``max_steps`` reached.
 - With ``autoreset=True`` (default) ended worlds restart at once: their rows of ``obs`` are
   the first observation of the next episode and ``info["episode"]`` holds the metrics of
   the episodes that just ended (1-D arrays keyed as in :class:`EpisodeTracker`).
-- ``info["active"]`` (E, U): UAVs flying at the start of the step (crashed UAVs are ignored).
+- ``info["active"]`` (E, U): UAVs flying at the start of the step (crashed UAVs, and UAVs
+  failing as planned at its start, are ignored); ``info["failed"]`` (E, U) bool: UAVs that have
+  failed as planned (``[attrition]``, :mod:`sim.attrition`) in the episode this step belongs
+  to (read before an autoreset).
 - ``state``: the :class:`~sim.state.WorldState`, for baselines, plots and tests (read only;
   its arrays may be updated in place by the next step: copy what you keep).
 - ``last_events``: the :class:`~sim.world.StepEvents` of the last step (None after a reset).
@@ -133,7 +136,7 @@ class SearchEnv:
         else:
             reward, terminated, truncated, active_before = self._step_numpy(actions)
             n_ended = int(np.logical_or(terminated, truncated).any())
-        info: dict[str, Any] = {"active": active_before}
+        info: dict[str, Any] = {"active": active_before, "failed": st.uav_failed.copy()}
         if n_ended:
             done = np.flatnonzero(terminated | truncated)
             info["episode"] = self.tracker.finish(done, st)
@@ -151,6 +154,8 @@ class SearchEnv:
         displacement = self.action_set.displacement(actions, scenario.uav.speed)
         active_before = st.uav_active.copy(order="K")
         events = step_world(scenario, st, displacement, self.rng, reflex_enabled=not self.ablate_avoidance)
+        assert events.failed is not None
+        active_before &= ~events.failed  # a UAV failing at the start of the step does not fly it
         self._last_events = events
         assert events.cell is not None
         first_visit = events.visit_count == 0

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.attrition import draw_failure_steps
 from sim.cache import per_scenario
 from sim.motion_codes import MOTION_CODES, TURNING_MOTIONS
 from sim.scenario import ObstacleSpec, RandomLayout, Scenario, TargetSpec
@@ -139,7 +140,8 @@ def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
     """Start a new episode, in place, in the worlds listed in ``env_index`` (1-D int array).
 
     Draws, world by world in ``env_index`` order: a random layout (obstacles, then targets),
-    or for a fixed layout the start headings of its random-walk obstacles, then targets."""
+    or for a fixed layout the start headings of its random-walk obstacles, then targets; then,
+    with ``[attrition]``, the failure plans of all of them (:func:`sim.attrition.draw_failure_steps`)."""
     env_index = np.asarray(env_index, dtype=np.int64)
     if env_index.size == 0:
         return
@@ -147,6 +149,7 @@ def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
     state.uav_pos[env_index] = starts
     state.uav_vel[env_index] = 0.0
     state.uav_active[env_index] = True
+    state.uav_failed[env_index] = False
     state.target_found[env_index] = False
     state.visits[env_index] = 0
     state.step[env_index] = 0
@@ -158,7 +161,14 @@ def reset_worlds(scenario: Scenario, state: WorldState, env_index: np.ndarray,
                 _write_obstacle(state, int(e), k, spec, rng)
             for k, tspec in enumerate(targets):
                 _write_target(state, int(e), k, tspec, rng, scenario.uav.speed)
-        return
+    else:
+        _reset_fixed_layout(scenario, state, env_index, rng)
+    state.uav_failure_step[env_index] = draw_failure_steps(scenario, len(env_index), rng)
+
+
+def _reset_fixed_layout(scenario: Scenario, state: WorldState, env_index: np.ndarray,
+                        rng: np.random.Generator) -> None:
+    """The fixed layout into the worlds ``env_index``, drawing the walkers' start headings."""
     fixed = _fixed_layout(scenario)
     for name, value in (fixed.obstacles | fixed.targets).items():
         getattr(state, name)[env_index] = value

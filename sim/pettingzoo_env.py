@@ -93,7 +93,8 @@ class SearchParallelEnv(ParallelEnv):
             raise ValueError(f"actions must name exactly the live agents {self.agents}: "
                              f"missing {missing}, not live {unknown}")
         obs, reward, terminated, truncated, info = self._env.step(self._action_array(actions))
-        crashed = ~self._env.state.uav_active[0]
+        crashed = ~self._env.state.uav_active[0]  # or failed as planned (info "failed"; ``[attrition]``)
+        failed = info["failed"][0]
         ended, cut = bool(terminated[0]), bool(truncated[0])
         episode = {k: _plain(v[0]) for k, v in info["episode"].items()} if "episode" in info else None
         out: tuple[dict[str, Any], ...] = ({}, {}, {}, {}, {})
@@ -103,7 +104,8 @@ class SearchParallelEnv(ParallelEnv):
             out[1][agent] = float(reward[0, i])
             out[2][agent] = ended or bool(crashed[i])
             out[3][agent] = cut and not crashed[i]
-            out[4][agent] = {"crashed": bool(crashed[i])} | ({"episode": episode} if episode else {})
+            out[4][agent] = {"crashed": bool(crashed[i] and not failed[i]), "failed": bool(failed[i])} | (
+                {"episode": episode} if episode else {})
         self.agents = [a for a in self.agents if not (out[2][a] or out[3][a])]
         return out  # type: ignore[return-value]
 

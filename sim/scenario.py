@@ -212,9 +212,29 @@ class RandomLayout:
 
 
 @dataclass(frozen=True)
+class Attrition:
+    """Planned UAV failures (``[attrition]``, issue 12; :mod:`sim.attrition`).
+
+    Each episode ``n_failures`` distinct UAVs, drawn at random (seeded), fail each at a step
+    drawn uniformly from the integers in ``window_frac`` (fractions of T, ``time_limit_steps``,
+    both ends included after rounding inward). A failed UAV lands in place: it never moves
+    again and counts neither as a collision nor as a searcher.
+    """
+
+    n_failures: int = 2
+    window_frac: tuple[float, float] = (0.2, 0.6)
+
+    def window_steps(self, time_limit_steps: int) -> tuple[int, int]:
+        """The first and last step (both included) at which a failure may happen."""
+        lo, hi = self.window_frac
+        return math.ceil(lo * time_limit_steps - 1e-9), math.floor(hi * time_limit_steps + 1e-9)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole scenario. ``obstacles``/``targets`` hold the fixed layout (``layout =
-    "fixed"``); a random layout draws them from ``random_layout`` at each reset."""
+    "fixed"``); a random layout draws them from ``random_layout`` at each reset. ``attrition``
+    (None: no UAV fails) plans UAV failures."""
 
     name: str
     description: str
@@ -231,6 +251,7 @@ class Scenario:
     random_layout: RandomLayout | None
     source: str
     sha256: str
+    attrition: Attrition | None = dataclasses.field(default=None, repr=False)
 
     @property
     def n_uav(self) -> int:
@@ -562,6 +583,22 @@ def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
     return layout
 
 
+def _parse_attrition(r: _Reader, n_uav: int, time_limit_steps: int) -> Attrition:
+    n_failures = r.integer("n_failures", 2, lo=0)
+    if n_failures >= n_uav:
+        raise r.fail("n_failures", f"must be below the team size ({n_uav}): someone must search, got {n_failures}")
+    window = r.vector("window_frac", 2, (0.2, 0.6))
+    if not 0.0 <= window[0] <= window[1] <= 1.0:
+        raise r.fail("window_frac", f"must be 0 <= start <= end <= 1 (fractions of T = {time_limit_steps} steps, "
+                                    f"the failures happen inside [0, T]), got {list(window)}")
+    attrition = Attrition(n_failures=n_failures, window_frac=window)  # type: ignore[arg-type]
+    first, last = attrition.window_steps(time_limit_steps)
+    if first > last:
+        raise r.fail("window_frac", f"holds no whole step of T = {time_limit_steps}: widen it")
+    r.done()
+    return attrition
+
+
 def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     """Validate a decoded TOML document and build a :class:`Scenario`.
 
@@ -589,11 +626,13 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
             raise r.fail("random_layout", "is only allowed with layout = \"random\"")
         if not targets:
             raise r.fail("targets", "must list at least one target for a fixed layout")
+    attrition = _parse_attrition(r.table("attrition"), uav.count, episode.time_limit_steps) \
+        if r.has("attrition") else None
     r.done()
     scenario = Scenario(
         name=name, description=description, space=space, home=home, uav=uav, sensing=sensing,
         episode=episode, reward=reward, training=training, layout=layout, obstacles=obstacles,
-        targets=targets, random_layout=random_layout, source=source, sha256="",
+        targets=targets, random_layout=random_layout, source=source, sha256="", attrition=attrition,
     )
     return dataclasses.replace(scenario, sha256=scenario_digest(scenario))
 

@@ -19,7 +19,9 @@ class WorldState:
     """Everything that changes during an episode, for E worlds at once.
 
     uav_pos (E,U,3), uav_vel (E,U,3): position and last displacement per step.
-    uav_active (E,U) bool: False once a UAV has crashed (it stays put, senses nothing).
+    uav_active (E,U) bool: False once a UAV has crashed or failed (it stays put, senses nothing).
+    uav_failed (E,U) bool: the UAV failed as planned (:mod:`sim.attrition`; it is then inactive,
+    not crashed); uav_failure_step (E,U) int32: the plan, the step at which it fails (-1: never).
     obstacle_pos/vel (E,O,3), obstacle_radius (E,O), obstacle_motion (E,O) int8 (:data:`sim.motion_codes.MOTION_CODES`),
     obstacle_speed (E,O), obstacle_turn_sigma (E,O) rad/step, obstacle_waypoints (E,O,2,3)
     and obstacle_to_second (E,O) bool (a patrol heading for waypoint 1).
@@ -37,6 +39,8 @@ class WorldState:
     uav_pos: np.ndarray
     uav_vel: np.ndarray
     uav_active: np.ndarray
+    uav_failed: np.ndarray
+    uav_failure_step: np.ndarray
     obstacle_pos: np.ndarray
     obstacle_vel: np.ndarray
     obstacle_radius: np.ndarray
@@ -91,6 +95,7 @@ def allocate_state(scenario: Scenario, n_envs: int) -> WorldState:
     z = _world_last
     return WorldState(
         uav_pos=z((E, U, 3), 0.0), uav_vel=z((E, U, 3), 0.0), uav_active=z((E, U), True, bool),
+        uav_failed=z((E, U), False, bool), uav_failure_step=z((E, U), -1, np.int32),
         obstacle_pos=z((E, O, 3), 0.0), obstacle_vel=z((E, O, 3), 0.0),
         obstacle_radius=z((E, O), 1.0), obstacle_motion=z((E, O), 0, np.int8),
         obstacle_speed=z((E, O), 0.0), obstacle_turn_sigma=z((E, O), 0.0),

@@ -6,6 +6,8 @@ Pure numpy: no I/O, no clock. Randomness comes from the Generator passed in.
 
 Order within a step (documented because reward terms depend on it):
 
+0. UAVs due to fail as planned (``[attrition]``) fail: they land in place, inactive for good,
+   not crashed (:func:`sim.attrition.fail_due_uavs`).
 1. Obstacles and targets move (:func:`sim.motion.move_objects`); evasive targets flee the UAVs
    they sense (where the UAVs are now) or wander, through the same obstacle reflex as step 2
    (:mod:`sim.evasion`).
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.attrition import fail_due_uavs
 from sim.cache import per_scenario
 from sim.evasion import evade_t
 from sim.motion import move_objects
@@ -58,7 +61,8 @@ class StepEvents:
     visit_count: n_p before this step; newly_found (E,U,T): targets this UAV found first;
     new_targets (E,U) int: their number; all_found_now (E,): the team completed the search
     this step; displacement (E,U,3): what was flown; cell (E,U) int: the flat visit-grid cell
-    (C order over (gx, gy, gz)) each UAV is in after the step (None when not computed).
+    (C order over (gx, gy, gz)) each UAV is in after the step (None when not computed);
+    failed: the UAV failed as planned at the start of this step (step 0; None when not computed).
     """
 
     moved: np.ndarray
@@ -71,6 +75,7 @@ class StepEvents:
     all_found_now: np.ndarray
     displacement: np.ndarray
     cell: np.ndarray | None = None
+    failed: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +175,7 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     Random draws: the moving objects' (:func:`sim.motion.move_objects`), then, when the
     target detection probability is below 1, (U,T,E) float32 uniforms."""
     c = _constants(scenario)
+    failed = fail_due_uavs(state)
     move_world_objects(c.size_t[:, 0, 0], state, rng, scenario.uav.avoid_distance)
 
     active = state.uav_active.T  # (U,E)
@@ -220,7 +226,8 @@ def step_world(scenario: Scenario, state: WorldState, displacement: np.ndarray,
     return StepEvents(moved=np.logical_or.reduce(disp != 0.0, axis=0).T, reflex=reflex.T, collided=collided.T,
                       border=border.T, visit_count=visit_count.T, newly_found=newly_found.transpose(2, 0, 1),
                       new_targets=new_targets.T, all_found_now=all_found_now,
-                      displacement=disp.copy().T, cell=cell.T)  # a copy: it must outlive an auto-reset
+                      displacement=disp.copy().T, cell=cell.T,  # a copy: it must outlive an auto-reset
+                      failed=failed)
 
 
 def _count_visits(scenario: Scenario, c: _Constants, state: WorldState, pos: np.ndarray,

@@ -44,6 +44,8 @@ class WorldArrays(NamedTuple):
     uav_pos: np.ndarray
     uav_vel: np.ndarray
     uav_active: np.ndarray
+    uav_failed: np.ndarray
+    uav_failure_step: np.ndarray
     obstacle_pos: np.ndarray
     obstacle_vel: np.ndarray
     obstacle_radius: np.ndarray
@@ -66,7 +68,8 @@ class WorldArrays(NamedTuple):
 
 class EventArrays(NamedTuple):
     """What one step writes per UAV, (E,U) unless noted: the fields of
-    :class:`sim.world.StepEvents` plus ``active_before`` (flying at the start of the step)."""
+    :class:`sim.world.StepEvents` plus ``active_before`` (flying at the start of the step, after
+    the planned failures of step 0)."""
 
     active_before: np.ndarray
     moved: np.ndarray
@@ -79,6 +82,7 @@ class EventArrays(NamedTuple):
     all_found_now: np.ndarray  # (E,)
     displacement: np.ndarray  # (E,U,3)
     cell: np.ndarray  # intp
+    failed: np.ndarray
 
 
 @njit(cache=True)
@@ -123,6 +127,21 @@ def discrete_displacement(actions: np.ndarray, directions: np.ndarray, speed: fl
             for j in range(3):
                 out[e, u, j] = directions[actions[e, u], j] * speed
     return 0
+
+
+# ------------------------------------------------------------------ step 0: planned failures
+
+@njit(cache=True)
+def _fail_due(world: WorldArrays, failed: np.ndarray) -> None:
+    """:func:`sim.attrition.fail_due_uavs`: flying UAVs whose failure step has come fail; failed
+    (E,U) is written."""
+    for e in range(world.uav_active.shape[0]):
+        for u in range(world.uav_active.shape[1]):
+            due = world.uav_failure_step[e, u] == world.step[e] and world.uav_active[e, u]
+            failed[e, u] = due
+            if due:
+                world.uav_failed[e, u] = True
+                world.uav_active[e, u] = False
 
 
 # ------------------------------------------------------------------ step 1: obstacles and targets
@@ -546,6 +565,7 @@ def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, para
     size, avoid, reflex_on, peer_sq, separation_sq, radar_sq, cell_size, use_prob, prob, time_limit, max_steps = params
     active, reflex, collided, border = events.active_before, events.reflex, events.collided, events.border
     visit_count, cell, all_now = events.visit_count, events.cell, events.all_found_now
+    _fail_due(world, events.failed)
     code, slabs, blocks, log_table = views
     _move_objects(obstacle_pos, world.obstacle_vel, obstacle_radius, world.obstacle_motion, world.obstacle_speed,
                   world.obstacle_turn_sigma, size, draws[0], world.obstacle_waypoints, world.obstacle_to_second)

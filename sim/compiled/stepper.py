@@ -67,7 +67,8 @@ class CompiledStepper:
             active_before=np.zeros((E, U), bool), moved=np.zeros((E, U), bool), reflex=np.zeros((E, U), bool),
             collided=np.zeros((E, U), bool), border=np.zeros((E, U), bool), visit_count=np.zeros((E, U), np.int32),
             newly_found=np.zeros((E, U, T), bool), new_targets=np.zeros((E, U), np.int64),
-            all_found_now=np.zeros(E, bool), displacement=np.zeros((E, U, 3)), cell=np.zeros((E, U), np.intp))
+            all_found_now=np.zeros(E, bool), displacement=np.zeros((E, U, 3)), cell=np.zeros((E, U), np.intp),
+            failed=np.zeros((E, U), bool))
         self._no_normals = np.zeros((0, 3))
         self._target_prob_lt1 = sensing.target_detection_prob < 1.0
         self._no_target_uniforms = np.zeros((U, T, E), np.float32)

@@ -102,10 +102,17 @@ def test_paper_successes_equal_the_reference() -> None:
     assert ends["success"] >= 3
 
 
-@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets", "evasive"])
+@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets", "evasive", "attrition"])
 def test_random_layouts_and_walkers_equal_the_reference(name: str) -> None:
     ends = _lockstep(load_scenario(name), 3, 1300)
     assert sum(ends.values()) >= 2
+
+
+def test_failures_on_a_fixed_layout_with_successes_equal_the_reference() -> None:
+    """Planned failures early in the episode (from step 0 on) with episodes that succeed."""
+    scenario = scenario_with("paper", attrition={"n_failures": 3, "window_frac": [0.0, 0.5]})
+    ends = _lockstep(scenario, 16, 1200, _mostly_north)
+    assert sum(ends.values()) >= 8
 
 
 def test_continuous_actions_equal_the_reference() -> None:
