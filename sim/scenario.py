@@ -17,7 +17,6 @@ the dotted key (``obstacles[1].radius``).
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import math
 import sys
@@ -29,6 +28,7 @@ from typing import Any
 
 from sim.actions import ACTION_SETS
 from sim.motion_codes import OBSTACLE_MOTIONS, TARGET_MOTIONS
+from sim.scenario_reader import ScenarioError, TableReader
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -36,10 +36,6 @@ else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
 LAYOUTS = ("fixed", "random")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -280,101 +276,12 @@ class Scenario:
 # ----------------------------------------------------------------------------- parsing
 
 
-class _Reader:
-    """Pulls typed, range-checked values out of a TOML table and rejects leftovers."""
-
-    def __init__(self, table: Mapping[str, Any], prefix: str, source: str) -> None:
-        if not isinstance(table, Mapping):
-            raise ScenarioError(f"{source}: '{prefix}' must be a table")
-        self._table = dict(table)
-        self._prefix = prefix
-        self._source = source
-        self._used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self._prefix}.{name}" if self._prefix else name
-
-    def fail(self, name: str, why: str) -> ScenarioError:
-        return ScenarioError(f"{self._source}: key '{self.key(name)}' {why}")
-
-    def has(self, name: str) -> bool:
-        return name in self._table
-
-    def raw(self, name: str, default: Any = ...) -> Any:
-        self._used.add(name)
-        if name not in self._table:
-            if default is not ...:
-                return default
-            typo = difflib.get_close_matches(name, [k for k in self._table if k not in self._used], n=1)
-            if typo:
-                raise self.fail(typo[0], f"is not a known key (did you mean '{name}'?)")
-            raise self.fail(name, "is missing")
-        return self._table[name]
-
-    def number(self, name: str, default: Any = ..., lo: float | None = None,
-               hi: float | None = None, lo_open: bool = False) -> float:
-        value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.fail(name, f"must be a finite number, got {value!r}")
-        if lo is not None and (value < lo or (lo_open and value <= lo)):
-            raise self.fail(name, f"must be {'>' if lo_open else '>='} {lo}, got {value!r}")
-        if hi is not None and value > hi:
-            raise self.fail(name, f"must be <= {hi}, got {value!r}")
-        return float(value)
-
-    def integer(self, name: str, default: Any = ..., lo: int | None = None) -> int:
-        value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(name, f"must be an integer, got {value!r}")
-        if lo is not None and value < lo:
-            raise self.fail(name, f"must be >= {lo}, got {value!r}")
-        return int(value)
-
-    def boolean(self, name: str, default: Any = ...) -> bool:
-        value = self.raw(name, default)
-        if not isinstance(value, bool):
-            raise self.fail(name, f"must be true or false, got {value!r}")
-        return value
-
-    def string(self, name: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
-        value = self.raw(name, default)
-        if not isinstance(value, str):
-            raise self.fail(name, f"must be a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self.fail(name, f"must be one of {list(choices)}, got {value!r}")
-        return value
-
-    def vector(self, name: str, length: int, default: Any = ...) -> tuple[float, ...]:
-        value = self.raw(name, default)
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.fail(name, f"must be a list of {length} numbers, got {value!r}")
-        for item in value:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise self.fail(name, f"must hold finite numbers, got {value!r}")
-        return tuple(float(v) for v in value)
-
-    def table(self, name: str) -> _Reader:
-        return _Reader(self.raw(name), self.key(name), self._source)
-
-    def table_list(self, name: str, default: Any = ...) -> list[_Reader]:
-        value = self.raw(name, default)
-        if not isinstance(value, list):
-            raise self.fail(name, "must be an array of tables")
-        return [_Reader(item, f"{self.key(name)}[{i}]", self._source) for i, item in enumerate(value)]
-
-    def done(self) -> None:
-        unknown = sorted(set(self._table) - self._used)
-        if unknown:
-            raise self.fail(unknown[0], "is not a known key" + (
-                f" (also unknown: {', '.join(unknown[1:])})" if len(unknown) > 1 else ""))
-
-
-def _inside(reader: _Reader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
+def _inside(reader: TableReader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
     if not all(0.0 <= p <= s for p, s in zip(point, size, strict=True)):
         raise reader.fail(name, f"{tuple(point)} lies outside the space {tuple(size)}")
 
 
-def _parse_space(r: _Reader) -> Space:
+def _parse_space(r: TableReader) -> Space:
     size = r.vector("size", 3)
     if min(size) <= 0:
         raise r.fail("size", f"must be positive on every axis, got {size}")
@@ -388,7 +295,7 @@ def _parse_space(r: _Reader) -> Space:
     return space
 
 
-def _parse_home(r: _Reader) -> Home:
+def _parse_home(r: TableReader) -> Home:
     home = Home(
         lat_deg=r.number("lat_deg", lo=-90.0, hi=90.0),
         lon_deg=r.number("lon_deg", lo=-180.0, hi=180.0),
@@ -398,13 +305,13 @@ def _parse_home(r: _Reader) -> Home:
     return home
 
 
-def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
+def _parse_uav(r: TableReader, size: Sequence[float]) -> UavTeam:
     starts_raw = r.raw("starts")
     if not isinstance(starts_raw, list) or not starts_raw:
         raise r.fail("starts", "must be a non-empty list of [x, y, z] positions")
     starts = []
     for i, start in enumerate(starts_raw):
-        sub = _Reader({"p": start}, r.key(f"starts[{i}]"), r._source)
+        sub = TableReader({"p": start}, r.key(f"starts[{i}]"), r.source)
         point = sub.vector("p", 3)
         if not all(0.0 <= p < s for p, s in zip(point, size, strict=True)):
             raise r.fail(f"starts[{i}]", f"{point} lies outside the space {tuple(size)}")
@@ -422,7 +329,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
     return team
 
 
-def _parse_sensing(r: _Reader) -> Sensing:
+def _parse_sensing(r: TableReader) -> Sensing:
     sensing = Sensing(
         position_noise_sigma=r.number("position_noise_sigma", 0.0, lo=0.0),
         velocity_noise_sigma=r.number("velocity_noise_sigma", 0.0, lo=0.0),
@@ -433,7 +340,7 @@ def _parse_sensing(r: _Reader) -> Sensing:
     return sensing
 
 
-def _parse_episode(r: _Reader) -> Episode:
+def _parse_episode(r: TableReader) -> Episode:
     limit = r.integer("time_limit_steps", lo=1)
     max_steps = r.integer("max_steps", limit, lo=1)
     if max_steps < limit:
@@ -442,7 +349,7 @@ def _parse_episode(r: _Reader) -> Episode:
     return Episode(time_limit_steps=limit, max_steps=max_steps)
 
 
-def _parse_reward(r: _Reader) -> Reward:
+def _parse_reward(r: TableReader) -> Reward:
     delta = r.vector("delta", 5)
     if min(delta) < 0 or abs(sum(delta) - 1.0) > 1e-6:
         raise r.fail("delta", f"must be five non-negative weights summing to 1 (eq. 19), got {delta}")
@@ -455,7 +362,7 @@ def _parse_reward(r: _Reader) -> Reward:
     return reward
 
 
-def _parse_training(r: _Reader) -> Training:
+def _parse_training(r: TableReader) -> Training:
     training = Training(
         epsilon=r.number("epsilon", lo=0.0, hi=1.0),
         gamma=r.number("gamma", lo=0.0, hi=1.0),
@@ -464,7 +371,7 @@ def _parse_training(r: _Reader) -> Training:
     return training
 
 
-def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
+def _parse_obstacle(r: TableReader, size: Sequence[float]) -> ObstacleSpec:
     position = r.vector("position", 3)
     _inside(r, "position", position, size)
     motion = r.string("motion", "static", choices=OBSTACLE_MOTIONS)
@@ -475,7 +382,7 @@ def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
             raise r.fail("waypoints", "must be two [x, y, z] points for a patrol")
         pts = []
         for i, point in enumerate(raw):
-            sub = _Reader({"p": point}, r.key(f"waypoints[{i}]"), r._source)
+            sub = TableReader({"p": point}, r.key(f"waypoints[{i}]"), r.source)
             pts.append(sub.vector("p", 3))
             _inside(r, f"waypoints[{i}]", pts[-1], size)
         waypoints = tuple(pts)
@@ -494,14 +401,15 @@ def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
     return spec
 
 
-def _parse_target(r: _Reader, size: Sequence[float], uav_speed: float) -> TargetSpec:
+def _parse_target(r: TableReader, size: Sequence[float], uav_speed: float) -> TargetSpec:
     position = r.vector("position", 3)
     _inside(r, "position", position, size)
     motion = r.string("motion", "static", choices=TARGET_MOTIONS)
     velocity = r.vector("velocity", 3, (0.0, 0.0, 0.0))
     speed = r.number("speed", 0.0, lo=0.0)
     turn_sigma_rad = r.number("turn_sigma_rad", 0.3, lo=0.0)
-    sense_range, flee_speed_frac = _parse_evasion(r, motion, "sense_range", "flee_speed_frac")  # last: see _Reader.raw
+    # read last: a missing required key is reported as a typo of a key not read yet (TableReader.raw)
+    sense_range, flee_speed_frac = _parse_evasion(r, motion, "sense_range", "flee_speed_frac")
     spec = TargetSpec(
         position=position,  # type: ignore[arg-type]
         motion=motion,
@@ -519,7 +427,7 @@ def _parse_target(r: _Reader, size: Sequence[float], uav_speed: float) -> Target
     return spec
 
 
-def _parse_evasion(r: _Reader, motion: str, range_key: str, frac_key: str) -> tuple[float, float]:
+def _parse_evasion(r: TableReader, motion: str, range_key: str, frac_key: str) -> tuple[float, float]:
     """(sense range, flee speed fraction) of evasive targets; the keys only go with them."""
     if motion != "evasive":
         for key in (range_key, frac_key):
@@ -533,7 +441,7 @@ def _parse_evasion(r: _Reader, motion: str, range_key: str, frac_key: str) -> tu
     return sense_range, flee_speed_frac
 
 
-def _parse_target_speed(r: _Reader, uav_speed: float) -> tuple[float, float | None]:
+def _parse_target_speed(r: TableReader, uav_speed: float) -> tuple[float, float | None]:
     """(target_speed, target_speed_frac) from one of ``target_speed`` (world units per step) or
     ``target_speed_frac`` (a fraction of the UAV speed)."""
     if r.has("target_speed") and r.has("target_speed_frac"):
@@ -544,7 +452,7 @@ def _parse_target_speed(r: _Reader, uav_speed: float) -> tuple[float, float | No
     return r.number("target_speed", 0.0, lo=0.0), None
 
 
-def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
+def _parse_random_layout(r: TableReader, uav_speed: float) -> RandomLayout:
     radius_range = r.vector("obstacle_radius_range", 2)
     if not 0 < radius_range[0] <= radius_range[1]:
         raise r.fail("obstacle_radius_range", f"must be 0 < low <= high, got {radius_range}")
@@ -565,7 +473,7 @@ def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
         target_turn_sigma_rad=r.number("target_turn_sigma_rad", 0.3, lo=0.0),
         target_speed_frac=target_speed_frac,
     )
-    # Read last: a missing required key is reported as a typo of a key not read yet (_Reader.raw).
+    # Read last: a missing required key is reported as a typo of a key not read yet (TableReader.raw).
     sense_range, flee_speed_frac = _parse_evasion(r, layout.target_motion, "target_sense_range",
                                                   "target_flee_speed_frac")
     layout = dataclasses.replace(layout, target_sense_range=sense_range, target_flee_speed_frac=flee_speed_frac)
@@ -583,7 +491,7 @@ def _parse_random_layout(r: _Reader, uav_speed: float) -> RandomLayout:
     return layout
 
 
-def _parse_attrition(r: _Reader, n_uav: int, time_limit_steps: int) -> Attrition:
+def _parse_attrition(r: TableReader, n_uav: int, time_limit_steps: int) -> Attrition:
     n_failures = r.integer("n_failures", 2, lo=0)
     if n_failures >= n_uav:
         raise r.fail("n_failures", f"must be below the team size ({n_uav}): someone must search, got {n_failures}")
@@ -605,13 +513,13 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     ``source`` names the file in error messages. The sha256 is taken over the canonical
     dataclass content, so two files that mean the same scenario hash the same.
     """
-    r = _Reader(data, "", source)
+    r = TableReader(data, "", source)
     name = r.string("name")
     description = r.string("description", "")
     space = _parse_space(r.table("space"))
     home = _parse_home(r.table("home"))
     uav = _parse_uav(r.table("uav"), space.size)
-    sensing = _parse_sensing(r.table("sensing") if r.has("sensing") else _Reader({}, "sensing", source))
+    sensing = _parse_sensing(r.table("sensing") if r.has("sensing") else TableReader({}, "sensing", source))
     episode = _parse_episode(r.table("episode"))
     reward = _parse_reward(r.table("reward"))
     training = _parse_training(r.table("training"))

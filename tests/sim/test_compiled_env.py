@@ -304,3 +304,14 @@ def test_evasive_targets_fleeing_into_walls_and_obstacles_equal_the_reference(mo
     ends = _lockstep(scenario, 15, 900, pursue, n_envs=2)
     assert counts["reflexes"] >= 20 and counts["escapes"] >= 1 and sum(ends.values()) >= 1
     assert counts["uav escapes"] >= 0
+
+
+def test_evasive_targets_of_a_fixed_layout_equal_the_reference() -> None:
+    """Fixed-layout evasive targets (start headings drawn at each reset) against UAVs flying north."""
+    evader = {"motion": "evasive", "speed": 0.05, "sense_range": 3.0, "flee_speed_frac": 0.6}
+    scenario = scenario_with("paper", targets=[{"position": [2.0, 12.0, 1.5], **evader},
+                                               {"position": [7.0, 11.0, 2.0], **evader},
+                                               {"position": [12.0, 12.5, 1.5], **evader}])
+    ends = _lockstep(scenario, 17, 900, _mostly_north, n_envs=2)
+    assert sum(ends.values()) >= 6
+
