@@ -24,6 +24,10 @@ observations, rewards, flags, info, metrics and state bit for bit and drawing th
 numbers; ``"auto"`` (default) picks compiled when numba imports and ``n_envs`` is at most
 :data:`sim.compiled.AUTO_MAX_ENVS`, else numpy. ``env.backend`` names the one in use.
 
+Limited radio (``[comm]``, :mod:`sim.comm`): each UAV's observation reads its own team map,
+found set and heard peers (``env.radio``); the step is the backend's, the radio and the
+observation are the numpy reference's on both backends.
+
 Seeding: one ``numpy.random.Generator`` from ``seed`` drives layouts, motion and sensing, so
 the same seed and actions give the same trajectory.
 """
@@ -35,10 +39,12 @@ from typing import Any
 import numpy as np
 
 from sim.actions import ActionSet, action_set_for
+from sim.comm import TeamRadio
 from sim.compiled import resolve_backend
 from sim.layout import reset_worlds
 from sim.metrics import EpisodeTracker
 from sim.observation import ObservationInputs, build_observations, observation_layout
+from sim.observation import _constants as observation_constants
 from sim.reward import combine, reward_terms
 from sim.scenario import Scenario
 from sim.sensing import sense_obstacles
@@ -72,6 +78,8 @@ class SearchEnv:
         self._grid_index = np.tile(np.arange(E), U)
         # The visit grid's views the observation reads, kept in step with state.visits.
         self._visit_views = VisitViews(E, scenario.space.grid_shape)
+        # Limited radio (``[comm]``): each UAV's own team knowledge feeds its observation.
+        self.radio: TeamRadio | None = TeamRadio(scenario, E) if scenario.comm is not None else None
         self._backend_requested = backend
         self._start_backend()
 
@@ -121,6 +129,8 @@ class SearchEnv:
         reset_worlds(self.scenario, self.state, every, self.rng)
         self.tracker.reset(every)
         self._visit_views.reset(every)
+        if self.radio is not None:
+            self.radio.reset(every)
         self._last_events, self._compiled_events = None, False
         return self.observe()
 
@@ -137,6 +147,10 @@ class SearchEnv:
             reward, terminated, truncated, active_before = self._step_numpy(actions)
             n_ended = int(np.logical_or(terminated, truncated).any())
         info: dict[str, Any] = {"active": active_before, "failed": st.uav_failed.copy()}
+        if self.radio is not None:
+            events = self.last_events
+            assert events is not None
+            self.radio.after_step(st, events, active_before, self.rng)
         if n_ended:
             done = np.flatnonzero(terminated | truncated)
             info["episode"] = self.tracker.finish(done, st)
@@ -144,6 +158,8 @@ class SearchEnv:
                 reset_worlds(self.scenario, st, done, self.rng)
                 self.tracker.reset(done)
                 self._visit_views.reset(done)
+                if self.radio is not None:
+                    self.radio.reset(done)
         obs = self.observe()
         return obs, reward, terminated, truncated, info
 
@@ -173,7 +189,7 @@ class SearchEnv:
 
     def observe(self) -> np.ndarray:
         """Observations of the current state, (E, U, D) float32 (radar is sampled here)."""
-        if self._compiled is not None:
+        if self._compiled is not None and self.radio is None:
             return self._compiled.observe(self.state, self.rng)
         E, U = self.n_envs, self.n_uav
         st = self.state
@@ -182,15 +198,19 @@ class SearchEnv:
         rows = self._grid_index
         found = np.add.reduce(st.target_found, axis=1) / max(st.target_found.shape[1], 1)
         peers = self._peer_index.T  # (P, U)
+        team: dict[str, np.ndarray] = dict(
+            peer_pos=_rows_last(st.uav_pos.T[:, peers], (3, U - 1, B)),
+            peer_valid=_rows_last(st.uav_active.T[peers], (U - 1, B)),
+            visits=st.visits, grid_index=rows, found_fraction=found.take(rows),
+            visit_code=self._visit_views.code, unvisited_slabs=self._visit_views.slabs,
+            unvisited_blocks=self._visit_views.blocks,
+        ) if self.radio is None else self.radio.observation_parts(self._peer_index,
+                                                                  observation_constants(self.scenario).dir_matrix)
         inputs = ObservationInputs(
             own_pos=_rows_last(st.uav_pos.T, (3, B)), own_vel=_rows_last(st.uav_vel.T, (3, B)),
             obstacle_pos=_rows_last(det.position.T, (3, O, B)), obstacle_vel=_rows_last(det.velocity.T, (3, O, B)),
             obstacle_radius=_rows_last(det.radius.T, (O, B)), obstacle_valid=_rows_last(det.valid.T, (O, B)),
-            peer_pos=_rows_last(st.uav_pos.T[:, peers], (3, U - 1, B)),
-            peer_valid=_rows_last(st.uav_active.T[peers], (U - 1, B)),
-            visits=st.visits, grid_index=rows, found_fraction=found.take(rows), step=st.step.take(rows),
-            visit_code=self._visit_views.code, unvisited_slabs=self._visit_views.slabs,
-            unvisited_blocks=self._visit_views.blocks,
+            step=st.step.take(rows), **team,
         )
         obs = build_observations(self.scenario, inputs)  # (U*E, D), row u*E + e
         return np.ascontiguousarray(obs.reshape(U, E, self.obs_dim).transpose(1, 0, 2))

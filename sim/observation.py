@@ -88,7 +88,9 @@ class ObservationInputs:
     obstacle_valid (B,N) bool; peer_pos (B,P,3), peer_valid (B,P) bool; visits (G,gx,gy,gz);
     grid_index (B,) int; found_fraction (B,); step (B,) steps since the start.
     Optional views of ``visits`` (computed from it when None): visit_code (G,gx+2,gy+2,gz+2),
-    unvisited_slabs (G,gx+gy+gz) and unvisited_blocks (G,16), as :mod:`sim.visits` defines them.
+    unvisited_slabs (G,gx+gy+gz) and unvisited_blocks (G,16), as :mod:`sim.visits` defines them;
+    unvisited_fractions (G, 2(gx+gy+gz)) float32, ``unvisited_slabs @ dir_matrix`` (computed
+    when None; :mod:`sim.comm` passes its own, each block of rows multiplied as the reference does).
     """
 
     own_pos: np.ndarray
@@ -106,6 +108,7 @@ class ObservationInputs:
     visit_code: np.ndarray | None = None
     unvisited_slabs: np.ndarray | None = None
     unvisited_blocks: np.ndarray | None = None
+    unvisited_fractions: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -270,7 +273,7 @@ def _visit_features(c: _Constants, inp: ObservationInputs, own: np.ndarray, patc
     centre = c.padded_cell.take(cell_flat)
     centre += inp.grid_index * c.code_size
     patch_out[...] = code.reshape(-1).take(centre[:, None] + c.patch_offsets)
-    fractions = slabs @ c.dir_matrix
+    fractions = inp.unvisited_fractions if inp.unvisited_fractions is not None else slabs @ c.dir_matrix
     cols = c.dir_cols.take(cell_flat, axis=0)
     cols += (inp.grid_index * fractions.shape[1])[:, None]
     fractions.reshape(-1).take(cols, out=dir_out)

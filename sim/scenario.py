@@ -227,6 +227,17 @@ class Attrition:
 
 
 @dataclass(frozen=True)
+class Comm:
+    """Limited radio (``[comm]``, issue 12; :mod:`sim.comm`): team messages reach a peer within
+    ``range`` world units (None: any distance), each is lost with probability ``drop_prob``
+    and arrives ``delay_steps`` steps late. Each UAV then keeps its own team map."""
+
+    range: float | None = None
+    drop_prob: float = 0.0
+    delay_steps: int = 0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole scenario. ``obstacles``/``targets`` hold the fixed layout (``layout =
     "fixed"``); a random layout draws them from ``random_layout`` at each reset. ``attrition``
@@ -248,6 +259,7 @@ class Scenario:
     source: str
     sha256: str
     attrition: Attrition | None = dataclasses.field(default=None, repr=False)
+    comm: Comm | None = dataclasses.field(default=None, repr=False)
 
     @property
     def n_uav(self) -> int:
@@ -507,6 +519,16 @@ def _parse_attrition(r: TableReader, n_uav: int, time_limit_steps: int) -> Attri
     return attrition
 
 
+def _parse_comm(r: TableReader) -> Comm:
+    comm = Comm(
+        range=r.number("range", lo=0.0) if r.has("range") else None,
+        drop_prob=r.number("drop_prob", 0.0, lo=0.0, hi=1.0),
+        delay_steps=r.integer("delay_steps", 0, lo=0),
+    )
+    r.done()
+    return comm
+
+
 def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     """Validate a decoded TOML document and build a :class:`Scenario`.
 
@@ -536,11 +558,13 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
             raise r.fail("targets", "must list at least one target for a fixed layout")
     attrition = _parse_attrition(r.table("attrition"), uav.count, episode.time_limit_steps) \
         if r.has("attrition") else None
+    comm = _parse_comm(r.table("comm")) if r.has("comm") else None
     r.done()
     scenario = Scenario(
         name=name, description=description, space=space, home=home, uav=uav, sensing=sensing,
         episode=episode, reward=reward, training=training, layout=layout, obstacles=obstacles,
         targets=targets, random_layout=random_layout, source=source, sha256="", attrition=attrition,
+        comm=comm,
     )
     return dataclasses.replace(scenario, sha256=scenario_digest(scenario))
 

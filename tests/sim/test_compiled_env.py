@@ -315,3 +315,10 @@ def test_evasive_targets_of_a_fixed_layout_equal_the_reference() -> None:
     ends = _lockstep(scenario, 17, 900, _mostly_north, n_envs=2)
     assert sum(ends.values()) >= 6
 
+
+def test_limited_radio_equals_the_reference() -> None:
+    """Range, drops and delay with failures: the compiled step, then the radio and observation
+    the backends share."""
+    ends = _lockstep(load_scenario("attrition"), 18, 1300, n_envs=2)
+    assert sum(ends.values()) >= 2
+    _lockstep(scenario_with("paper-random", comm={"range": 6.0, "drop_prob": 0.3, "delay_steps": 3}), 19, 600)
