@@ -26,7 +26,8 @@ first finds per UAV (``StepEvents.newly_found``).
 
 The reward and the metrics still use the world's truth (the team's grid n_p of eq. 11, the
 team's finds): the radio limits what a UAV sees, not what the episode counts. The same numpy
-code runs on both backends (after the step, before the observation).
+code runs on both backends (after the step, before the observation), and both observations
+read it (the compiled one through :mod:`sim.compiled.observe_kernel`).
 """
 
 from __future__ import annotations
@@ -133,17 +134,23 @@ class TeamRadio:
         np.add.at(flat, (np.broadcast_to(np.arange(E * U)[:, None], grids.shape)[updates], grids[updates]), 1)
         self.views.entered(self.known_visits, grids, first)
 
-    def observation_parts(self, peer_index: np.ndarray, dir_matrix: np.ndarray) -> dict[str, np.ndarray]:
-        """The team parts of the observation rows u*E + e (B = U*E): visits (E*U grids),
-        grid_index (B,), found_fraction (B,), peer_pos (B,P,3), peer_valid (B,P), P = U - 1 in
-        ``peer_index`` (U,P) order, and the maps' views. The unvisited fractions are the maps'
-        slabs times ``dir_matrix`` (:mod:`sim.observation`) one UAV at a time, (E, S) rows per
-        product as the shared map's (BLAS rounds by the shape of the product)."""
+    def unvisited_fractions(self, dir_matrix: np.ndarray) -> np.ndarray:
+        """(E*U, 2S) float32: each map's unvisited slabs times ``dir_matrix`` (:mod:`sim.observation`),
+        one UAV at a time, (E, S) rows per product as the shared map's (BLAS rounds by the
+        shape of the product, so perfect comms give the shared map's bits)."""
         E, U = self.n_envs, self.n_uav
         slabs = self.views.slabs.reshape(E, U, -1)
         fractions = np.empty((E, U, dir_matrix.shape[1]), np.float32)
         for u in range(U):
             fractions[:, u] = np.ascontiguousarray(slabs[:, u]) @ dir_matrix
+        return fractions.reshape(E * U, -1)
+
+    def observation_parts(self, peer_index: np.ndarray, dir_matrix: np.ndarray) -> dict[str, np.ndarray]:
+        """The team parts of the observation rows u*E + e (B = U*E): visits (E*U grids),
+        grid_index (B,), found_fraction (B,), peer_pos (B,P,3), peer_valid (B,P), P = U - 1 in
+        ``peer_index`` (U,P) order, and the maps' views (:meth:`unvisited_fractions` too)."""
+        E, U = self.n_envs, self.n_uav
+        fractions = self.unvisited_fractions(dir_matrix)
         rows_u, rows_e = np.repeat(np.arange(U), E), np.tile(np.arange(E), U)
         found = np.add.reduce(self.known_found, axis=2) / max(self.known_found.shape[2], 1)
         peers = peer_index[rows_u]  # (B,P)
@@ -152,7 +159,7 @@ class TeamRadio:
                 "peer_pos": self.peer_pos[rows_e[:, None], rows_u[:, None], peers],
                 "peer_valid": self.peer_present[rows_e[:, None], rows_u[:, None], peers],
                 "visit_code": self.views.code, "unvisited_slabs": self.views.slabs,
-                "unvisited_blocks": self.views.blocks, "unvisited_fractions": fractions.reshape(E * U, -1)}
+                "unvisited_blocks": self.views.blocks, "unvisited_fractions": fractions}
 
 
 def comm_warnings(scenario: Scenario) -> list[str]:

@@ -25,8 +25,8 @@ numbers; ``"auto"`` (default) picks compiled when numba imports and ``n_envs`` i
 :data:`sim.compiled.AUTO_MAX_ENVS`, else numpy. ``env.backend`` names the one in use.
 
 Limited radio (``[comm]``, :mod:`sim.comm`): each UAV's observation reads its own team map,
-found set and heard peers (``env.radio``); the step is the backend's, the radio and the
-observation are the numpy reference's on both backends.
+found set and heard peers (``env.radio``); the radio's numpy code runs on both backends, each
+backend's observation reads it.
 
 Seeding: one ``numpy.random.Generator`` from ``seed`` drives layouts, motion and sensing, so
 the same seed and actions give the same trajectory.
@@ -189,8 +189,8 @@ class SearchEnv:
 
     def observe(self) -> np.ndarray:
         """Observations of the current state, (E, U, D) float32 (radar is sampled here)."""
-        if self._compiled is not None and self.radio is None:
-            return self._compiled.observe(self.state, self.rng)
+        if self._compiled is not None:
+            return self._compiled.observe(self.state, self.rng, self.radio)
         E, U = self.n_envs, self.n_uav
         st = self.state
         det = sense_obstacles(self.scenario, st, self.rng)

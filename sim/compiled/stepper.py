@@ -18,6 +18,7 @@ import dataclasses
 import numpy as np
 
 from sim.actions import ActionSet
+from sim.comm import TeamRadio
 from sim.compiled import COMPILED_LAYOUT, layout_supported
 from sim.compiled.observe_kernel import observe_worlds
 from sim.compiled.step_kernel import (
@@ -104,6 +105,8 @@ class CompiledStepper:
         self._dir_matrix = _observation_constants(scenario).dir_matrix
         self._inv_block_size = _observation_constants(scenario).inv_block_size
         self._fractions = np.zeros((E, self._dir_matrix.shape[1]), np.float32)
+        self._own_world = np.repeat(np.arange(E, dtype=np.int64)[:, None], U, axis=1)  # the shared map of world e
+        self._own_map = np.arange(E * U, dtype=np.int64).reshape(E, U)  # with a radio: UAV u's own map
 
     def step(self, state: WorldState, actions: np.ndarray,
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -139,18 +142,29 @@ class CompiledStepper:
             raise AssertionError("unreachable: the action set accepted an action the kernel refused")
         return self._disp
 
-    def observe(self, state: WorldState, rng: np.random.Generator) -> np.ndarray:
-        """Observations (E,U,D) float32 of the current state; the radar is sampled here."""
+    def observe(self, state: WorldState, rng: np.random.Generator, radio: TeamRadio | None = None) -> np.ndarray:
+        """Observations (E,U,D) float32 of the current state; the radar is sampled here. With a
+        limited radio (``radio``) each UAV's team parts come from its own knowledge."""
         uniforms = (rng.random(self._no_obstacle_uniforms.shape, dtype=np.float32) if self._obstacle_prob_lt1
                     else self._no_obstacle_uniforms)
         noise = standard_normal_f32(rng, self._noise_shape) if self._noise_shape[0] else self._no_noise
-        np.matmul(self._views.slabs, self._dir_matrix, out=self._fractions)
+        E, U = self.n_envs, self.n_uav
+        if radio is None:
+            np.matmul(self._views.slabs, self._dir_matrix, out=self._fractions)
+            code, fractions, blocks = self._views.code, self._fractions, self._views.blocks
+            found = state.target_found
+            team = (self._own_world, np.broadcast_to(found[:, None, :], (E, U, found.shape[1])),
+                    np.broadcast_to(state.uav_pos[:, None], (E, U, U, 3)),
+                    np.broadcast_to(state.uav_active[:, None], (E, U, U)))
+        else:
+            code, fractions, blocks = radio.views.code, radio.unvisited_fractions(self._dir_matrix), radio.views.blocks
+            team = (self._own_map, radio.known_found, radio.peer_pos, radio.peer_present)
         radar = self._radar[:3] + (uniforms, noise) + self._radar[3:]
         world = (state.uav_pos, state.uav_vel, state.uav_active, state.obstacle_pos, state.obstacle_vel,
                  state.obstacle_radius)
-        obs = np.empty((self.n_envs, self.n_uav, self._dim), np.float32)
-        observe_worlds(world, state.target_found, state.step, radar, self._scales, self._starts, self._counts,
-                       self._views.code, self._fractions, self._views.blocks, self._inv_block_size, obs)
+        obs = np.empty((E, U, self._dim), np.float32)
+        observe_worlds(world, team, state.step, radar, self._scales, self._starts, self._counts, code, fractions,
+                       blocks, self._inv_block_size, obs)
         return obs
 
     def events(self) -> StepEvents:
