@@ -17,7 +17,6 @@ the dotted key (``obstacles[1].radius``).
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import math
 import sys
@@ -27,19 +26,16 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from sim.actions import ACTION_SETS
+from sim.motion_codes import OBSTACLE_MOTIONS, TARGET_MOTIONS
+from sim.scenario_reader import ScenarioError, TableReader
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
-ACTION_SETS = ("paper5", "axis6+hover", "continuous")
-OBSTACLE_MOTIONS = ("static", "bounce", "patrol", "random_walk")
-TARGET_MOTIONS = ("static", "bounce", "random_walk")
 LAYOUTS = ("fixed", "random")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -163,13 +159,18 @@ class ObstacleSpec:
 
 @dataclass(frozen=True)
 class TargetSpec:
-    """A hostile drone to find. motion: static | bounce | random_walk (as obstacles)."""
+    """A hostile drone to find. motion: static | bounce | random_walk (as obstacles) | evasive
+    (:mod:`sim.evasion`: it senses the UAVs within ``sense_range`` world units and flies away
+    at ``flee_speed_frac`` times the UAV speed, at most 1; otherwise it wanders as a random
+    walk at ``speed``, at most the UAV speed)."""
 
     position: tuple[float, float, float]
     motion: str = "static"
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     speed: float = 0.0
     turn_sigma_rad: float = 0.3
+    sense_range: float = dataclasses.field(default=0.0, repr=False)
+    flee_speed_frac: float = dataclasses.field(default=0.8, repr=False)
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,15 @@ class RandomLayout:
     Positions are uniform in the space shrunk by ``margin`` on every side, rejected while
     closer than ``clearance`` (plus radii) to a UAV start or to each other. The first
     ``n_moving_obstacles`` obstacles move with ``moving_obstacle_motion`` at
-    ``moving_obstacle_speed``.
+    ``moving_obstacle_speed``. Targets move with ``target_motion`` at ``target_speed`` world
+    units per step, given in the file either as ``target_speed`` or as ``target_speed_frac``, a
+    fraction of the UAV speed (kept here as given; ``target_speed`` then holds the product);
+    random walkers turn by ``target_turn_sigma_rad`` per step (see :mod:`sim.motion`). Evasive
+    targets sense UAVs within ``target_sense_range`` and flee at ``target_flee_speed_frac`` times
+    the UAV speed (:class:`TargetSpec`).
+
+    Fields added after the shipped policies were trained are ``repr=False``: the scenario's
+    sha256 covers them only when they differ from their defaults (:func:`scenario_digest`).
     """
 
     n_targets: int
@@ -192,12 +201,47 @@ class RandomLayout:
     target_speed: float
     margin: float
     clearance: float
+    target_turn_sigma_rad: float = dataclasses.field(default=0.3, repr=False)
+    target_speed_frac: float | None = dataclasses.field(default=None, repr=False)
+    target_sense_range: float = dataclasses.field(default=0.0, repr=False)
+    target_flee_speed_frac: float = dataclasses.field(default=0.8, repr=False)
+
+
+@dataclass(frozen=True)
+class Attrition:
+    """Planned UAV failures (``[attrition]``, issue 12; :mod:`sim.attrition`).
+
+    Each episode ``n_failures`` distinct UAVs, drawn at random (seeded), fail each at a step
+    drawn uniformly from the integers in ``window_frac`` (fractions of T, ``time_limit_steps``,
+    both ends included after rounding inward). A failed UAV lands in place: it never moves
+    again and counts neither as a collision nor as a searcher.
+    """
+
+    n_failures: int = 2
+    window_frac: tuple[float, float] = (0.2, 0.6)
+
+    def window_steps(self, time_limit_steps: int) -> tuple[int, int]:
+        """The first and last step (both included) at which a failure may happen."""
+        lo, hi = self.window_frac
+        return math.ceil(lo * time_limit_steps - 1e-9), math.floor(hi * time_limit_steps + 1e-9)
+
+
+@dataclass(frozen=True)
+class Comm:
+    """Limited radio (``[comm]``, issue 12; :mod:`sim.comm`): team messages reach a peer within
+    ``range`` world units (None: any distance), each is lost with probability ``drop_prob``
+    and arrives ``delay_steps`` steps late. Each UAV then keeps its own team map."""
+
+    range: float | None = None
+    drop_prob: float = 0.0
+    delay_steps: int = 0
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario. ``obstacles``/``targets`` hold the fixed layout (``layout =
-    "fixed"``); a random layout draws them from ``random_layout`` at each reset."""
+    "fixed"``); a random layout draws them from ``random_layout`` at each reset. ``attrition``
+    (None: no UAV fails) plans UAV failures."""
 
     name: str
     description: str
@@ -214,6 +258,8 @@ class Scenario:
     random_layout: RandomLayout | None
     source: str
     sha256: str
+    attrition: Attrition | None = dataclasses.field(default=None, repr=False)
+    comm: Comm | None = dataclasses.field(default=None, repr=False)
 
     @property
     def n_uav(self) -> int:
@@ -234,11 +280,6 @@ class Scenario:
         return len(self.obstacles)
 
     @property
-    def step_m(self) -> float:
-        """Distance flown per step at full speed, metres."""
-        return self.uav.speed * self.space.meters_per_unit
-
-    @property
     def speed_m_s(self) -> float:
         """Full UAV speed in metres per second."""
         return self.uav.speed * self.space.meters_per_unit / self.space.step_s
@@ -247,101 +288,12 @@ class Scenario:
 # ----------------------------------------------------------------------------- parsing
 
 
-class _Reader:
-    """Pulls typed, range-checked values out of a TOML table and rejects leftovers."""
-
-    def __init__(self, table: Mapping[str, Any], prefix: str, source: str) -> None:
-        if not isinstance(table, Mapping):
-            raise ScenarioError(f"{source}: '{prefix}' must be a table")
-        self._table = dict(table)
-        self._prefix = prefix
-        self._source = source
-        self._used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self._prefix}.{name}" if self._prefix else name
-
-    def fail(self, name: str, why: str) -> ScenarioError:
-        return ScenarioError(f"{self._source}: key '{self.key(name)}' {why}")
-
-    def has(self, name: str) -> bool:
-        return name in self._table
-
-    def raw(self, name: str, default: Any = ...) -> Any:
-        self._used.add(name)
-        if name not in self._table:
-            if default is not ...:
-                return default
-            typo = difflib.get_close_matches(name, [k for k in self._table if k not in self._used], n=1)
-            if typo:
-                raise self.fail(typo[0], f"is not a known key (did you mean '{name}'?)")
-            raise self.fail(name, "is missing")
-        return self._table[name]
-
-    def number(self, name: str, default: Any = ..., lo: float | None = None,
-               hi: float | None = None, lo_open: bool = False) -> float:
-        value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.fail(name, f"must be a finite number, got {value!r}")
-        if lo is not None and (value < lo or (lo_open and value <= lo)):
-            raise self.fail(name, f"must be {'>' if lo_open else '>='} {lo}, got {value!r}")
-        if hi is not None and value > hi:
-            raise self.fail(name, f"must be <= {hi}, got {value!r}")
-        return float(value)
-
-    def integer(self, name: str, default: Any = ..., lo: int | None = None) -> int:
-        value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(name, f"must be an integer, got {value!r}")
-        if lo is not None and value < lo:
-            raise self.fail(name, f"must be >= {lo}, got {value!r}")
-        return int(value)
-
-    def boolean(self, name: str, default: Any = ...) -> bool:
-        value = self.raw(name, default)
-        if not isinstance(value, bool):
-            raise self.fail(name, f"must be true or false, got {value!r}")
-        return value
-
-    def string(self, name: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
-        value = self.raw(name, default)
-        if not isinstance(value, str):
-            raise self.fail(name, f"must be a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self.fail(name, f"must be one of {list(choices)}, got {value!r}")
-        return value
-
-    def vector(self, name: str, length: int, default: Any = ...) -> tuple[float, ...]:
-        value = self.raw(name, default)
-        if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.fail(name, f"must be a list of {length} numbers, got {value!r}")
-        for item in value:
-            if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-                raise self.fail(name, f"must hold finite numbers, got {value!r}")
-        return tuple(float(v) for v in value)
-
-    def table(self, name: str) -> _Reader:
-        return _Reader(self.raw(name), self.key(name), self._source)
-
-    def table_list(self, name: str, default: Any = ...) -> list[_Reader]:
-        value = self.raw(name, default)
-        if not isinstance(value, list):
-            raise self.fail(name, "must be an array of tables")
-        return [_Reader(item, f"{self.key(name)}[{i}]", self._source) for i, item in enumerate(value)]
-
-    def done(self) -> None:
-        unknown = sorted(set(self._table) - self._used)
-        if unknown:
-            raise self.fail(unknown[0], "is not a known key" + (
-                f" (also unknown: {', '.join(unknown[1:])})" if len(unknown) > 1 else ""))
-
-
-def _inside(reader: _Reader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
+def _inside(reader: TableReader, name: str, point: Sequence[float], size: Sequence[float]) -> None:
     if not all(0.0 <= p <= s for p, s in zip(point, size, strict=True)):
         raise reader.fail(name, f"{tuple(point)} lies outside the space {tuple(size)}")
 
 
-def _parse_space(r: _Reader) -> Space:
+def _parse_space(r: TableReader) -> Space:
     size = r.vector("size", 3)
     if min(size) <= 0:
         raise r.fail("size", f"must be positive on every axis, got {size}")
@@ -355,7 +307,7 @@ def _parse_space(r: _Reader) -> Space:
     return space
 
 
-def _parse_home(r: _Reader) -> Home:
+def _parse_home(r: TableReader) -> Home:
     home = Home(
         lat_deg=r.number("lat_deg", lo=-90.0, hi=90.0),
         lon_deg=r.number("lon_deg", lo=-180.0, hi=180.0),
@@ -365,13 +317,13 @@ def _parse_home(r: _Reader) -> Home:
     return home
 
 
-def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
+def _parse_uav(r: TableReader, size: Sequence[float]) -> UavTeam:
     starts_raw = r.raw("starts")
     if not isinstance(starts_raw, list) or not starts_raw:
         raise r.fail("starts", "must be a non-empty list of [x, y, z] positions")
     starts = []
     for i, start in enumerate(starts_raw):
-        sub = _Reader({"p": start}, r.key(f"starts[{i}]"), r._source)
+        sub = TableReader({"p": start}, r.key(f"starts[{i}]"), r.source)
         point = sub.vector("p", 3)
         if not all(0.0 <= p < s for p, s in zip(point, size, strict=True)):
             raise r.fail(f"starts[{i}]", f"{point} lies outside the space {tuple(size)}")
@@ -379,7 +331,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
     team = UavTeam(
         starts=tuple(starts),  # type: ignore[arg-type]
         speed=r.number("speed", lo=0.0, lo_open=True),
-        action_set=r.string("action_set", choices=ACTION_SETS),
+        action_set=r.string("action_set", choices=tuple(ACTION_SETS)),
         radar_range=r.number("radar_range", lo=0.0, lo_open=True),
         avoid_distance=r.number("avoid_distance", lo=0.0),
         separation=r.number("separation", lo=0.0),
@@ -389,7 +341,7 @@ def _parse_uav(r: _Reader, size: Sequence[float]) -> UavTeam:
     return team
 
 
-def _parse_sensing(r: _Reader) -> Sensing:
+def _parse_sensing(r: TableReader) -> Sensing:
     sensing = Sensing(
         position_noise_sigma=r.number("position_noise_sigma", 0.0, lo=0.0),
         velocity_noise_sigma=r.number("velocity_noise_sigma", 0.0, lo=0.0),
@@ -400,7 +352,7 @@ def _parse_sensing(r: _Reader) -> Sensing:
     return sensing
 
 
-def _parse_episode(r: _Reader) -> Episode:
+def _parse_episode(r: TableReader) -> Episode:
     limit = r.integer("time_limit_steps", lo=1)
     max_steps = r.integer("max_steps", limit, lo=1)
     if max_steps < limit:
@@ -409,7 +361,7 @@ def _parse_episode(r: _Reader) -> Episode:
     return Episode(time_limit_steps=limit, max_steps=max_steps)
 
 
-def _parse_reward(r: _Reader) -> Reward:
+def _parse_reward(r: TableReader) -> Reward:
     delta = r.vector("delta", 5)
     if min(delta) < 0 or abs(sum(delta) - 1.0) > 1e-6:
         raise r.fail("delta", f"must be five non-negative weights summing to 1 (eq. 19), got {delta}")
@@ -422,7 +374,7 @@ def _parse_reward(r: _Reader) -> Reward:
     return reward
 
 
-def _parse_training(r: _Reader) -> Training:
+def _parse_training(r: TableReader) -> Training:
     training = Training(
         epsilon=r.number("epsilon", lo=0.0, hi=1.0),
         gamma=r.number("gamma", lo=0.0, hi=1.0),
@@ -431,7 +383,7 @@ def _parse_training(r: _Reader) -> Training:
     return training
 
 
-def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
+def _parse_obstacle(r: TableReader, size: Sequence[float]) -> ObstacleSpec:
     position = r.vector("position", 3)
     _inside(r, "position", position, size)
     motion = r.string("motion", "static", choices=OBSTACLE_MOTIONS)
@@ -442,7 +394,7 @@ def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
             raise r.fail("waypoints", "must be two [x, y, z] points for a patrol")
         pts = []
         for i, point in enumerate(raw):
-            sub = _Reader({"p": point}, r.key(f"waypoints[{i}]"), r._source)
+            sub = TableReader({"p": point}, r.key(f"waypoints[{i}]"), r.source)
             pts.append(sub.vector("p", 3))
             _inside(r, f"waypoints[{i}]", pts[-1], size)
         waypoints = tuple(pts)
@@ -461,27 +413,63 @@ def _parse_obstacle(r: _Reader, size: Sequence[float]) -> ObstacleSpec:
     return spec
 
 
-def _parse_target(r: _Reader, size: Sequence[float]) -> TargetSpec:
+def _parse_target(r: TableReader, size: Sequence[float], uav_speed: float) -> TargetSpec:
     position = r.vector("position", 3)
     _inside(r, "position", position, size)
+    motion = r.string("motion", "static", choices=TARGET_MOTIONS)
+    velocity = r.vector("velocity", 3, (0.0, 0.0, 0.0))
+    speed = r.number("speed", 0.0, lo=0.0)
+    turn_sigma_rad = r.number("turn_sigma_rad", 0.3, lo=0.0)
+    # read last: a missing required key is reported as a typo of a key not read yet (TableReader.raw)
+    sense_range, flee_speed_frac = _parse_evasion(r, motion, "sense_range", "flee_speed_frac")
     spec = TargetSpec(
         position=position,  # type: ignore[arg-type]
-        motion=r.string("motion", "static", choices=TARGET_MOTIONS),
-        velocity=r.vector("velocity", 3, (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
-        speed=r.number("speed", 0.0, lo=0.0),
-        turn_sigma_rad=r.number("turn_sigma_rad", 0.3, lo=0.0),
+        motion=motion,
+        velocity=velocity,  # type: ignore[arg-type]
+        speed=speed,
+        turn_sigma_rad=turn_sigma_rad,
+        sense_range=sense_range,
+        flee_speed_frac=flee_speed_frac,
     )
-    if spec.motion == "random_walk" and spec.speed <= 0:
-        raise r.fail("speed", "must be > 0 for motion 'random_walk'")
+    if spec.motion in ("random_walk", "evasive") and spec.speed <= 0:
+        raise r.fail("speed", f"must be > 0 for motion '{spec.motion}'")
+    if spec.motion == "evasive" and spec.speed > uav_speed:
+        raise r.fail("speed", f"must be <= the UAV speed ({uav_speed}) for an evasive target, got {spec.speed}")
     r.done()
     return spec
 
 
-def _parse_random_layout(r: _Reader) -> RandomLayout:
+def _parse_evasion(r: TableReader, motion: str, range_key: str, frac_key: str) -> tuple[float, float]:
+    """(sense range, flee speed fraction) of evasive targets; the keys only go with them."""
+    if motion != "evasive":
+        for key in (range_key, frac_key):
+            if r.has(key):
+                raise r.fail(key, f"only applies to evasive targets (motion is '{motion}')")
+        return 0.0, 0.8
+    flee_speed_frac = r.number(frac_key, 0.8, lo=0.0, lo_open=True)
+    sense_range = r.number(range_key, lo=0.0, lo_open=True)
+    if flee_speed_frac > 1.0:
+        raise r.fail(frac_key, f"must be <= 1 (evasive targets fly at most at the UAV speed), got {flee_speed_frac}")
+    return sense_range, flee_speed_frac
+
+
+def _parse_target_speed(r: TableReader, uav_speed: float) -> tuple[float, float | None]:
+    """(target_speed, target_speed_frac) from one of ``target_speed`` (world units per step) or
+    ``target_speed_frac`` (a fraction of the UAV speed)."""
+    if r.has("target_speed") and r.has("target_speed_frac"):
+        raise r.fail("target_speed_frac", "and 'target_speed' both set the target speed: give one of them")
+    if r.has("target_speed_frac"):
+        frac = r.number("target_speed_frac", lo=0.0)
+        return frac * uav_speed, frac
+    return r.number("target_speed", 0.0, lo=0.0), None
+
+
+def _parse_random_layout(r: TableReader, uav_speed: float) -> RandomLayout:
     radius_range = r.vector("obstacle_radius_range", 2)
     if not 0 < radius_range[0] <= radius_range[1]:
         raise r.fail("obstacle_radius_range", f"must be 0 < low <= high, got {radius_range}")
     n_obstacles = r.integer("n_obstacles", lo=0)
+    target_speed, target_speed_frac = _parse_target_speed(r, uav_speed)
     layout = RandomLayout(
         n_targets=r.integer("n_targets", lo=1),
         n_obstacles=n_obstacles,
@@ -491,18 +479,54 @@ def _parse_random_layout(r: _Reader) -> RandomLayout:
                                         choices=("bounce", "random_walk")),
         moving_obstacle_speed=r.number("moving_obstacle_speed", 0.0, lo=0.0),
         target_motion=r.string("target_motion", "static", choices=TARGET_MOTIONS),
-        target_speed=r.number("target_speed", 0.0, lo=0.0),
+        target_speed=target_speed,
         margin=r.number("margin", 0.5, lo=0.0),
         clearance=r.number("clearance", 0.5, lo=0.0),
+        target_turn_sigma_rad=r.number("target_turn_sigma_rad", 0.3, lo=0.0),
+        target_speed_frac=target_speed_frac,
     )
+    # Read last: a missing required key is reported as a typo of a key not read yet (TableReader.raw).
+    sense_range, flee_speed_frac = _parse_evasion(r, layout.target_motion, "target_sense_range",
+                                                  "target_flee_speed_frac")
+    layout = dataclasses.replace(layout, target_sense_range=sense_range, target_flee_speed_frac=flee_speed_frac)
     if layout.n_moving_obstacles > n_obstacles:
         raise r.fail("n_moving_obstacles", f"must be <= n_obstacles ({n_obstacles})")
     if layout.n_moving_obstacles and layout.moving_obstacle_speed <= 0:
         raise r.fail("moving_obstacle_speed", "must be > 0 when obstacles move")
+    speed_key = "target_speed_frac" if target_speed_frac is not None else "target_speed"
     if layout.target_motion != "static" and layout.target_speed <= 0:
-        raise r.fail("target_speed", "must be > 0 when targets move")
+        raise r.fail(speed_key, "must be > 0 when targets move")
+    if layout.target_motion == "evasive" and layout.target_speed > uav_speed:
+        raise r.fail(speed_key, f"must not exceed the UAV speed ({uav_speed}) for evasive targets, "
+                                f"got {layout.target_speed:g} units/step")
     r.done()
     return layout
+
+
+def _parse_attrition(r: TableReader, n_uav: int, time_limit_steps: int) -> Attrition:
+    n_failures = r.integer("n_failures", 2, lo=0)
+    if n_failures >= n_uav:
+        raise r.fail("n_failures", f"must be below the team size ({n_uav}): someone must search, got {n_failures}")
+    window = r.vector("window_frac", 2, (0.2, 0.6))
+    if not 0.0 <= window[0] <= window[1] <= 1.0:
+        raise r.fail("window_frac", f"must be 0 <= start <= end <= 1 (fractions of T = {time_limit_steps} steps, "
+                                    f"the failures happen inside [0, T]), got {list(window)}")
+    attrition = Attrition(n_failures=n_failures, window_frac=window)  # type: ignore[arg-type]
+    first, last = attrition.window_steps(time_limit_steps)
+    if first > last:
+        raise r.fail("window_frac", f"holds no whole step of T = {time_limit_steps}: widen it")
+    r.done()
+    return attrition
+
+
+def _parse_comm(r: TableReader) -> Comm:
+    comm = Comm(
+        range=r.number("range", lo=0.0) if r.has("range") else None,
+        drop_prob=r.number("drop_prob", 0.0, lo=0.0, hi=1.0),
+        delay_steps=r.integer("delay_steps", 0, lo=0),
+    )
+    r.done()
+    return comm
 
 
 def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
@@ -511,35 +535,69 @@ def parse_scenario(data: Mapping[str, Any], source: str) -> Scenario:
     ``source`` names the file in error messages. The sha256 is taken over the canonical
     dataclass content, so two files that mean the same scenario hash the same.
     """
-    r = _Reader(data, "", source)
+    r = TableReader(data, "", source)
     name = r.string("name")
     description = r.string("description", "")
     space = _parse_space(r.table("space"))
     home = _parse_home(r.table("home"))
     uav = _parse_uav(r.table("uav"), space.size)
-    sensing = _parse_sensing(r.table("sensing") if r.has("sensing") else _Reader({}, "sensing", source))
+    sensing = _parse_sensing(r.table("sensing") if r.has("sensing") else TableReader({}, "sensing", source))
     episode = _parse_episode(r.table("episode"))
     reward = _parse_reward(r.table("reward"))
     training = _parse_training(r.table("training"))
     layout = r.string("layout", "fixed", choices=LAYOUTS)
     obstacles = tuple(_parse_obstacle(o, space.size) for o in r.table_list("obstacles", []))
-    targets = tuple(_parse_target(t, space.size) for t in r.table_list("targets", []))
+    targets = tuple(_parse_target(t, space.size, uav.speed) for t in r.table_list("targets", []))
     random_layout = None
     if layout == "random":
-        random_layout = _parse_random_layout(r.table("random_layout"))
+        random_layout = _parse_random_layout(r.table("random_layout"), uav.speed)
     else:
         if r.has("random_layout"):
             raise r.fail("random_layout", "is only allowed with layout = \"random\"")
         if not targets:
             raise r.fail("targets", "must list at least one target for a fixed layout")
+    attrition = _parse_attrition(r.table("attrition"), uav.count, episode.time_limit_steps) \
+        if r.has("attrition") else None
+    comm = _parse_comm(r.table("comm")) if r.has("comm") else None
     r.done()
     scenario = Scenario(
         name=name, description=description, space=space, home=home, uav=uav, sensing=sensing,
         episode=episode, reward=reward, training=training, layout=layout, obstacles=obstacles,
-        targets=targets, random_layout=random_layout, source=source, sha256="",
+        targets=targets, random_layout=random_layout, source=source, sha256="", attrition=attrition,
+        comm=comm,
     )
-    digest = hashlib.sha256(repr(dataclasses.replace(scenario, source="")).encode()).hexdigest()
-    return dataclasses.replace(scenario, sha256=digest)
+    return dataclasses.replace(scenario, sha256=scenario_digest(scenario))
+
+
+def scenario_digest(scenario: Scenario) -> str:
+    """sha256 (hex) of what a scenario means, whatever file it came from: the repr of its
+    dataclasses (``source`` and ``sha256`` left out), then each ``repr=False`` field (those
+    added after the shipped policies were trained) that differs from its default, by dotted
+    path. A scenario that uses none of them hashes as it did before they existed."""
+    text = repr(dataclasses.replace(scenario, source="", sha256=""))
+    extensions = _extension_fields(scenario, "")
+    if extensions:
+        text += "|" + ";".join(extensions)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _extension_fields(value: Any, path: str) -> list[str]:
+    """``path=repr`` of the non-default ``repr=False`` fields inside ``value``, depth first."""
+    found: list[str] = []
+    if isinstance(value, tuple):
+        for i, item in enumerate(value):
+            found += _extension_fields(item, f"{path}[{i}]")
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            item = getattr(value, f.name)
+            if not f.repr:
+                default = f.default if f.default is not dataclasses.MISSING else (
+                    f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
+                if item != default:
+                    found.append(f"{path}.{f.name}={item!r}")
+            else:
+                found += _extension_fields(item, f"{path}.{f.name}")
+    return found
 
 
 def scenario_names() -> list[str]:

@@ -23,21 +23,71 @@ notices changes to the file of the function it compiled, not to the files of its
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from sim.state import MOTION_CODES
+from sim.motion_codes import MOTION_CODES
 from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT  # globals: numba compiles them in as constants
 
 _BOUNCE = MOTION_CODES["bounce"]
 _PATROL = MOTION_CODES["patrol"]
 _WALK = MOTION_CODES["random_walk"]
+_EVADE = MOTION_CODES["evasive"]
+
+
+class WorldArrays(NamedTuple):
+    """The :class:`~sim.state.WorldState` arrays as the kernel takes them, one field per state
+    field, same names, same order (:mod:`sim.compiled.stepper` checks it)."""
+
+    uav_pos: np.ndarray
+    uav_vel: np.ndarray
+    uav_active: np.ndarray
+    uav_failed: np.ndarray
+    uav_failure_step: np.ndarray
+    obstacle_pos: np.ndarray
+    obstacle_vel: np.ndarray
+    obstacle_radius: np.ndarray
+    obstacle_motion: np.ndarray
+    obstacle_speed: np.ndarray
+    obstacle_turn_sigma: np.ndarray
+    obstacle_waypoints: np.ndarray
+    obstacle_to_second: np.ndarray
+    target_pos: np.ndarray
+    target_vel: np.ndarray
+    target_found: np.ndarray
+    target_motion: np.ndarray
+    target_speed: np.ndarray
+    target_turn_sigma: np.ndarray
+    target_sense_range: np.ndarray
+    target_flee_speed: np.ndarray
+    visits: np.ndarray
+    step: np.ndarray
+
+
+class EventArrays(NamedTuple):
+    """What one step writes per UAV, (E,U) unless noted: the fields of
+    :class:`sim.world.StepEvents` plus ``active_before`` (flying at the start of the step, after
+    the planned failures of step 0)."""
+
+    active_before: np.ndarray
+    moved: np.ndarray
+    reflex: np.ndarray
+    collided: np.ndarray
+    border: np.ndarray
+    visit_count: np.ndarray  # int32
+    newly_found: np.ndarray  # (E,U,T)
+    new_targets: np.ndarray  # int64
+    all_found_now: np.ndarray  # (E,)
+    displacement: np.ndarray  # (E,U,3)
+    cell: np.ndarray  # intp
+    failed: np.ndarray
 
 
 @njit(cache=True)
 def _sq(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
-    """|a - b|^2 summed x, y, z in that order (as :func:`sim.world.pair_sq_distances_t`)."""
+    """|a - b|^2 summed x, y, z in that order (as :func:`sim.reflex.pair_sq_distances_t`)."""
     dx, dy, dz = ax - bx, ay - by, az - bz
     return (dx * dx + dy * dy) + dz * dz
 
@@ -46,18 +96,19 @@ def _sq(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> flo
 def baked_constants() -> tuple:
     """The other modules' constants compiled into the cached kernels (motion codes, blocks per
     axis, the visit-code table), for :mod:`sim.compiled.stepper` to compare with today's."""
-    return _BOUNCE, _PATROL, _WALK, BLOCKS_PER_AXIS, VISIT_CODE_LUT.copy()
+    return _BOUNCE, _PATROL, _WALK, _EVADE, BLOCKS_PER_AXIS, VISIT_CODE_LUT.copy()
 
 
 @njit(cache=True)
 def motion_counts(obstacle_motion: np.ndarray, target_motion: np.ndarray) -> tuple[int, int]:
-    """Random-walking obstacles and targets (E,O)/(E,T): the rows of normals step 1 draws."""
+    """Random-walking obstacles and targets (E,O)/(E,T), evasive targets included: the rows of
+    normals step 1 draws."""
     n_obstacles = 0
     for m in obstacle_motion.flat:
         n_obstacles += m == _WALK
     n_targets = 0
     for m in target_motion.flat:
-        n_targets += m == _WALK
+        n_targets += m == _WALK or m == _EVADE  # noqa: PLR1714 - what numba compiles best
     return n_obstacles, n_targets
 
 
@@ -78,17 +129,32 @@ def discrete_displacement(actions: np.ndarray, directions: np.ndarray, speed: fl
     return 0
 
 
+# ------------------------------------------------------------------ step 0: planned failures
+
+@njit(cache=True)
+def _fail_due(world: WorldArrays, failed: np.ndarray) -> None:
+    """:func:`sim.attrition.fail_due_uavs`: flying UAVs whose failure step has come fail; failed
+    (E,U) is written."""
+    for e in range(world.uav_active.shape[0]):
+        for u in range(world.uav_active.shape[1]):
+            due = world.uav_failure_step[e, u] == world.step[e] and world.uav_active[e, u]
+            failed[e, u] = due
+            if due:
+                world.uav_failed[e, u] = True
+                world.uav_active[e, u] = False
+
+
 # ------------------------------------------------------------------ step 1: obstacles and targets
 
 @njit(cache=True)
 def _turn_walkers(vel: np.ndarray, motion: np.ndarray, speed: np.ndarray, sigma: np.ndarray,
                   normals: np.ndarray) -> None:
-    """:func:`sim.motion._turn` for the random walkers, row i of ``normals`` (n,3) for the
-    i-th walker in (e, k) order."""
+    """:func:`sim.motion._turn` for the random walkers and evasive objects, row i of ``normals``
+    (n,3) for the i-th of them in (e, k) order."""
     i = 0
     for e in range(motion.shape[0]):
         for k in range(motion.shape[1]):
-            if motion[e, k] != _WALK:
+            if motion[e, k] != _WALK and motion[e, k] != _EVADE:
                 continue
             scale = sigma[e, k] * speed[e, k]
             t0 = vel[e, k, 0] + normals[i, 0] * scale
@@ -161,6 +227,65 @@ def _move_objects(pos: np.ndarray, vel: np.ndarray, radius: np.ndarray, motion: 
     _patrol(pos, vel, speed, waypoints, to_second, motion)
 
 
+@njit(cache=True)
+def _evade(world: WorldArrays, size: np.ndarray, avoid: float) -> None:
+    """:func:`sim.evasion.evade_t`: evasive targets flee the flying UAVs they sense (or wander
+    along their turned heading), through the UAVs' obstacle reflex, components leaving the
+    space dropped."""
+    target_pos, target_vel, motion = world.target_pos, world.target_vel, world.target_motion
+    uav_pos, uav_active = world.uav_pos, world.uav_active
+    obstacle_pos, obstacle_radius = world.obstacle_pos, world.obstacle_radius
+    T, U = target_pos.shape[1], uav_pos.shape[1]
+    disp, proposed = np.zeros((T, 3)), np.zeros((T, 3))
+    for e in range(target_pos.shape[0]):
+        for t in range(T):
+            if motion[e, t] != _EVADE:
+                continue
+            range_sq = world.target_sense_range[e, t] * world.target_sense_range[e, t]
+            a0, a1, a2 = 0.0, 0.0, 0.0
+            fleeing = False
+            for u in range(U):
+                d0 = target_pos[e, t, 0] - uav_pos[e, u, 0]
+                d1 = target_pos[e, t, 1] - uav_pos[e, u, 1]
+                d2 = target_pos[e, t, 2] - uav_pos[e, u, 2]
+                dist_sq = (d0 * d0 + d1 * d1) + d2 * d2
+                if dist_sq <= range_sq and uav_active[e, u]:
+                    fleeing = True
+                    if dist_sq > 0.0:
+                        a0 += d0 / dist_sq
+                        a1 += d1 / dist_sq
+                        a2 += d2 / dist_sq
+            if fleeing:
+                norm = math.sqrt((a0 * a0 + a1 * a1) + a2 * a2)
+                speed = world.target_flee_speed[e, t]
+                if norm > 1e-12:
+                    disp[t, 0], disp[t, 1], disp[t, 2] = a0 / norm * speed, a1 / norm * speed, a2 / norm * speed
+                else:
+                    disp[t, 0], disp[t, 1], disp[t, 2] = 0.0, 0.0, 0.0
+            else:
+                for j in range(3):
+                    disp[t, j] = target_vel[e, t, j]
+            moving = False
+            for j in range(3):
+                proposed[t, j] = target_pos[e, t, j] + disp[t, j]
+                moving |= disp[t, j] != 0.0
+            if moving and _near_obstacle(e, proposed[t, 0], proposed[t, 1], proposed[t, 2], obstacle_pos,
+                                         obstacle_radius, avoid):
+                for j in range(3):
+                    disp[t, j] = -disp[t, j]
+                    proposed[t, j] = target_pos[e, t, j] + disp[t, j]
+                if _near_obstacle(e, proposed[t, 0], proposed[t, 1], proposed[t, 2], obstacle_pos, obstacle_radius,
+                                  avoid):
+                    _escape(e, t, target_pos, obstacle_pos, obstacle_radius, size, disp, proposed)
+            for j in range(3):
+                reached = target_pos[e, t, j] + disp[t, j]
+                if reached < 0.0 or reached >= size[j]:
+                    disp[t, j] = 0.0
+            for j in range(3):
+                target_pos[e, t, j] = target_pos[e, t, j] + disp[t, j]
+                target_vel[e, t, j] = disp[t, j]
+
+
 # ------------------------------------------------------------------ steps 2-6: the UAVs
 
 @njit(cache=True)
@@ -210,7 +335,7 @@ def _near_obstacle(e: int, x: float, y: float, z: float, obstacle_pos: np.ndarra
 @njit(cache=True)
 def _escape(e: int, u: int, old: np.ndarray, obstacle_pos: np.ndarray, obstacle_radius: np.ndarray,
             size: np.ndarray, disp: np.ndarray, proposed: np.ndarray) -> None:
-    """Step 2's escape for UAV u of world e (:func:`sim.world._escape_t`): its step length
+    """Step 2's escape for UAV u of world e (:func:`sim.reflex.escape_t`): its step length
     straight away from the centre of the obstacle whose surface is nearest (up if on it), less
     any component that would leave the space (3,)."""
     best, nearest = math.inf, 0
@@ -356,11 +481,12 @@ def _detect(e: int, pos: np.ndarray, active: np.ndarray, target_pos: np.ndarray,
 
 @njit(cache=True)
 def _reward(e: int, constants: np.ndarray, time_limit: int, step_index: int, all_found_now: bool,
-            active: np.ndarray, events: tuple, log_table: np.ndarray, reward: np.ndarray, sums: tuple) -> None:
+            active: np.ndarray, events: EventArrays, log_table: np.ndarray, reward: np.ndarray, sums: tuple) -> None:
     """Eq. 10-19 for world e (:func:`sim.reward.reward_terms`, :func:`sim.reward.combine`) and
     :meth:`sim.metrics.EpisodeTracker.record`. ``constants``: r0..r6 (r3, r4 zero when
     ablated), delta1..delta5."""
-    _, moved, reflex, collided, border, visit_count, _, new_targets, _, flown, _ = events
+    moved, reflex, collided, border = events.moved, events.reflex, events.collided, events.border
+    visit_count, new_targets, flown = events.visit_count, events.new_targets, events.displacement
     returns, collisions, borders, reflexes, path, found_at = sums
     r0, r1, r2, r3, r4, r5, r6 = constants[0], constants[1], constants[2], constants[3], constants[4], \
         constants[5], constants[6]
@@ -418,32 +544,35 @@ def _update_views(e: int, visits: np.ndarray, cell: np.ndarray, first_visit: np.
 
 
 @njit(cache=True)
-def step_worlds(world: tuple, displacement: np.ndarray, draws: tuple, params: tuple,
-                reward_constants: np.ndarray, sums: tuple, views: tuple, events: tuple, reward: np.ndarray,
+def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, params: tuple,
+                reward_constants: np.ndarray, sums: tuple, views: tuple, events: EventArrays, reward: np.ndarray,
                 terminated: np.ndarray, truncated: np.ndarray) -> tuple[int, int]:
     """One env step for every world, in place (see the module docstring).
 
-    world: the :class:`~sim.state.WorldState` arrays in field order; displacement (E,U,3) as
+    world: the :class:`~sim.state.WorldState` arrays; displacement (E,U,3) as
     the action set gives it; draws: (obstacle normals (n,3), target normals (m,3), target
     uniforms (U,T,E) float32); params: (size (3,), avoid_distance,
     reflex_enabled, peer reflex threshold^2 (<= 0: off), separation^2, radar^2, cell_size,
     target prob < 1, target prob as float32, time_limit_steps, max_steps); sums: the
     tracker's (returns, collisions, borders, reflexes, path, found_at); views: (visit code,
-    slabs, blocks, log(n + 1) table); events: (active_before, moved, reflex, collided,
-    border, visit_count, newly_found, new_targets, all_found_now, displacement, cell) filled.
+    slabs, blocks, log(n + 1) table); events: filled.
     reward (E,U) float32, terminated and truncated (E,) filled. Returns (worlds that ended,
     largest visit count now in a visited cell)."""
-    (uav_pos, uav_vel, uav_active, obstacle_pos, obstacle_vel, obstacle_radius, obstacle_motion, obstacle_speed,
-     obstacle_turn_sigma, obstacle_waypoints, obstacle_to_second, target_pos, target_vel, target_found, target_motion,
-     target_speed, target_turn_sigma, visits, step) = world
+    uav_pos, uav_vel, uav_active, visits, step = world.uav_pos, world.uav_vel, world.uav_active, world.visits, \
+        world.step
+    obstacle_pos, obstacle_radius = world.obstacle_pos, world.obstacle_radius
+    target_pos, target_found = world.target_pos, world.target_found
     size, avoid, reflex_on, peer_sq, separation_sq, radar_sq, cell_size, use_prob, prob, time_limit, max_steps = params
-    active, moved, reflex, collided, border, visit_count, newly_found, new_targets, all_now, flown, cell = events
+    active, reflex, collided, border = events.active_before, events.reflex, events.collided, events.border
+    visit_count, cell, all_now = events.visit_count, events.cell, events.all_found_now
+    _fail_due(world, events.failed)
     code, slabs, blocks, log_table = views
-    _move_objects(obstacle_pos, obstacle_vel, obstacle_radius, obstacle_motion, obstacle_speed, obstacle_turn_sigma,
-                  size, draws[0], obstacle_waypoints, obstacle_to_second)
+    _move_objects(obstacle_pos, world.obstacle_vel, obstacle_radius, world.obstacle_motion, world.obstacle_speed,
+                  world.obstacle_turn_sigma, size, draws[0], world.obstacle_waypoints, world.obstacle_to_second)
     E, T = target_pos.shape[0], target_pos.shape[1]  # targets: points (radius 0) that never patrol
-    _move_objects(target_pos, target_vel, np.zeros((E, T)), target_motion, target_speed, target_turn_sigma, size,
-                  draws[1], np.zeros((E, T, 2, 3)), np.zeros((E, T), np.bool_))
+    _move_objects(target_pos, world.target_vel, np.zeros((E, T)), world.target_motion, world.target_speed,
+                  world.target_turn_sigma, size, draws[1], np.zeros((E, T, 2, 3)), np.zeros((E, T), np.bool_))
+    _evade(world, size, avoid)
     U = uav_active.shape[1]
     disp, proposed, new_column = np.empty((U, 3)), np.empty((U, 3)), np.empty(U, np.bool_)
     ended, largest = 0, 0
@@ -454,11 +583,11 @@ def step_worlds(world: tuple, displacement: np.ndarray, draws: tuple, params: tu
                  proposed, reflex)
         if peer_sq > 0:
             _peer_reflex(e, uav_pos, active, peer_sq, disp, proposed, reflex)
-        _fly(e, uav_pos, uav_vel, active, size, disp, proposed, border, moved, flown)
+        _fly(e, uav_pos, uav_vel, active, size, disp, proposed, border, events.moved, events.displacement)
         _collide(e, uav_pos, active, obstacle_pos, obstacle_radius, separation_sq, collided)
         largest = max(largest, _count_visits(e, uav_pos, active, visits, cell_size, visit_count, cell, new_column))
         all_now[e] = _detect(e, uav_pos, active, target_pos, target_found, radar_sq, use_prob, prob, draws[2],
-                             newly_found, new_targets)
+                             events.newly_found, events.new_targets)
         flying = False
         for u in range(U):
             uav_active[e, u] = active[e, u] and not collided[e, u]

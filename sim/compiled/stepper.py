@@ -14,24 +14,33 @@ Importing this module imports numba; :mod:`sim.compiled` decides whether to.
 from __future__ import annotations
 
 import dataclasses
-import operator
 
 import numpy as np
 
 from sim.actions import ActionSet
+from sim.comm import TeamRadio
 from sim.compiled import COMPILED_LAYOUT, layout_supported
 from sim.compiled.observe_kernel import observe_worlds
-from sim.compiled.step_kernel import baked_constants, discrete_displacement, motion_counts, step_worlds
+from sim.compiled.step_kernel import (
+    EventArrays,
+    WorldArrays,
+    baked_constants,
+    discrete_displacement,
+    motion_counts,
+    step_worlds,
+)
 from sim.metrics import EpisodeTracker
+from sim.motion_codes import MOTION_CODES
 from sim.observation import K_OBSTACLES, M_PEERS, ObservationLayout
 from sim.observation import _constants as _observation_constants
 from sim.scenario import Scenario
 from sim.sensing import standard_normal_f32
-from sim.state import MOTION_CODES, WorldState
+from sim.state import WorldState
 from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT, VisitViews
 from sim.world import StepEvents
 
-_STATE_FIELDS = operator.attrgetter(*(f.name for f in dataclasses.fields(WorldState)))
+if WorldArrays._fields != tuple(f.name for f in dataclasses.fields(WorldState)):  # pragma: no cover - a dev error
+    raise ImportError("sim.compiled.step_kernel.WorldArrays must list the fields of sim.state.WorldState in order")
 #: Layout parts the observation kernel writes, in the order it takes their starts.
 _PARTS = ("own_pos", "own_vel", "obstacles", "found_fraction", "time_fraction", "visit_patch", "unvisited_dir",
           "coverage_blocks", "peers")
@@ -55,10 +64,12 @@ class CompiledStepper:
         self.scenario, self.action_set, self.n_envs, self.n_uav = scenario, action_set, E, U
         self._tracker, self._views, self._dim = tracker, views, layout.dim
         self._disp = np.zeros((E, U, 3))
-        self._events = (np.zeros((E, U), bool), np.zeros((E, U), bool), np.zeros((E, U), bool),
-                        np.zeros((E, U), bool), np.zeros((E, U), bool), np.zeros((E, U), np.int32),
-                        np.zeros((E, U, T), bool), np.zeros((E, U), np.int64), np.zeros(E, bool),
-                        np.zeros((E, U, 3)), np.zeros((E, U), np.intp))
+        self._events = EventArrays(
+            active_before=np.zeros((E, U), bool), moved=np.zeros((E, U), bool), reflex=np.zeros((E, U), bool),
+            collided=np.zeros((E, U), bool), border=np.zeros((E, U), bool), visit_count=np.zeros((E, U), np.int32),
+            newly_found=np.zeros((E, U, T), bool), new_targets=np.zeros((E, U), np.int64),
+            all_found_now=np.zeros(E, bool), displacement=np.zeros((E, U, 3)), cell=np.zeros((E, U), np.intp),
+            failed=np.zeros((E, U), bool))
         self._no_normals = np.zeros((0, 3))
         self._target_prob_lt1 = sensing.target_detection_prob < 1.0
         self._no_target_uniforms = np.zeros((U, T, E), np.float32)
@@ -94,6 +105,8 @@ class CompiledStepper:
         self._dir_matrix = _observation_constants(scenario).dir_matrix
         self._inv_block_size = _observation_constants(scenario).inv_block_size
         self._fractions = np.zeros((E, self._dir_matrix.shape[1]), np.float32)
+        self._own_world = np.repeat(np.arange(E, dtype=np.int64)[:, None], U, axis=1)  # the shared map of world e
+        self._own_map = np.arange(E * U, dtype=np.int64).reshape(E, U)  # with a radio: UAV u's own map
 
     def step(self, state: WorldState, actions: np.ndarray,
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -110,12 +123,13 @@ class CompiledStepper:
         E, U = self.n_envs, self.n_uav
         reward, terminated, truncated = np.empty((E, U), np.float32), np.empty(E, bool), np.empty(E, bool)
         views = (self._views.code, self._views.slabs, self._views.blocks, self._log_table)
-        ended, largest = step_worlds(_STATE_FIELDS(state), displacement, draws, self._params,
+        world = WorldArrays(**{name: getattr(state, name) for name in WorldArrays._fields})
+        ended, largest = step_worlds(world, displacement, draws, self._params,
                                      self._reward_constants, self._tracker.running_sums(), views, self._events,
                                      reward, terminated, truncated)
         if largest >= self._log_table.shape[0]:  # past U * max_steps visits (no autoreset): a longer table
             self._log_table = _log_table(2 * largest + 1)
-        return reward, terminated, truncated, self._events[0].copy(), ended
+        return reward, terminated, truncated, self._events.active_before.copy(), ended
 
     def _displacement(self, actions: np.ndarray) -> np.ndarray:
         """(E,U,3) float64 world units per step, as :meth:`ActionSet.displacement` gives it."""
@@ -128,27 +142,36 @@ class CompiledStepper:
             raise AssertionError("unreachable: the action set accepted an action the kernel refused")
         return self._disp
 
-    def observe(self, state: WorldState, rng: np.random.Generator) -> np.ndarray:
-        """Observations (E,U,D) float32 of the current state; the radar is sampled here."""
+    def observe(self, state: WorldState, rng: np.random.Generator, radio: TeamRadio | None = None) -> np.ndarray:
+        """Observations (E,U,D) float32 of the current state; the radar is sampled here. With a
+        limited radio (``radio``) each UAV's team parts come from its own knowledge."""
         uniforms = (rng.random(self._no_obstacle_uniforms.shape, dtype=np.float32) if self._obstacle_prob_lt1
                     else self._no_obstacle_uniforms)
         noise = standard_normal_f32(rng, self._noise_shape) if self._noise_shape[0] else self._no_noise
-        np.matmul(self._views.slabs, self._dir_matrix, out=self._fractions)
+        E, U = self.n_envs, self.n_uav
+        if radio is None:
+            np.matmul(self._views.slabs, self._dir_matrix, out=self._fractions)
+            code, fractions, blocks = self._views.code, self._fractions, self._views.blocks
+            found = state.target_found
+            team = (self._own_world, np.broadcast_to(found[:, None, :], (E, U, found.shape[1])),
+                    np.broadcast_to(state.uav_pos[:, None], (E, U, U, 3)),
+                    np.broadcast_to(state.uav_active[:, None], (E, U, U)))
+        else:
+            code, fractions, blocks = radio.views.code, radio.unvisited_fractions(self._dir_matrix), radio.views.blocks
+            team = (self._own_map, radio.known_found, radio.peer_pos, radio.peer_present)
         radar = self._radar[:3] + (uniforms, noise) + self._radar[3:]
         world = (state.uav_pos, state.uav_vel, state.uav_active, state.obstacle_pos, state.obstacle_vel,
                  state.obstacle_radius)
-        obs = np.empty((self.n_envs, self.n_uav, self._dim), np.float32)
-        observe_worlds(world, state.target_found, state.step, radar, self._scales, self._starts, self._counts,
-                       self._views.code, self._fractions, self._views.blocks, self._inv_block_size, obs)
+        obs = np.empty((E, U, self._dim), np.float32)
+        observe_worlds(world, team, state.step, radar, self._scales, self._starts, self._counts, code, fractions,
+                       blocks, self._inv_block_size, obs)
         return obs
 
     def events(self) -> StepEvents:
         """Copies of the last step's events (what ``step_world`` returns on the numpy path)."""
-        _, moved, reflex, collided, border, visit_count, newly_found, new_targets, all_now, flown, cell = (
-            a.copy() for a in self._events)
-        return StepEvents(moved=moved, reflex=reflex, collided=collided, border=border, visit_count=visit_count,
-                          newly_found=newly_found, new_targets=new_targets, all_found_now=all_now,
-                          displacement=flown, cell=cell)
+        copies = {name: getattr(self._events, name).copy() for name in EventArrays._fields}
+        del copies["active_before"]
+        return StepEvents(**copies)
 
 
 def _log_table(n: int) -> np.ndarray:
@@ -160,7 +183,7 @@ def _check_cache() -> None:
     """The cached kernels were compiled with today's constants of sim.state and sim.visits
     (numba's disk cache only notices edits to the kernel's own file)."""
     *codes, blocks, lut = baked_constants()
-    today = [MOTION_CODES[name] for name in ("bounce", "patrol", "random_walk")]
+    today = [MOTION_CODES[name] for name in ("bounce", "patrol", "random_walk", "evasive")]
     if codes != today or blocks != BLOCKS_PER_AXIS or not np.array_equal(lut, VISIT_CODE_LUT):
         raise RuntimeError("the cached numba kernels were compiled with other constants of sim/state.py or "
                            "sim/visits.py: delete sim/compiled/__pycache__ (or $NUMBA_CACHE_DIR) to recompile")
