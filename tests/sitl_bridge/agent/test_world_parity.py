@@ -24,8 +24,9 @@ import pytest
 
 from sim.geo import world_to_ned_m
 from sim.layout import reset_worlds
+from sim.motion_codes import MOTION_CODES
 from sim.scenario import Scenario
-from sim.state import MOTION_CODES, allocate_state
+from sim.state import allocate_state
 from sim.world import step_world
 from sitl_bridge.agent.decision import safety_config_for
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, apply_safety
