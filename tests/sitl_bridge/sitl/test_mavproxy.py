@@ -19,7 +19,7 @@ import pytest
 from sitl_bridge.links import ensure_airborne, open_link
 from sitl_bridge.sitl.server import SitlServer
 from tests.harness.ports import free_udp_port
-from tests.harness.sitl_harness import running_sitl
+from tests.harness.sitl_harness import ned_to_lat_lon, running_sitl
 from tests.harness.waiting import wait_until
 
 pexpect = pytest.importorskip("pexpect")
@@ -116,6 +116,66 @@ def test_mavproxy_flies_the_px4_personality(console_factory) -> None:  # type: i
         # MAVProxy's rtl and mode commands are ArduPilot's (for PX4 "mode RTL" fails to parse): the raw command
         mp.run("long NAV_RETURN_TO_LAUNCH 0 0 0 0 0 0 0", "RTL>")
         wait_until(lambda: not server.fleet.autopilots[0].state.armed, 120, "RTL to land and disarm")
+
+
+def write_qgc_wpl(path: Path, rows: list[tuple[int, int, float, float, float, float]]) -> Path:
+    """A QGC WPL 110 file (MAVProxy's ``wp load`` / ``fence load`` format) of ``rows``:
+    (frame, command, param1, lat_deg, lon_deg, alt_m), numbered from 0, none marked current."""
+    lines = ["QGC WPL 110"]
+    for seq, (frame, command, param1, lat, lon, alt) in enumerate(rows):
+        lines.append("\t".join(str(v) for v in (seq, 0, frame, command, param1, 0, 0, 0,
+                                                  f"{lat:.8f}", f"{lon:.8f}", alt, 1)))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_mavproxy_loads_a_mission_and_the_px4_personality_flies_it(console_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``wp load`` of a QGC WPL 110 file (takeoff, two waypoints, land; heights above home),
+    then MISSION_START: every item is reached in order and the vehicle lands and disarms."""
+    port = free_udp_port()
+    with running_sitl([port], speed=2.0) as server:
+        ap = server.fleet.autopilots[0]
+        n0, e0 = ap.config.home_ned_m[0], ap.config.home_ned_m[1]
+        rel, takeoff, waypoint, land = 3, 22, 16, 21  # MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_*
+        plan = write_qgc_wpl(tmp_path / "square.waypoints", [
+            (rel, takeoff, 0.0, *ned_to_lat_lon(server.fleet, n0, e0), 5.0),
+            (rel, waypoint, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0), 5.0),
+            (rel, waypoint, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0 + 10.0), 5.0),
+            (rel, land, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0 + 10.0), 0.0)])
+        mp = console_factory(f"udpin:127.0.0.1:{port}")
+        mp.expect(r"Received \d+ parameters")
+        mp.run(f"wp load {plan}", "Sent all 4 waypoints")
+        wait_until(lambda: server.vehicles[0].handler.missions.state == "idle" and ap.mission_run is not None
+                   and ap.mission_run.total == 4, 30, "the 4 items stored")
+        mp.run("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
+        mp.run("long MISSION_START 0 0 0 0 0 0 0", "MISSION_START: ACCEPTED")
+        wait_until(lambda: ap.mission_run.reached >= 2, 120, "the second waypoint reached")
+        north, east = server.fleet.batch.pos_ned_m[0, :2]
+        assert math.hypot(north - n0 - 10.0, east - e0 - 10.0) < 2.5 and abs(height_m(server) - 5.0) < 1.0
+        wait_until(lambda: not ap.state.armed, 120, "landed at the last item and disarmed")
+        assert ap.mission_run.reached == 3 and server.vehicles[0].sent_by_msgid[46] >= 4  # MISSION_ITEM_REACHED
+        assert server.vehicles[0].sent_by_msgid[42] > 0  # MISSION_CURRENT
+
+
+def test_mavproxy_uploads_a_fence_polygon_to_the_px4_personality(console_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``fence load`` of a 4-vertex inclusion polygon (QGC WPL 110): it becomes the vehicle's
+    geofence (inside allowed, outside a breach), and downloads back with ``fence list``."""
+    port = free_udp_port()
+    with running_sitl([port], speed=2.0) as server:
+        ap = server.fleet.autopilots[0]
+        n0, e0 = ap.config.home_ned_m[0], ap.config.home_ned_m[1]
+        vertex = 5001  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 the vertex count
+        corners = [(n0 - 20.0, e0 - 20.0), (n0 + 20.0, e0 - 20.0), (n0 + 20.0, e0 + 20.0), (n0 - 20.0, e0 + 20.0)]
+        fence = write_qgc_wpl(tmp_path / "square.fence", [(0, vertex, 4.0, *ned_to_lat_lon(server.fleet, n, e), 0.0)
+                                                           for n, e in corners])
+        mp = console_factory(f"udpin:127.0.0.1:{port}")
+        mp.expect(r"Received \d+ parameters")
+        mp.run(f"fence load {fence}", "Sent all 4 fence items")
+        wait_until(lambda: len(ap.geofence.zones) == 1, 30, "the polygon stored as the geofence")
+        (zone,) = ap.geofence.zones
+        assert zone.inclusion and len(zone.vertices_ne_m) == 4
+        assert ap.geofence.violation(n0, e0) is None and ap.geofence.violation(n0 + 30.0, e0) is not None
+        mp.run("fence list", "Requesting 4 fence items")
 
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
