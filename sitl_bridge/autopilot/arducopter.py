@@ -9,8 +9,15 @@ Pure logic like :class:`~sitl_bridge.autopilot.autopilot.Autopilot` (no I/O; eve
   initial mode to STABILIZE); without RC sticks it hovers as with the throttle at mid-stick.
 - Modes (``Copter::set_mode``, ``ArduCopter/mode.cpp``): a mode whose ``init`` fails is
   refused with "Mode change to X failed: ..." and MAV_RESULT_FAILED; GUIDED, LOITER, RTL,
-  BRAKE need a position estimate (``Mode::requires_GPS``); AUTO needs a mission
-  (``ModeAuto::init``: none is simulated, so AUTO is refused).
+  BRAKE need a position estimate (``Mode::requires_GPS``).
+- AUTO (``ModeAuto::init``, ``ArduCopter/mode_auto.cpp``): refused unless the mission holds
+  more than item 0 (``mission.num_commands() > 1``: item 0 is home, never flown), and refused
+  armed on the ground when the first item flown is not a NAV_TAKEOFF ("Auto: Missing Takeoff
+  Cmd"). The mission is flown by the shared AUTO.MISSION code (:mod:`.mission_flight`) from
+  item 1 (``AP_Mission::start``, ``AP_MISSION_FIRST_REAL_COMMAND``); a stopped mission resumes
+  where it was (``start_or_resume`` with MIS_RESTART 0). MAV_CMD_MISSION_START enters AUTO the
+  same way (``GCS_MAVLINK_Copter::handle_command_long_packet``). Not simulated: on the ground
+  ArduCopter waits for the pilot's throttle before the takeoff item; here it climbs at once.
 - Arming (``AP_Arming_Copter::arm_checks`` / ``mandatory_checks``,
   ``ArduCopter/AP_Arming_Copter.cpp``): the mode must allow arming (``Mode::allows_arming``:
   not RTL, LAND, BRAKE or AUTO here), "Arm: Mode not armable"; with ARMING_CHECK not 0 the
@@ -41,6 +48,7 @@ import math
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot import flight_logic as flight
+from sitl_bridge.autopilot import mission_flight
 from sitl_bridge.autopilot.autopilot import ACCEPTED, NAN, Autopilot, AutopilotConfig
 from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
 from sitl_bridge.autopilot.modes import FlightMode
@@ -130,7 +138,7 @@ class ArduCopterAutopilot(Autopilot):
         if mode in NEEDS_POSITION and not self.is_ready(now_s):
             return self._mode_change_failed(mode, "requires position")
         if mode == FlightMode.MISSION:
-            return self._mode_change_failed(mode, "initialisation failed")
+            return self.start_mission(None, now_s)
         if mode == FlightMode.POSITION:
             return self._mode_change_failed(mode, "requires RC")  # no sticks in the simulator
         if mode == FlightMode.OFFBOARD:
@@ -154,6 +162,26 @@ class ArduCopterAutopilot(Autopilot):
         self.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {wire_name(mode, self.config.dialect)} "
                                                       f"failed: {why}")
         return FAILED
+
+    def start_mission(self, first_index: int | None, now_s: float) -> int:
+        """AUTO (mode change, or MISSION_START with ``first_index`` its param1): ``ModeAuto::init``
+        and ``AP_Mission::start_or_resume`` as the module docstring says; FAILED with
+        "Mode change to AUTO failed: ..." when refused."""
+        s, run = self.state, self.mission_run
+        if not self.is_ready(now_s):
+            return self._mode_change_failed(FlightMode.MISSION, "requires position")
+        if run is None or run.total <= 1:
+            return self._mode_change_failed(FlightMode.MISSION, "initialisation failed")
+        first = first_index if first_index is not None and first_index >= 1 else None
+        if first is None and (run.current < 1 or run.finished):
+            first = 1
+        first_command = run.steps[first if first is not None else run.current].command
+        if s.armed and not s.airborne and first_command != mavlink.MAV_CMD_NAV_TAKEOFF:
+            self.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Auto: Missing Takeoff Cmd")
+            return self._mode_change_failed(FlightMode.MISSION, "initialisation failed")
+        s.takeoff_target_ned_m = None
+        result = super().start_mission(first, now_s)
+        return ACCEPTED if result == ACCEPTED else FAILED
 
     def takeoff(self, alt_amsl_m: float, now_s: float, home_alt_amsl_m: float = 0.0) -> int:
         """NAV_TAKEOFF with param7 ``alt_amsl_m`` read as ArduCopter reads it: metres above home
@@ -253,4 +281,7 @@ class ArduCopterAutopilot(Autopilot):
         if target is not None and abs(kin.pos_ned_m[2] - target[2]) < flight.ARRIVAL_TOLERANCE_M:
             s.takeoff_target_ned_m = None
         self._gcs_failsafe(now_s)
-        return flight.update(self, kin, now_s)
+        guidance = flight.update(self, kin, now_s)
+        if not s.armed:
+            mission_flight.complete_touchdown(self, now_s)
+        return guidance

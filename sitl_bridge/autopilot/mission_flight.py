@@ -162,6 +162,17 @@ def update(ap: Autopilot, kin: Kinematics, now_s: float) -> Guidance:
     return _fly_waypoint(ap, run, step, kin, now_s)
 
 
+def complete_touchdown(ap: Autopilot, now_s: float) -> None:
+    """The NAV_LAND item is reached at touchdown even when the vehicle disarmed in that same
+    tick (ArduCopter disarms as its landing detector fires, ``Copter::update_land_detector``,
+    and ``ModeAuto::verify_land`` completes the item on ``land_complete``); a no-op otherwise."""
+    run = ap.mission_run
+    if ap.state.mode != FlightMode.MISSION or run is None or not run.steps or run.finished:
+        return
+    if run.steps[run.current].command == LAND and run.arrived_at_s is not None and not ap.in_air:
+        _advance(ap, run, now_s)
+
+
 def _min_takeoff_down(ap: Autopilot) -> float:
     return ap.config.home_ned_m[2] - ap.params["MIS_TAKEOFF_ALT"]
 

@@ -157,11 +157,46 @@ def test_mavproxy_loads_a_mission_and_the_px4_personality_flies_it(console_facto
         assert server.vehicles[0].sent_by_msgid[42] > 0  # MISSION_CURRENT
 
 
-def test_mavproxy_uploads_a_fence_polygon_to_the_px4_personality(console_factory, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_mavproxy_loads_a_mission_and_the_arducopter_personality_flies_it_in_auto(console_factory,  # type: ignore[no-untyped-def]
+                                                                                     tmp_path: Path) -> None:
+    """ArduCopter's way: ``wp load`` (item 0 home, then takeoff, two waypoints, land), take off
+    in GUIDED, ``mode auto``: items 1..4 are reached in order and the vehicle lands and disarms."""
+    port = free_udp_port()
+    with running_sitl([port], speed=2.0, autopilot="ardupilot") as server:
+        ap = server.fleet.autopilots[0]
+        n0, e0 = ap.config.home_ned_m[0], ap.config.home_ned_m[1]
+        rel, takeoff, waypoint, land = 3, 22, 16, 21  # MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_*
+        plan = write_qgc_wpl(tmp_path / "square.waypoints", [
+            (0, waypoint, 0.0, *ned_to_lat_lon(server.fleet, n0, e0), 0.0),  # home, as MAVProxy saves it
+            (rel, takeoff, 0.0, 0.0, 0.0, 5.0),
+            (rel, waypoint, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0), 5.0),
+            (rel, waypoint, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0 + 10.0), 5.0),
+            (rel, land, 0.0, *ned_to_lat_lon(server.fleet, n0 + 10.0, e0 + 10.0), 0.0)])
+        mp = console_factory(f"udpin:127.0.0.1:{port}")
+        mp.expect("STABILIZE>")
+        mp.expect(r"Received \d+ parameters")
+        mp.run("mode auto", "Mode change to AUTO failed")  # no mission yet (ModeAuto::init)
+        mp.run(f"wp load {plan}", "Sent all 5 waypoints")
+        wait_until(lambda: server.vehicles[0].handler.missions.state == "idle" and ap.mission_run is not None
+                   and ap.mission_run.total == 5, 30, "the 5 items stored")
+        mp.run("mode guided", "GUIDED>")
+        mp.run("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
+        mp.run("takeoff 5", "NAV_TAKEOFF: ACCEPTED")
+        wait_until(lambda: height_m(server) > 4.7, 60, "the climb in GUIDED")
+        mp.run("mode auto", "AUTO>")
+        wait_until(lambda: ap.mission_run.reached >= 3, 120, "the second waypoint reached")
+        north, east = server.fleet.batch.pos_ned_m[0, :2]
+        assert math.hypot(north - n0 - 10.0, east - e0 - 10.0) < 2.5 and abs(height_m(server) - 5.0) < 1.0
+        wait_until(lambda: not ap.state.armed, 120, "landed at the last item and disarmed")
+        assert ap.mission_run.reached == 4 and server.vehicles[0].sent_by_msgid[46] >= 4  # MISSION_ITEM_REACHED
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_mavproxy_uploads_a_fence_polygon(console_factory, tmp_path: Path, autopilot: str) -> None:  # type: ignore[no-untyped-def]
     """``fence load`` of a 4-vertex inclusion polygon (QGC WPL 110): it becomes the vehicle's
     geofence (inside allowed, outside a breach), and downloads back with ``fence list``."""
     port = free_udp_port()
-    with running_sitl([port], speed=2.0) as server:
+    with running_sitl([port], speed=2.0, autopilot=autopilot) as server:
         ap = server.fleet.autopilots[0]
         n0, e0 = ap.config.home_ned_m[0], ap.config.home_ned_m[1]
         vertex = 5001  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 the vertex count
