@@ -28,7 +28,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from sim.scenario import Scenario, TargetSpec
+from sim.scenario import Scenario
 
 #: Fine cells per radar range: the map's cell is at most radar_range / this.
 CELLS_PER_RADAR_RANGE = 3
@@ -120,15 +120,12 @@ def target_motion_model(scenario: Scenario) -> tuple[str, float]:
     :func:`random_walk_variance` at its speed (for ``bounce`` and for evasive targets that is
     a model mismatch: they are not a random walk); a fixed layout takes its fastest target."""
     horizon = scenario.episode.time_limit_steps
-    default_sigma = TargetSpec(position=(0.0, 0.0, 0.0)).turn_sigma_rad
     if scenario.layout == "random" and scenario.random_layout is not None:
         rl = scenario.random_layout
         motion = rl.target_motion
         if motion == "static":
             return motion, 0.0
-        sigma = float(getattr(rl, "target_turn_sigma_rad", default_sigma))
-        speed = float(getattr(rl, "target_max_speed", rl.target_speed))
-        return motion, random_walk_variance(speed, sigma, horizon)
+        return motion, random_walk_variance(float(rl.target_speed), float(rl.target_turn_sigma_rad), horizon)
     moving = [t for t in scenario.targets if t.motion != "static"]
     if not moving:
         return "static", 0.0
