@@ -115,10 +115,10 @@ def test_spaces_and_bad_input_are_named() -> None:
         SearchParallelEnv("paper", render_mode="human")
 
 
-def test_only_the_wrapper_imports_pettingzoo_or_gymnasium() -> None:
+def test_only_the_wrappers_import_pettingzoo_or_gymnasium() -> None:
     sim_dir = Path(__file__).resolve().parents[2] / "sim"
-    for path in sim_dir.glob("*.py"):
-        if path.name == "pettingzoo_env.py":
+    for path in sim_dir.rglob("*.py"):
+        if path.name in ("pettingzoo_env.py", "gymnasium_env.py"):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
