@@ -13,8 +13,6 @@ Needs root and ``ip netns``; without them the test is skipped with the reason.
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import signal
 import subprocess
 import time
@@ -24,6 +22,7 @@ from pathlib import Path
 import pytest
 
 from sitl_bridge.swarm.report import read_world_log
+from tests.harness.netns import ip, netns_unavailable
 from tests.harness.swarm_harness import REPO, kill_tree, paper_policy, start, swarm_cli
 from tests.harness.waiting import wait_until
 
@@ -35,27 +34,9 @@ HOST_OF_UAV = {0: "a", 1: "a", 2: "b", 3: "b"}
 BIND_BASE, BASE = 24580, 24540  # fixed ports are fine: they exist only inside the namespaces
 
 
-def _ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=20)
-
-
-def _netns_unavailable() -> str | None:
-    if os.geteuid() != 0:
-        return "network namespaces need root (ip netns add)"
-    if shutil.which("ip") is None:
-        return "the ip command (iproute2) is not installed"
-    probe = f"ssprobe-{uuid.uuid4().hex[:6]}"
-    try:
-        _ip("netns", "add", probe)
-    except subprocess.CalledProcessError as exc:
-        return f"ip netns add fails here: {exc.stderr.decode().strip()}"
-    _ip("netns", "del", probe)
-    return None
-
-
 @pytest.fixture
 def namespaces():  # type: ignore[no-untyped-def]
-    reason = _netns_unavailable()
+    reason = netns_unavailable()
     if reason is not None:
         pytest.skip(reason)
     tag = uuid.uuid4().hex[:6]
@@ -63,17 +44,17 @@ def namespaces():  # type: ignore[no-untyped-def]
     made: list[str] = []
     try:
         for name in names.values():
-            _ip("netns", "add", name)
+            ip("netns", "add", name)
             made.append(name)
-            _ip("-n", name, "link", "set", "lo", "up")
+            ip("-n", name, "link", "set", "lo", "up")
         for host in ("a", "b"):
             hub_if, host_if = f"to-{host}", "to-hub"
-            _ip("-n", names["hub"], "link", "add", hub_if, "type", "veth", "peer", "name", host_if,
+            ip("-n", names["hub"], "link", "add", hub_if, "type", "veth", "peer", "name", host_if,
                 "netns", names[host])
-            _ip("-n", names["hub"], "addr", "add", f"{HUB_ADDR[host]}/30", "dev", hub_if)
-            _ip("-n", names[host], "addr", "add", f"{HOST_ADDR[host]}/30", "dev", host_if)
-            _ip("-n", names["hub"], "link", "set", hub_if, "up")
-            _ip("-n", names[host], "link", "set", host_if, "up")
+            ip("-n", names["hub"], "addr", "add", f"{HUB_ADDR[host]}/30", "dev", hub_if)
+            ip("-n", names[host], "addr", "add", f"{HOST_ADDR[host]}/30", "dev", host_if)
+            ip("-n", names["hub"], "link", "set", hub_if, "up")
+            ip("-n", names[host], "link", "set", host_if, "up")
         yield names
     finally:
         for name in made:
