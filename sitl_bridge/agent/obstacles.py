@@ -29,7 +29,7 @@ class TrackedObstacles:
         self.radar_range_m = radar_range_m
         self.default_radius_m = default_radius_m
 
-    def ingest(self, radar: RadarMessage, sensor_pos_m: Sequence[float]) -> ScanReport | None:
+    def ingest(self, radar: RadarMessage, sensor_pos_m: Sequence[float] | np.ndarray) -> ScanReport | None:
         """One radar scan taken at ``radar.stamp_s`` from ``sensor_pos_m`` (3,) NED m."""
         return self.tracker.ingest(radar, sensor_pos_m=sensor_pos_m, sensor_range_m=self.radar_range_m)
 

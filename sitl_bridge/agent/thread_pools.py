@@ -16,6 +16,7 @@ reads the pools back from the loaded libraries, for the agent's summary record.
 
 from __future__ import annotations
 
+import _ctypes
 import ctypes
 import logging
 import os
@@ -51,7 +52,7 @@ def _loaded_libraries() -> list[Path]:
     return sorted(p for p in names if p.name.startswith("lib") and any(h in p.name.lower() for h in _LIB_HINTS))
 
 
-def _controls(path: Path) -> list[tuple[str, ctypes._CFuncPtr, ctypes._CFuncPtr]]:
+def _controls(path: Path) -> list[tuple[str, _ctypes.CFuncPtr, _ctypes.CFuncPtr]]:
     try:
         lib = ctypes.CDLL(str(path), mode=os.RTLD_NOLOAD | os.RTLD_GLOBAL)
     except OSError:

@@ -62,7 +62,7 @@ ARDUCOPTER_COMMANDS = {mavlink.MAV_CMD_DO_SET_MODE: _set_mode}
 class ArduCopterHandler(VehicleHandler):
     """:class:`VehicleHandler` with ArduCopter's differences (module docstring)."""
 
-    def __init__(self, ap: ArduCopterAutopilot, schedule: StreamSchedule, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, ap: ArduCopterAutopilot, schedule: StreamSchedule, *args, **kwargs) -> None:
         super().__init__(ap, schedule, *args, **kwargs)
         self.ap: ArduCopterAutopilot = ap
         self._dispatch["REQUEST_DATA_STREAM"] = self._request_data_stream

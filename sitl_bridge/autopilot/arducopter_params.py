@@ -76,12 +76,12 @@ def arducopter_specs(sysid: int, fence_max_alt_m: float) -> tuple[ParamSpec, ...
     )
 
 
-def _fence_on(p: ParamTable, bit: int) -> bool:
+def _fence_on(p: ArduCopterParamTable, bit: int) -> bool:
     return p.raw("FENCE_ENABLE") >= 1 and int(p.raw("FENCE_TYPE")) & bit != 0
 
 
 #: PX4-named SI quantity the flight logic reads -> how it follows from ArduCopter's parameters.
-SI_VIEW: dict[str, Callable[[ParamTable], float]] = {
+SI_VIEW: dict[str, Callable[[ArduCopterParamTable], float]] = {
     "MPC_XY_VEL_MAX": lambda p: p.raw("WPNAV_SPEED") / 100.0,
     "MPC_Z_VEL_MAX_UP": lambda p: p.raw("WPNAV_SPEED_UP") / 100.0,
     "MPC_Z_VEL_MAX_DN": lambda p: p.raw("WPNAV_SPEED_DN") / 100.0,

@@ -40,7 +40,8 @@ class VehicleHandler:
 
     def __init__(self, ap: Autopilot, schedule: StreamSchedule, builder: MessageBuilder,
                  origin: GeoOrigin) -> None:
-        self.ap, self.schedule, self.builder, self.origin = ap, schedule, builder, origin
+        self.ap: Autopilot = ap
+        self.schedule, self.builder, self.origin = schedule, builder, origin
         self.sysid, self.compid = ap.config.sysid, ap.config.compid
         self.outbox: list[mavlink.MAVLink_message] = ap.outbox
         self.deferred_requests: list[int] = []
@@ -125,7 +126,8 @@ class VehicleHandler:
             log.debug("vehicle %d: setpoint rejected: %s", self.sysid, exc)
             return
         origin = self.ap.local_origin_ned_m  # the vehicle's local frame -> the world's
-        world = tuple(p + o for p, o in zip(setpoint.pos_ned_m, origin, strict=True))
+        (north_m, east_m, down_m), (origin_n_m, origin_e_m, origin_d_m) = setpoint.pos_ned_m, origin
+        world = (north_m + origin_n_m, east_m + origin_e_m, down_m + origin_d_m)
         self.ap.on_setpoint(replace(setpoint, pos_ned_m=world), now_s)
 
     def _set_gps_global_origin(self, msg: mavlink.MAVLink_message, now_s: float) -> None:

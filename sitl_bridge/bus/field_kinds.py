@@ -10,9 +10,12 @@ number or the name of a :class:`MessageLimits` attribute, read from the receiver
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sitl_bridge.bus.wire import Fields, MessageError, MessageLimits
+
+if TYPE_CHECKING:
+    from sitl_bridge.bus.schema import WireObject
 
 #: A range bound: a number, or the name of a MessageLimits attribute read at decode time.
 Bound = int | float | str
@@ -148,7 +151,7 @@ class Identifier:
 class Items:
     """A list of at most ``max_len`` objects, each a :func:`wire_struct` ``of``; a tuple."""
 
-    of: type
+    of: type[WireObject]
     max_len: Bound = "max_items"
 
     def read(self, f: Fields, name: str, limits: MessageLimits) -> tuple[Any, ...]:

@@ -289,7 +289,7 @@ def decode_message(cls: type[T], payload: bytes | bytearray | memoryview | str, 
         _check_key(key, layout.topic, msg)
     if hasattr(msg, "stamp_s"):
         _check_freshness(msg.stamp_s, now_s, limits)
-    return msg  # type: ignore[no-any-return]
+    return msg
 
 
 def encode(msg: Any, limits: MessageLimits = DEFAULT_LIMITS) -> bytes:

@@ -356,7 +356,7 @@ class SwarmBus:
         if key == self._own_keys.get(topic):
             raise MessageError("own_echo", "key", f"our own {topic} message")
         now_s = self.clock()
-        msg = decode_message(message_for_topic(topic), self._payload(sample), now_s=now_s, key=key,
+        msg: object = decode_message(message_for_topic(topic), self._payload(sample), now_s=now_s, key=key,
                              limits=self.limits)
         self.counters.accept(topic)
         callback = self._on_message.get(topic)

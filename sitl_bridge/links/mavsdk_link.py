@@ -245,7 +245,8 @@ class MavsdkLink(AutopilotLink):
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
-        self.set_velocity_ned(*initial_velocity_ned_m_s, yaw_deg=yaw_deg)
+        v_north_m_s, v_east_m_s, v_down_m_s = initial_velocity_ned_m_s
+        self.set_velocity_ned(v_north_m_s, v_east_m_s, v_down_m_s, yaw_deg=yaw_deg)
         self._call("offboard start", self._offboard and self._offboard.start)
         self._store.wait_for(lambda t: t.flight_mode == OFFBOARD_MODE, timeout_s, f"{OFFBOARD_MODE} mode")
 

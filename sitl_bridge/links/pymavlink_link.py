@@ -270,7 +270,8 @@ class PymavlinkLink(AutopilotLink):
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
-        self.set_velocity_ned(*initial_velocity_ned_m_s, yaw_deg=yaw_deg)
+        v_north_m_s, v_east_m_s, v_down_m_s = initial_velocity_ned_m_s
+        self.set_velocity_ned(v_north_m_s, v_east_m_s, v_down_m_s, yaw_deg=yaw_deg)
         self._streaming.set()
         self._stop.wait(PREARM_SETPOINT_S)  # PX4 needs a live setpoint stream before OFFBOARD
         self._set_mode(self._dialect.offboard_mode, timeout_s)

@@ -10,8 +10,12 @@ with pymavlink's own struct layout) with pymavlink's CRC extra and the same CRC-
 from __future__ import annotations
 
 import struct
+from typing import TYPE_CHECKING
 
 from pymavlink.generator.mavcrc import x25crc
+
+if TYPE_CHECKING:
+    from pymavlink.dialects.v20.common import MAVLink_message
 
 try:
     from fastcrc import crc16 as _fastcrc16
@@ -26,7 +30,7 @@ _HEADER = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
 
 
-def frame_v2(cls: type, payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
+def frame_v2(cls: type[MAVLink_message], payload: bytes, seq: int, sysid: int, compid: int) -> bytes:
     """A MAVLink 2 frame of message class ``cls`` (pymavlink) with ``payload`` (its full
     wire-order struct bytes), sequence ``seq``, from ``sysid``/``compid``."""
     body = payload.rstrip(b"\x00") or payload[:1]

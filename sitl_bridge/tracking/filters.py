@@ -39,6 +39,8 @@ class GaussianLikelihoodKF(KalmanFilter):
     from the innovation and the S^-1 its update already made (filterpy evaluates it through
     scipy.stats.multivariate_normal, ~0.15 ms a call, per model per scan)."""
 
+    _log_likelihood: float | None  # filterpy's cache, reset to None by each update
+
     @property
     def log_likelihood(self) -> float:
         if self._log_likelihood is None:

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from sitl_bridge.bus.messages import RadarMessage
 from sitl_bridge.tracking.track import TrackEstimate
 
@@ -37,7 +39,7 @@ class ScanReport:
 class Tracker(Protocol):
     """An obstacle tracker as the agent uses it (see the module docstring for frames)."""
 
-    def ingest(self, msg: RadarMessage, sensor_pos_m: Sequence[float] | None = None,
+    def ingest(self, msg: RadarMessage, sensor_pos_m: Sequence[float] | np.ndarray | None = None,
                sensor_range_m: float | None = None) -> ScanReport | None:
         """Take one radar message: its ``kind == "obstacle"`` detections measured at
         ``msg.stamp_s`` (targets are the team's business, not the tracker's).

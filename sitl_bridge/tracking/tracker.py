@@ -54,14 +54,14 @@ class ObstacleTracker:
     def last_scan_s(self) -> float | None:
         return self._last_scan_s
 
-    def ingest(self, msg: RadarMessage, sensor_pos_m: Sequence[float] | None = None,
+    def ingest(self, msg: RadarMessage, sensor_pos_m: Sequence[float] | np.ndarray | None = None,
                sensor_range_m: float | None = None) -> ScanReport | None:
         """One radar message: its obstacle detections at its ``stamp_s`` (targets ignored)."""
         dets = [d for d in msg.detections if d.kind == "obstacle"]
         return self.update(msg.stamp_s, dets, sensor_pos_m, sensor_range_m)
 
     def update(self, stamp_s: float, detections: Sequence[RadarDetection],
-               sensor_pos_m: Sequence[float] | None = None,
+               sensor_pos_m: Sequence[float] | np.ndarray | None = None,
                sensor_range_m: float | None = None) -> ScanReport | None:
         """Process one scan taken at ``stamp_s``; None if it is older than the last scan."""
         if self._last_scan_s is not None and stamp_s < self._last_scan_s:
@@ -102,7 +102,7 @@ class ObstacleTracker:
         return d2
 
     @staticmethod
-    def _in_view(track: Track, sensor_pos_m: Sequence[float] | None, sensor_range_m: float | None) -> bool:
+    def _in_view(track: Track, sensor_pos_m: Sequence[float] | np.ndarray | None, sensor_range_m: float | None) -> bool:
         if sensor_pos_m is None or sensor_range_m is None:
             return True
         centre_m = float(np.linalg.norm(track.filter.x[0:3] - np.asarray(sensor_pos_m, dtype=float)))

@@ -16,12 +16,30 @@ from __future__ import annotations
 
 import enum
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
+if sys.version_info >= (3, 11):
+    from enum import StrEnum
+else:  # Python 3.10, the project's floor, has no enum.StrEnum: the same behaviour, as 3.11 defines it
 
-class ModeRole(enum.StrEnum):
+    class StrEnum(str, enum.Enum):
+        """A str enum whose ``auto()`` values are the lower-case member names (enum.StrEnum of 3.11)."""
+
+        @staticmethod
+        def _generate_next_value_(name: str, start: int, count: int, last_values: list[str]) -> str:
+            return name.lower()
+
+        def __str__(self) -> str:
+            return str(self.value)
+
+        def __format__(self, format_spec: str) -> str:
+            return str.__format__(str(self.value), format_spec)
+
+
+class ModeRole(StrEnum):
     """What a client asks a vehicle to do, whatever the firmware calls the mode that does it."""
 
     OFFBOARD = enum.auto()  # follow setpoints streamed by a companion / GCS
@@ -39,7 +57,7 @@ class ModeRole(enum.StrEnum):
 REQUIRED_ROLES = frozenset({ModeRole.OFFBOARD, ModeRole.HOLD, ModeRole.LAND, ModeRole.RTL})
 
 
-class ParamRole(enum.StrEnum):
+class ParamRole(StrEnum):
     """Settings whose parameter names (and units) differ between firmwares."""
 
     TAKEOFF_ALTITUDE = enum.auto()  # default takeoff height above home

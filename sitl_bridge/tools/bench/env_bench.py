@@ -161,6 +161,7 @@ def machine_info() -> dict[str, Any]:
     """CPU model, cores, numpy version and BLAS threads of this process."""
     import numpy as np
 
+    usable: int | None
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux

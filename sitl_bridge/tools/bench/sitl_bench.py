@@ -78,7 +78,7 @@ def _bind_contiguous(n: int) -> tuple[int, list[socket.socket]]:
     raise OSError(f"no {n} consecutive free UDP ports on 127.0.0.1")
 
 
-def _frames(data: bytes):  # type: ignore[no-untyped-def]
+def _frames(data: bytes):
     """(msgid, offset) of each MAVLink 2 frame in a datagram (the server sends only v2)."""
     pos, end = 0, len(data)
     while pos + 10 <= end and data[pos] == 0xFD:
@@ -126,14 +126,15 @@ class _Clients:
                             self.latencies_s.append(time.perf_counter() - self.pending.pop(i))
 
     def send_command(self, i: int) -> None:
-        if self.peers[i] is None or i in self.pending:
+        peer = self.peers[i]
+        if peer is None or i in self.pending:
             return
         msg = self._mavlink.MAVLink_command_long_message(i + 1, 1, self._probe_command, 0,
                                                          self._mavlink.MAVLINK_MSG_ID_VFR_HUD, -1, 0, 0, 0, 0, 0)
         frame = msg.pack(self._mav)
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         self.pending[i] = time.perf_counter()
-        self.socks[i].sendto(frame, self.peers[i])
+        self.socks[i].sendto(frame, peer)
 
     def close(self) -> None:
         self.selector.close()
@@ -187,7 +188,8 @@ def bench_once(n: int, seconds: float, warmup: float, scenario: str, rate_hz: fl
             if own_cpus is not None:
                 os.sched_setaffinity(0, own_cpus)
         if rc != 0 or not stats_path.exists():
-            raise RuntimeError(f"sitl server failed (exit {rc}): {proc.stderr.read().decode()[-2000:]}")
+            stderr = proc.stderr.read().decode() if proc.stderr is not None else ""  # a pipe (Popen above)
+            raise RuntimeError(f"sitl server failed (exit {rc}): {stderr[-2000:]}")
         stats = json.loads(stats_path.read_text())
     lat_ms = sorted(x * 1000.0 for x in clients.latencies_s)
     cpu_total = stats["cpu_time_s"] / stats["wall_time_s"]

@@ -73,6 +73,7 @@ def switching_truth(config: TrackerConfig, times_s: np.ndarray, x0: np.ndarray, 
     """States (T, 6) at ``times_s`` from ``x0`` (6,) at time 0, and the mode (T,) of each
     interval: white-noise acceleration of the mode's PSD; the mode starts from the chain's
     stationary distribution and switches at the start of each interval by M(dt)."""
+    psd: tuple[float, ...]
     if config.model == "cv":
         psd, sojourn = (config.accel_psd_m2_s3,), None
     else:

@@ -26,6 +26,7 @@ import socket
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -149,6 +150,11 @@ def run_fuzz(options: FuzzOptions, workdir: Path | None = None) -> FuzzReport:
     return report
 
 
+def _telemetry_seen(sysid: int) -> Callable[[dict[str, Any]], bool]:
+    """A predicate on a probe report: vehicle ``sysid``'s GLOBAL_POSITION_INT has been counted."""
+    return lambda report: report.get("counts", {}).get(f"{sysid}:GLOBAL_POSITION_INT", 0) > 0
+
+
 def _fuzz_sitl(options: FuzzOptions, items: list[tuple[str, bytes]], report: FuzzReport, work: Path) -> None:
     client_base, bind_base = free_udp_ports(2), free_udp_ports(2)
     probe = JsonChild("probe", ["-m", "sitl_bridge.tools.fuzz.probe", "--port", str(client_base),
@@ -156,8 +162,7 @@ def _fuzz_sitl(options: FuzzOptions, items: list[tuple[str, bytes]], report: Fuz
     server = SitlProcess(2, bind_base, client_base, work)
     try:
         for sysid in (1, 2):
-            probe.wait_for(lambda r, s=sysid: r.get("counts", {}).get(f"{s}:GLOBAL_POSITION_INT", 0) > 0, 30.0,
-                           f"vehicle {sysid}'s telemetry")
+            probe.wait_for(_telemetry_seen(sysid), 30.0, f"vehicle {sysid}'s telemetry")
         t0 = time.monotonic()
         time.sleep(options.baseline_s)
         t1 = time.monotonic()

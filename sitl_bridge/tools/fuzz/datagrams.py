@@ -58,7 +58,7 @@ _AGENT_TYPES = (mavlink.MAVLink_heartbeat_message, mavlink.MAVLink_local_positio
                 mavlink.MAVLink_statustext_message)
 
 
-def _layout(cls: type) -> list[tuple[int, str, int]]:
+def _layout(cls: type[mavlink.MAVLink_message]) -> list[tuple[int, str, int]]:
     """(byte offset, struct code, count) of each field of ``cls``'s wire payload."""
     fields, offset = [], 0
     for count_text, code in _FIELD_RE.findall(cls.unpacker.format.lstrip("<")):
@@ -94,13 +94,13 @@ class DatagramFactory:
     def _bytes(self, n: int) -> bytes:
         return self.rng.integers(0, 256, size=n, dtype=np.uint8).tobytes()
 
-    def _frame(self, cls: type, payload: bytes) -> bytes:
+    def _frame(self, cls: type[mavlink.MAVLink_message], payload: bytes) -> bytes:
         """``payload`` (wire order) framed by pymavlink with ``cls``'s CRC_EXTRA."""
         frame = mavlink.MAVLink_message(cls.id, cls.msgname)._pack(self._mav, cls.crc_extra, payload)
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         return frame
 
-    def _template_payload(self, cls: type) -> bytearray:
+    def _template_payload(self, cls: type[mavlink.MAVLink_message]) -> bytearray:
         """A plausible payload: random fields, with the target's ids where the message has them."""
         payload = bytearray(self._bytes(cls.unpacker.size))
         values = list(cls.unpacker.unpack(bytes(payload)))

@@ -18,6 +18,7 @@ import socket
 import sys
 import time
 from collections import Counter
+from typing import TextIO
 
 HEARTBEAT, GLOBAL_POSITION_INT = 0, 33
 NAMES = {HEARTBEAT: "HEARTBEAT", GLOBAL_POSITION_INT: "GLOBAL_POSITION_INT"}
@@ -58,18 +59,18 @@ def main(argv: list[str] | None = None) -> int:
     counts: Counter[str] = Counter()
     heartbeats: dict[str, list[float]] = {}
     next_report = time.monotonic()
-    watched = [*socks, sys.stdin]
+    watched: list[socket.socket | TextIO] = [*socks, sys.stdin]
     while not stop:
         readable, _, _ = select.select(watched, [], [], max(0.0, next_report - time.monotonic()))
         now = time.monotonic()
-        for sock in readable:
-            if sock is sys.stdin:
+        for ready in readable:
+            if not isinstance(ready, socket.socket):  # sys.stdin: its end asks the probe to stop
                 if not sys.stdin.readline():
                     stop.append(True)
                 continue
             for _ in range(256):
                 try:
-                    data = sock.recv(65535)
+                    data = ready.recv(65535)
                 except BlockingIOError:
                     break
                 count_frames(data, counts, heartbeats, now)
