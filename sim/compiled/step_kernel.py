@@ -544,12 +544,15 @@ def _update_views(e: int, visits: np.ndarray, cell: np.ndarray, first_visit: np.
 
 
 @njit(cache=True)
-def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, params: tuple,
-                reward_constants: np.ndarray, sums: tuple, views: tuple, events: EventArrays, reward: np.ndarray,
+def step_worlds(world_arrays: tuple, displacement: np.ndarray, draws: tuple, params: tuple,
+                reward_constants: np.ndarray, sums: tuple, views: tuple, event_arrays: tuple, reward: np.ndarray,
                 terminated: np.ndarray, truncated: np.ndarray) -> tuple[int, int]:
     """One env step for every world, in place (see the module docstring).
 
-    world: the :class:`~sim.state.WorldState` arrays; displacement (E,U,3) as
+    world_arrays, event_arrays: the fields of :class:`WorldArrays` (the
+    :class:`~sim.state.WorldState` arrays) and of :class:`EventArrays`, in field order, as plain
+    tuples (numba types a plain tuple at the call 2-3 times faster than a named one), named
+    here at once; displacement (E,U,3) as
     the action set gives it; draws: (obstacle normals (n,3), target normals (m,3), target
     uniforms (U,T,E) float32); params: (size (3,), avoid_distance,
     reflex_enabled, peer reflex threshold^2 (<= 0: off), separation^2, radar^2, cell_size,
@@ -558,6 +561,8 @@ def step_worlds(world: WorldArrays, displacement: np.ndarray, draws: tuple, para
     slabs, blocks, log(n + 1) table); events: filled.
     reward (E,U) float32, terminated and truncated (E,) filled. Returns (worlds that ended,
     largest visit count now in a visited cell)."""
+    world = WorldArrays(*world_arrays)
+    events = EventArrays(*event_arrays)
     uav_pos, uav_vel, uav_active, visits, step = world.uav_pos, world.uav_vel, world.uav_active, world.visits, \
         world.step
     obstacle_pos, obstacle_radius = world.obstacle_pos, world.obstacle_radius

@@ -14,6 +14,7 @@ Importing this module imports numba; :mod:`sim.compiled` decides whether to.
 from __future__ import annotations
 
 import dataclasses
+import operator
 
 import numpy as np
 
@@ -39,6 +40,8 @@ from sim.state import WorldState
 from sim.visits import BLOCKS_PER_AXIS, VISIT_CODE_LUT, VisitViews
 from sim.world import StepEvents
 
+#: The state's arrays in :class:`WorldArrays` field order, as a plain tuple.
+_world_arrays = operator.attrgetter(*WorldArrays._fields)
 if WorldArrays._fields != tuple(f.name for f in dataclasses.fields(WorldState)):  # pragma: no cover - a dev error
     raise ImportError("sim.compiled.step_kernel.WorldArrays must list the fields of sim.state.WorldState in order")
 #: Layout parts the observation kernel writes, in the order it takes their starts.
@@ -70,6 +73,7 @@ class CompiledStepper:
             newly_found=np.zeros((E, U, T), bool), new_targets=np.zeros((E, U), np.int64),
             all_found_now=np.zeros(E, bool), displacement=np.zeros((E, U, 3)), cell=np.zeros((E, U), np.intp),
             failed=np.zeros((E, U), bool))
+        self._event_arrays = tuple(self._events)
         self._no_normals = np.zeros((0, 3))
         self._target_prob_lt1 = sensing.target_detection_prob < 1.0
         self._no_target_uniforms = np.zeros((U, T, E), np.float32)
@@ -107,6 +111,8 @@ class CompiledStepper:
         self._fractions = np.zeros((E, self._dir_matrix.shape[1]), np.float32)
         self._own_world = np.repeat(np.arange(E, dtype=np.int64)[:, None], U, axis=1)  # the shared map of world e
         self._own_map = np.arange(E * U, dtype=np.int64).reshape(E, U)  # with a radio: UAV u's own map
+        self._team_key: tuple[int, ...] | None = None
+        self._team: tuple = ()
 
     def step(self, state: WorldState, actions: np.ndarray,
              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -123,9 +129,8 @@ class CompiledStepper:
         E, U = self.n_envs, self.n_uav
         reward, terminated, truncated = np.empty((E, U), np.float32), np.empty(E, bool), np.empty(E, bool)
         views = (self._views.code, self._views.slabs, self._views.blocks, self._log_table)
-        world = WorldArrays(**{name: getattr(state, name) for name in WorldArrays._fields})
-        ended, largest = step_worlds(world, displacement, draws, self._params,
-                                     self._reward_constants, self._tracker.running_sums(), views, self._events,
+        ended, largest = step_worlds(_world_arrays(state), displacement, draws, self._params,
+                                     self._reward_constants, self._tracker.running_sums(), views, self._event_arrays,
                                      reward, terminated, truncated)
         if largest >= self._log_table.shape[0]:  # past U * max_steps visits (no autoreset): a longer table
             self._log_table = _log_table(2 * largest + 1)
@@ -152,10 +157,7 @@ class CompiledStepper:
         if radio is None:
             np.matmul(self._views.slabs, self._dir_matrix, out=self._fractions)
             code, fractions, blocks = self._views.code, self._fractions, self._views.blocks
-            found = state.target_found
-            team = (self._own_world, np.broadcast_to(found[:, None, :], (E, U, found.shape[1])),
-                    np.broadcast_to(state.uav_pos[:, None], (E, U, U, 3)),
-                    np.broadcast_to(state.uav_active[:, None], (E, U, U)))
+            team = self._shared_team(state)
         else:
             code, fractions, blocks = radio.views.code, radio.unvisited_fractions(self._dir_matrix), radio.views.blocks
             team = (self._own_map, radio.known_found, radio.peer_pos, radio.peer_present)
@@ -166,6 +168,19 @@ class CompiledStepper:
         observe_worlds(world, team, state.step, radar, self._scales, self._starts, self._counts, code, fractions,
                        blocks, self._inv_block_size, obs)
         return obs
+
+    def _shared_team(self, state: WorldState) -> tuple:
+        """The team parts every UAV shares without a radio, as broadcast views of the state (made
+        again only when the state's arrays are other objects: a broadcast costs ~10 us)."""
+        key = (id(state.target_found), id(state.uav_pos), id(state.uav_active))
+        if self._team_key != key:
+            E, U = self.n_envs, self.n_uav
+            found = state.target_found
+            self._team = (self._own_world, np.broadcast_to(found[:, None, :], (E, U, found.shape[1])),
+                          np.broadcast_to(state.uav_pos[:, None], (E, U, U, 3)),
+                          np.broadcast_to(state.uav_active[:, None], (E, U, U)))
+            self._team_key = key
+        return self._team
 
     def events(self) -> StepEvents:
         """Copies of the last step's events (what ``step_world`` returns on the numpy path)."""
