@@ -36,6 +36,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"{name:14s} {size:>10s}  uav={s.n_uav} targets={s.n_targets} "  # noqa: T201
                   f"obstacles={s.n_obstacles} layout={s.layout}  {s.description}")
         return 0
+    from sim.comm import comm_warnings
+
     scenario = load_scenario(args.name)
+    for warning in comm_warnings(scenario):  # a valid experiment, but most likely not the one meant
+        log.warning("%s", warning)
     print(json.dumps(dataclasses.asdict(scenario), indent=2))  # noqa: T201
     return 0
