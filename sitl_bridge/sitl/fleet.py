@@ -39,6 +39,10 @@ class WorldTruth(Protocol):
 
     def advance(self, dt_s: float) -> None: ...
 
+    def observe_vehicles(self, pos_ned_m: np.ndarray, flying: np.ndarray) -> None:
+        """Where the vehicles are now ((N, 3) NED m, scenario frame) and which fly ((N,) bool)."""
+        ...
+
     def obstacles_ned_m(self) -> tuple[np.ndarray, np.ndarray]:
         """(centres (M, 3) m NED, radii (M,) m) now."""
         ...
@@ -163,6 +167,7 @@ class Fleet:
         later = now_s + dt_s
         self._apply_fence(later)
         if self.world is not None:
+            self.world.observe_vehicles(b.pos_ned_m, ~b.on_ground)
             self.world.advance(dt_s)
             self._obstacle_collisions(later)
         self._vehicle_collisions(later)

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from sim.geo import world_to_ned_m
+from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.layout import reset_worlds
 from sim.scenario import Scenario
 from sim.state import WorldState, allocate_state
@@ -48,7 +48,15 @@ class ScenarioWorld:
         return self.state.target_pos.shape[1]
 
     def _move_one_step(self) -> None:
-        move_world_objects(self._size, self.state, self.rng)
+        move_world_objects(self._size, self.state, self.rng, self.scenario.uav.avoid_distance)
+
+    def observe_vehicles(self, pos_ned_m: np.ndarray, flying: np.ndarray) -> None:
+        """Tell the world where the vehicles are: ``pos_ned_m`` (N, 3) local NED metres in the
+        scenario frame, ``flying`` (N,) bool. Evasive targets (:mod:`sim.evasion`) flee the flying
+        ones at the next step boundary, as in the env; other motions ignore them."""
+        pos = np.asarray(pos_ned_m, dtype=np.float64).reshape(-1, 3)
+        self.state.uav_pos = ned_m_to_world(pos, self.mpu)[None]
+        self.state.uav_active = np.asarray(flying, dtype=bool).reshape(1, -1)
 
     def advance(self, dt_s: float) -> None:
         """Move the world on by ``dt_s`` seconds."""

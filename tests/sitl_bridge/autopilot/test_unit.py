@@ -217,6 +217,9 @@ class OneSphere:
     def advance(self, dt_s):
         pass
 
+    def observe_vehicles(self, pos_ned_m, flying):
+        pass
+
     def obstacles_ned_m(self):
         return self.centres, self.radii
 
