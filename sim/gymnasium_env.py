@@ -101,7 +101,9 @@ def make_search_vector_env(num_envs: int, scenario: Scenario | str = "paper", se
 def register() -> None:
     """Register :data:`ENV_ID` (idempotent; done on import)."""
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, vector_entry_point=make_search_vector_env)
+        # gymnasium's VectorEnvCreator protocol declares keyword arguments only; gymnasium.make_vec calls
+        # the entry point with num_envs as a keyword, which make_search_vector_env takes
+        gymnasium.register(id=ENV_ID, vector_entry_point=make_search_vector_env)  # type: ignore[arg-type]
 
 
 register()

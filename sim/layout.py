@@ -25,7 +25,7 @@ def _initial_velocity(motion: str, velocity: tuple[float, ...], speed: float,
     if motion in TURNING_MOTIONS:
         direction = rng.standard_normal(3)
         direction[2] *= 0.3  # mostly horizontal wandering
-        return direction / max(np.linalg.norm(direction), 1e-9) * speed
+        return direction / max(float(np.linalg.norm(direction)), 1e-9) * speed
     return np.zeros(3)
 
 
@@ -81,13 +81,13 @@ def _draw_random_layout(scenario: Scenario, rl: RandomLayout,
         point = draw(radius)
         moving = k < rl.n_moving_obstacles
         motion = rl.moving_obstacle_motion if moving else "static"
-        obstacles.append(ObstacleSpec(position=tuple(point), radius=radius, motion=motion,  # type: ignore[arg-type]
+        obstacles.append(ObstacleSpec(position=tuple(point), radius=radius, motion=motion,
                                       speed=rl.moving_obstacle_speed if moving else 0.0,
                                       velocity=tuple(_initial_velocity("random_walk", (), rl.moving_obstacle_speed,
                                                                        rng)) if motion == "bounce" else (0, 0, 0)))
     for _ in range(rl.n_targets):
         point = draw(0.0)
-        targets.append(TargetSpec(position=tuple(point), motion=rl.target_motion,  # type: ignore[arg-type]
+        targets.append(TargetSpec(position=tuple(point), motion=rl.target_motion,
                                   speed=rl.target_speed, turn_sigma_rad=rl.target_turn_sigma_rad,
                                   sense_range=rl.target_sense_range, flee_speed_frac=rl.target_flee_speed_frac,
                                   velocity=tuple(_initial_velocity("random_walk", (), rl.target_speed, rng))

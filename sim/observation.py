@@ -163,11 +163,11 @@ def _direction_tables(grid_shape: tuple[int, int, int]) -> tuple[np.ndarray, np.
 def _constants(scenario: Scenario) -> _Constants:
     layout = observation_layout(scenario)
     size = np.asarray(scenario.space.size, float)
-    grid = tuple(scenario.space.grid_shape)
-    gx, gy, gz = grid
+    gx, gy, gz = scenario.space.grid_shape
+    grid = (gx, gy, gz)
     padded = np.array([gy + 2, gz + 2])
     ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
-    dir_matrix, dir_cols = _direction_tables(grid)  # type: ignore[arg-type]
+    dir_matrix, dir_cols = _direction_tables(grid)
     return _Constants(
         dim=layout.dim, parts={name: layout.slice(name) for name in layout.names},
         pos_scale=(2.0 / size)[:, None], inv_size=(1.0 / size)[:, None, None], inv_speed=1.0 / scenario.uav.speed,

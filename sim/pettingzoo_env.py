@@ -120,13 +120,13 @@ class SearchParallelEnv(ParallelEnv):
                     raise ValueError(f"action of {agent} must be one integer, got {action!r}")
                 array[0, self.agent_name_mapping[agent]] = int(value)
             return array
-        array = np.zeros((1, U, 3))
+        velocities = np.zeros((1, U, 3))
         for agent, action in actions.items():
             value = np.asarray(action, dtype=np.float64)
             if value.shape != (3,):
                 raise ValueError(f"action of {agent} must be a velocity of shape (3,), got shape {value.shape}")
-            array[0, self.agent_name_mapping[agent]] = value
-        return array
+            velocities[0, self.agent_name_mapping[agent]] = value
+        return velocities
 
     def render(self) -> None:
         return None

@@ -54,7 +54,7 @@ def slab_matrix(grid_shape: tuple[int, int, int]) -> np.ndarray:
 def unvisited_slabs(visits: np.ndarray) -> np.ndarray:
     """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)."""
     unvisited = (visits.reshape(visits.shape[0], -1) == 0).astype(np.float32)
-    return unvisited @ slab_matrix(tuple(visits.shape[1:]))  # type: ignore[arg-type]
+    return unvisited @ slab_matrix(tuple(visits.shape[1:]))
 
 
 #: Blocks per horizontal axis of :func:`unvisited_blocks`.
@@ -79,7 +79,7 @@ def unvisited_blocks(visits: np.ndarray) -> np.ndarray:
     G = visits.shape[0]
     grid = tuple(visits.shape[1:])
     unvisited = ~np.logical_or.reduce(visits.reshape(G, -1, grid[2]) > 0, axis=2)  # (G, gx*gy)
-    blocks = column_blocks(grid)  # type: ignore[arg-type]
+    blocks = column_blocks(grid)
     out = np.zeros((G, N_BLOCKS), np.float32)
     for g in range(G):
         out[g] = np.bincount(blocks, weights=unvisited[g], minlength=N_BLOCKS)
