@@ -37,7 +37,7 @@ def atomic_open(path: str | Path) -> Iterator[BinaryIO]:
     _fsync_dir(target.parent)
 
 
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
     """Call ``write(handle)`` on a temporary file, then move it over ``path`` atomically."""
     with atomic_open(path) as handle:
         write(handle)

@@ -145,6 +145,7 @@ class Steering:
         E, U = desired.shape[:2]
         if self.discrete:
             dirs = self.action_set.directions
+            assert dirs is not None  # a discrete action set has its directions
             cand = np.broadcast_to(dirs * self.speed, (E, U, *dirs.shape))
             still = np.linalg.norm(desired, axis=-1) < 1e-9
             preferred = nearest_discrete_action(self.action_set, desired)

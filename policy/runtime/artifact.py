@@ -124,7 +124,7 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
     expected = spec.array_shapes()
     if set(weights) != set(expected):
         raise ArtifactError(f"weights {sorted(weights)} do not match the network spec {sorted(expected)}")
-    arrays = {WEIGHT_PREFIX + k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
+    arrays: dict[str, np.ndarray] = {WEIGHT_PREFIX + k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
     arrays["norm.mean"] = np.asarray(obs_mean, dtype=np.float64).reshape(spec.obs_dim)
     arrays["norm.std"] = np.asarray(obs_std, dtype=np.float64).reshape(spec.obs_dim)
     header = {
@@ -145,7 +145,8 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
     header_bytes = json.dumps(header, sort_keys=True).encode()
     arrays[HEADER_KEY] = np.frombuffer(header_bytes, dtype=np.uint8)
     arrays[HEADER_DIGEST_KEY] = np.frombuffer(hashlib.sha256(header_bytes).hexdigest().encode(), np.uint8)
-    return atomic_write(path, lambda handle: np.savez_compressed(handle, **arrays))
+    # numpy's stub lets any **kwargs fill savez_compressed's allow_pickle: bool, so a dict of arrays fails the check
+    return atomic_write(path, lambda handle: np.savez_compressed(handle, **arrays))  # type: ignore[arg-type]
 
 
 def read_artifact(path: str | Path) -> PolicyArtifact:

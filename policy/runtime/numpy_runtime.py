@@ -79,7 +79,7 @@ class PolicyRuntime:
         self._act_fn = np.tanh if self.spec.activation == "tanh" else (lambda x: np.maximum(x, 0.0))
         self._log_std = artifact.weights.get("log_std")
         if self.spec.recurrent:
-            self._recurrent = _RecurrentForward(artifact, self._act_fn)
+            self._recurrent: _RecurrentForward | None = _RecurrentForward(artifact, self._act_fn)
             return
         self._recurrent = None
         n_layers = len(self.spec.hidden) + 1
@@ -208,12 +208,14 @@ class PolicyRuntime:
             probs = _softmax(out)
             if greedy:
                 return probs.argmax(axis=-1).astype(np.int64)
+            assert rng is not None  # act() refuses sampled actions without a Generator
             u = rng.random(probs.shape[:-1] + (1,))
             idx = (np.cumsum(probs, axis=-1) < u).sum(axis=-1)
             return np.minimum(idx, probs.shape[-1] - 1).astype(np.int64)
         mean = out
         if greedy:
             return mean.astype(np.float32)
+        assert rng is not None and self._log_std is not None  # act() checks rng; continuous nets carry log_std
         stacks = self._log_std.shape[0]
         log_std = self._log_std[0] if stacks == 1 else (
             self._log_std if agent_index is None else self._log_std[int(agent_index)])

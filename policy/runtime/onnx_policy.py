@@ -115,10 +115,12 @@ def choose_action(out: np.ndarray, discrete: bool, greedy: bool, rng: np.random.
         probs = z / z.sum()
         if greedy:
             return np.int64(probs.argmax())
+        assert rng is not None  # refused above for sampled actions
         u = rng.random((1,))
         return np.int64(min(int((np.cumsum(probs) < u).sum()), probs.size - 1))
     if greedy or log_std is None:
         return out.astype(np.float32)
+    assert rng is not None  # refused above for sampled actions
     return (out + np.exp(log_std) * rng.standard_normal(out.shape)).astype(np.float32)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,7 @@ def parse_python_spec(spec: str) -> tuple[str, str]:
 
 
 def _call_factory(factory: Any, spec: str, scenario: Any) -> Any:
+    params: Mapping[str, inspect.Parameter]
     try:
         params = inspect.signature(factory).parameters
     except (TypeError, ValueError):
