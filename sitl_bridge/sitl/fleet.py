@@ -132,9 +132,9 @@ class Fleet:
         ready_s = boot_s + self.config.ready_after_s
         personality = personality_named(self.config.autopilot)
         local_origin = (home[0], home[1], 0.0) if self.config.origin == "per-vehicle" else (0.0, 0.0, 0.0)
-        cfg = AutopilotConfig(sysid=i + 1, home_ned_m=home, ready_after_s=ready_s,  # type: ignore[arg-type]
-                              fence_min_ned_m=tuple(self.fence_min.tolist()),  # type: ignore[arg-type]
-                              fence_max_ned_m=tuple(self.fence_max.tolist()),  # type: ignore[arg-type]
+        cfg = AutopilotConfig(sysid=i + 1, home_ned_m=home, ready_after_s=ready_s,
+                              fence_min_ned_m=tuple(self.fence_min.tolist()),
+                              fence_max_ned_m=tuple(self.fence_max.tolist()),
                               dialect=personality.dialect, local_origin_ned_m=local_origin)
         return personality.autopilot(cfg, personality.param_table(personality.specs(i + 1, float(-self.fence_min[2]))))
 
