@@ -14,17 +14,20 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
 
 from policy.rollout import Trajectory
 from policy.train.metrics_log import column
 
-UAV_COLOURS = plt.get_cmap("tab10").colors
+#: tab10's ten RGB colours: tab10 is a ListedColormap, whose colours it was given as a tuple of RGB tuples
+UAV_COLOURS = cast("tuple[tuple[float, float, float], ...]", cast(ListedColormap, plt.get_cmap("tab10")).colors)
 
 
 def plot_curve(x: np.ndarray, y: np.ndarray, path: Path, title: str, xlabel: str, ylabel: str) -> Path:

@@ -26,8 +26,9 @@ Act = Callable[[np.ndarray], np.ndarray]
 def _stepper(act: Act | Controller, env: SearchEnv) -> Act:
     """obs -> actions for ``env``: ``act`` itself, or a controller reset now and bound to ``env``."""
     if not hasattr(act, "reset"):
-        return act  # type: ignore[return-value]
-    act.reset(env)  # type: ignore[union-attr]
+        return act
+    act.reset(env)
+    # hasattr(act, "reset") narrows the union only for reset; act is the Controller here
     return lambda obs: act.act(env, obs)  # type: ignore[union-attr]
 
 
@@ -111,8 +112,10 @@ def record_episode(scenario: Scenario, act: Act | Controller, seed: int, ablate_
         st = env.state
         for key in ("uav_pos", "uav_active", "obstacle_pos", "target_pos", "target_found"):
             frames[key].append(getattr(st, key)[0].copy())
-        frames["collided"].append(env.last_events.collided[0].copy())
-        frames["reflex"].append(env.last_events.reflex[0].copy())
+        events = env.last_events
+        assert events is not None  # set by every step
+        frames["collided"].append(events.collided[0].copy())
+        frames["reflex"].append(events.reflex[0].copy())
         if terminated[0] or truncated[0]:
             episode = {k: np.asarray(v)[0].item() for k, v in info["episode"].items()}
             return Trajectory(**{k: np.asarray(v) for k, v in frames.items()}, obstacle_radius=radius,

@@ -83,7 +83,8 @@ def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress
     scenario = load_scenario(config.scenario)
     device = resolve_device(config.device)
     trainer_cls, _ = TRAINERS[config.algo]
-    trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)
+    # TRAINERS pairs each trainer with its own config class, a pairing the union types cannot express
+    trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)  # type: ignore[arg-type]
     command = config.command if config.command is not None else f"swarmsearch train {config.scenario} (API)"
     setup = RunSetup(run_dir=config.out, scenario=scenario, command=command, seed=config.seed, device=str(device),
                      eval_episodes=config.eval_episodes, checkpoint_every_s=config.checkpoint_every_s)

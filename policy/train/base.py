@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -53,7 +53,10 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-def seeded_build(seed: int, build: Callable[[], torch.nn.Module]) -> torch.nn.Module:
+ModuleT = TypeVar("ModuleT", bound=torch.nn.Module)
+
+
+def seeded_build(seed: int, build: Callable[[], ModuleT]) -> ModuleT:
     """Build a module with torch's initialisers seeded by ``seed``, leaving the global RNG as it was."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
@@ -61,7 +64,7 @@ def seeded_build(seed: int, build: Callable[[], torch.nn.Module]) -> torch.nn.Mo
 
 
 def numpy_state(rng: np.random.Generator) -> dict:
-    return rng.bit_generator.state
+    return dict(rng.bit_generator.state)  # numpy builds a new dict on each read; its stub says Mapping
 
 
 def restore_numpy_state(rng: np.random.Generator, state: dict) -> None:

@@ -161,7 +161,7 @@ class TrainConfig:
     def hyper_parameters(self) -> dict[str, Any]:
         """The hyper-parameters given (not None) for this algorithm, by the trainer config's
         field names (``PPOConfig`` or ``PaperConfig``)."""
-        names = ("n_envs", "lr", "hidden", "gamma", "ablate_avoidance")
+        names: tuple[str, ...] = ("n_envs", "lr", "hidden", "gamma", "ablate_avoidance")
         names += PPO_ONLY if self.algo == "ppo" else PAPER_ONLY
         return {name: getattr(self, name) for name in names if getattr(self, name) is not None}
 

@@ -36,7 +36,7 @@ class BlockAverager:
 
     def __init__(self, block_episodes: int = 100) -> None:
         self.block_episodes = block_episodes
-        self._pending = {k: [] for k in EPISODE_KEYS}
+        self._pending: dict[str, list[float]] = {k: [] for k in EPISODE_KEYS}
         self.blocks_done = 0
 
     def add(self, episodes: dict[str, np.ndarray]) -> list[dict]:

@@ -65,7 +65,7 @@ class _LoopState:
         self.episodes = 0
         self.uav_steps = 0
         self.elapsed_s = 0.0
-        self.recent = deque(maxlen=MILESTONE_EPISODES)
+        self.recent: deque[tuple[float, float]] = deque(maxlen=MILESTONE_EPISODES)
         self.milestone: dict | None = None
         self.blocks = BlockAverager(100)
 

@@ -42,6 +42,9 @@ def _tensor(array: np.ndarray) -> torch.Tensor:
 
 
 class _Normalize(nn.Module):
+    mean: torch.Tensor  # buffers registered in __init__
+    std: torch.Tensor
+
     def __init__(self, runtime: PolicyRuntime) -> None:
         super().__init__()
         art = runtime.artifact
@@ -195,18 +198,20 @@ def max_export_error(runtime: PolicyRuntime, model: object, n_samples: int = 256
         batch = max(1, n_samples // sequence_length)
         state_np = runtime.initial_state((batch,)).astype(np.float64)
         state_onnx = np.zeros((batch, spec.state_dim), np.float32)
+        recurrent = runtime._recurrent
+        assert recurrent is not None  # a recurrent spec's runtime carries its GRU forward
         worst = 0.0
         for _ in range(sequence_length):
             obs = (centre + scale * rng.standard_normal((batch, spec.obs_dim))).astype(np.float32)
             x = _normalized(runtime, obs)
-            ref_out, state_np = runtime._recurrent(x, state_np)
+            ref_out, state_np = recurrent(x, state_np)
             got_out, state_onnx = session.run([OUTPUT_LOGITS, OUTPUT_STATE], {INPUT_OBS: obs, INPUT_STATE: state_onnx})
             worst = max(worst, float(np.abs(ref_out - got_out).max()), float(np.abs(state_np - state_onnx).max()))
         return worst
     obs = (centre + scale * rng.standard_normal((n_samples, spec.obs_dim))).astype(np.float32)
     agents = np.arange(n_samples, dtype=np.int64) % spec.n_agents
     ref = np.stack([runtime.logits(o, agent_index=int(i)) for o, i in zip(obs, agents, strict=True)])
-    feed = {INPUT_OBS: obs}
+    feed: dict[str, np.ndarray] = {INPUT_OBS: obs}
     if INPUT_AGENT in {arg.name for arg in session.get_inputs()}:
         feed[INPUT_AGENT] = agents
     got = session.run([OUTPUT_LOGITS], feed)[0]

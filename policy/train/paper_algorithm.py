@@ -23,6 +23,7 @@ this trainer is for (a reference point; ``--algo ppo`` is the one that converges
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -159,7 +160,8 @@ class PaperTrainer(BatchedTrainer):
         J_t = to_tensor(J, self.device).float()
         # eq. 20 per UAV, averaged over the n_k trajectories; the UAVs' networks share nothing,
         # so summing their losses gives each network exactly its own gradient.
-        loss = sum(paper_loss(J_t[:, u], log_p_tau[:, u], reduction="mean") for u in range(self.spec.n_agents))
+        loss = cast(torch.Tensor,  # a tensor: a scenario has at least one UAV
+                    sum(paper_loss(J_t[:, u], log_p_tau[:, u], reduction="mean") for u in range(self.spec.n_agents)))
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()                                                          # eq. 22

@@ -30,6 +30,7 @@ memoryless (``central_critic`` gives it every UAV's observation).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import torch
@@ -130,7 +131,8 @@ class PPOTrainer(BatchedTrainer):
         self.recurrent = config.memory != "none"
         if self.recurrent:
             self.spec = recurrent_spec_for(self.env, tuple(config.hidden))
-            self.policy = seeded_build(seed, lambda: RecurrentPolicyNet(self.spec)).to(self.device)
+            self.policy: PolicyNet | RecurrentPolicyNet = seeded_build(
+                seed, lambda: RecurrentPolicyNet(self.spec)).to(self.device)
             self._raw_cols = slice(self.spec.peer_offset, self.spec.peer_offset + self.spec.peer_width)
         else:
             self.policy = seeded_build(seed, lambda: PolicyNet(self.spec)).to(self.device)
@@ -189,7 +191,7 @@ class PPOTrainer(BatchedTrainer):
         else:
             mean, std, clip = np.zeros(self.spec.obs_dim), np.ones(self.spec.obs_dim), 1e9
         mean, std = mean.copy(), std.copy()
-        if self.recurrent:
+        if isinstance(self.policy, RecurrentPolicyNet):  # self.recurrent
             mean[self._raw_cols], std[self._raw_cols] = 0.0, 1.0
             return ExportedPolicy(self.spec, export_recurrent_arrays(self.policy), mean, std, clip)
         return ExportedPolicy(self.spec, export_arrays(self.policy), mean, std, clip)
@@ -210,7 +212,7 @@ class PPOTrainer(BatchedTrainer):
         """-> actions, log-probabilities (E, U), values (E, U), all numpy. A recurrent policy acts
         from ``self.memory`` and leaves its next state there."""
         with torch.no_grad():
-            if self.recurrent:
+            if isinstance(self.policy, RecurrentPolicyNet):  # self.recurrent
                 out, memory = self.policy.step(obs_t, to_tensor(self.memory, self.device))
                 self.memory = memory.cpu().numpy()
             else:
@@ -221,9 +223,11 @@ class PPOTrainer(BatchedTrainer):
                 actions = sample_discrete(np.exp(log_probs), self.rng)
                 logp = np.take_along_axis(log_probs, actions[..., None], axis=-1)[..., 0]
                 return actions, logp, values
-            dist = self.policy.distribution_of(out) if self.recurrent else self.policy.distribution(obs_t)
+            dist = (self.policy.distribution_of(out) if isinstance(self.policy, RecurrentPolicyNet)
+                    else self.policy.distribution(obs_t))
             noise = self.rng.standard_normal(out.shape).astype(np.float32)
-            actions_t = out + dist.base_dist.scale * torch.as_tensor(noise, device=out.device)
+            normal = cast(torch.distributions.Independent, dist).base_dist  # continuous: Independent(Normal)
+            actions_t = out + cast(torch.distributions.Normal, normal).scale * torch.as_tensor(noise, device=out.device)
             return actions_t.cpu().numpy(), dist.log_prob(actions_t).cpu().numpy(), values
 
     def _scale_reward(self, reward: np.ndarray, active: np.ndarray, uav_done: np.ndarray) -> np.ndarray:
@@ -300,7 +304,7 @@ class PPOTrainer(BatchedTrainer):
         """The policy's distribution and the critic's values over a minibatch: rows (N, U, D),
         or for a recurrent policy whole sequences (T, b, U, D) replayed from their first state."""
         obs = mb["obs"]
-        if not self.recurrent:
+        if not isinstance(self.policy, RecurrentPolicyNet):  # not self.recurrent
             return self.policy.distribution(obs), self.critic(obs)
         out = self.policy.unroll(obs, mb["memory"][0], mb["starts"])
         values = self.critic(obs.reshape(-1, *obs.shape[2:])).reshape(obs.shape[:3])

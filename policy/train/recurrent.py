@@ -23,6 +23,7 @@ on N UAVs acts for any N. The numpy runtime (:mod:`policy.runtime.numpy_runtime`
 from __future__ import annotations
 
 import itertools
+from typing import cast
 
 import numpy as np
 import torch
@@ -128,6 +129,11 @@ class RecurrentPolicyNet(nn.Module):
         return torch.distributions.Independent(torch.distributions.Normal(out, std), 1)
 
 
+def _linear_layers(layers: nn.ModuleList) -> list[nn.Linear]:
+    """The encoder's layers, which are all nn.Linear (built so in RecurrentPolicyNet.__init__)."""
+    return cast("list[nn.Linear]", list(layers))
+
+
 def export_recurrent_arrays(policy: RecurrentPolicyNet) -> dict[str, np.ndarray]:
     """The parameters as float32 arrays (names and shapes: ``NetworkSpec.array_shapes``); linear
     weights are stored (in, out), the GRU's as torch keeps them ((3H, in), gates r, z, n)."""
@@ -135,7 +141,7 @@ def export_recurrent_arrays(policy: RecurrentPolicyNet) -> dict[str, np.ndarray]
         return t.detach().cpu().float().numpy().copy()
 
     out = {"peer.weight": arr(policy.peer.weight.T), "peer.bias": arr(policy.peer.bias)}
-    for i, layer in enumerate(policy.encoder):
+    for i, layer in enumerate(_linear_layers(policy.encoder)):
         out[f"enc{i}.weight"], out[f"enc{i}.bias"] = arr(layer.weight.T), arr(layer.bias)
     out.update({"gru.weight_ih": arr(policy.gru.weight_ih), "gru.weight_hh": arr(policy.gru.weight_hh),
                 "gru.bias_ih": arr(policy.gru.bias_ih), "gru.bias_hh": arr(policy.gru.bias_hh),
@@ -155,7 +161,7 @@ def import_recurrent_arrays(policy: RecurrentPolicyNet, arrays: dict) -> None:
               "gru.weight_ih": (policy.gru.weight_ih, False), "gru.weight_hh": (policy.gru.weight_hh, False),
               "gru.bias_ih": (policy.gru.bias_ih, False), "gru.bias_hh": (policy.gru.bias_hh, False),
               "head.weight": (policy.head.weight, True), "head.bias": (policy.head.bias, False)}
-    for i, layer in enumerate(policy.encoder):
+    for i, layer in enumerate(_linear_layers(policy.encoder)):
         params[f"enc{i}.weight"], params[f"enc{i}.bias"] = (layer.weight, True), (layer.bias, False)
     if policy.spec.n_actions is None:
         params["log_std"] = (policy.log_std, False)
