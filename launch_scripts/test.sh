@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up if needed, lint, then run the test suite. Extra arguments go to pytest
+# Set up if needed, lint, type-check, then run the test suite. Extra arguments go to pytest
 # (e.g. `launch_scripts/test.sh -m slow` for the slow suites, `-k tracker`).
 # Without arguments the default suite runs (slow suites deselected); under CI (CI=true) the
 # slow suites run too, in the same pytest session.
@@ -8,6 +8,7 @@ repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$repo"
 launch_scripts/setup.sh
 .venv/bin/ruff check .
+.venv/bin/mypy  # type-checks sim, policy and sitl_bridge ([tool.mypy] in pyproject.toml)
 if [ "$#" -eq 0 ] && [ "${CI:-}" = "true" ]; then
   set -- -m "slow or not slow"
 fi

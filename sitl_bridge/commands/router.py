@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser, router=True)  # without --zenoh-listen: DEFAULT_LISTEN unless the file sets one
 
 
-def router_config(config_file: str | Path | None, listen: list[str], connect: list[str], multicast: bool):  # type: ignore[no-untyped-def]
+def router_config(config_file: str | Path | None, listen: list[str], connect: list[str], multicast: bool):
     """A ``zenoh.Config`` in router mode (BusError names a bad file or endpoint)."""
     import zenoh
 

@@ -91,7 +91,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-untyped-def]
+def _stats(server, wall_s: float, cpu_s: float) -> dict:
     from collections import Counter
 
     from sitl_bridge.autopilot import telemetry as tm
@@ -117,7 +117,7 @@ def _stats(server, wall_s: float, cpu_s: float) -> dict:  # type: ignore[no-unty
     }
 
 
-def _open_feed(args: argparse.Namespace, world, rng):  # type: ignore[no-untyped-def]
+def _open_feed(args: argparse.Namespace, world, rng):
     """The zenoh publisher of radar and world truth, or None without --swarm-id."""
     if args.swarm_id is None or world is None:
         return None, None

@@ -100,7 +100,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _adder(group: argparse.ArgumentParser | argparse._ArgumentGroup):  # type: ignore[no-untyped-def]
+def _adder(group: argparse.ArgumentParser | argparse._ArgumentGroup):
     """``group.add_argument`` with no default: an option not given stays out of the namespace."""
 
     def add(*flags: str, **kwargs: object) -> None:
@@ -144,6 +144,7 @@ class _progress_bar:  # noqa: N801 - used as a context manager like open()
     def __init__(self, budget: Budget, disabled: bool) -> None:
         from tqdm import tqdm
 
+        total: int | None
         if budget.max_episodes is not None:
             self.unit, total = "episodes", budget.max_episodes
         else:

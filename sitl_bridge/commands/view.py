@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
             recorder.close()
 
 
-def _show(args: argparse.Namespace, watcher, space, render_frame) -> int:  # type: ignore[no-untyped-def]
+def _show(args: argparse.Namespace, watcher, space, render_frame) -> int:
     """--once: one frame; else a frame every --refresh-s until Ctrl-C or --duration."""
     if args.once:
         deadline = time.monotonic() + args.wait_s

@@ -98,7 +98,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
     return paths
 
 
-def _draw_vehicles(ax, tracks: np.ndarray, colors, three_d: bool) -> None:  # type: ignore[no-untyped-def]
+def _draw_vehicles(ax, tracks: np.ndarray, colors, three_d: bool) -> None:
     for i in range(tracks.shape[1]):
         track = tracks[:, i]
         track = track[np.isfinite(track).all(axis=1)]
@@ -110,7 +110,7 @@ def _draw_vehicles(ax, tracks: np.ndarray, colors, three_d: bool) -> None:  # ty
         ax.plot(*(track[-1] if three_d else track[-1, :2]), "s", color=colors(i % 10))
 
 
-def _draw_targets(ax, last: WorldMessage, three_d: bool) -> None:  # type: ignore[no-untyped-def]
+def _draw_targets(ax, last: WorldMessage, three_d: bool) -> None:
     for found in (True, False):
         pts = np.array([_enu(np.asarray(t.pos_ned_m)) for t in last.targets if t.found == found]).reshape(-1, 3)
         if len(pts) == 0:

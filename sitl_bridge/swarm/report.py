@@ -119,10 +119,10 @@ def _find_times(messages: Sequence[WorldMessage], first_decision_s: float | None
     t0 = messages[0].stamp_s if messages else None
     all_found_at = next((m.stamp_s for m in messages if m.targets and all(t.found for t in m.targets)), None)
     return {
-        "time_to_find_all_s": None if all_found_at is None else all_found_at - t0,
+        "time_to_find_all_s": None if all_found_at is None or t0 is None else all_found_at - t0,
         "search_time_to_find_all_s": (None if all_found_at is None or first_decision_s is None
                                       else max(0.0, all_found_at - first_decision_s)),
-        "sim_duration_s": (messages[-1].stamp_s - t0) if messages else 0.0,
+        "sim_duration_s": (messages[-1].stamp_s - t0) if t0 is not None else 0.0,
     }
 
 

@@ -68,7 +68,7 @@ _INTERESTING = {
 }
 
 
-def iter_frames(data: bytes):  # type: ignore[no-untyped-def]
+def iter_frames(data: bytes):
     """(time_s, sysid, msgid, frame bytes) of each record of a tlog's bytes; stops at a torn
     or unknown record. Frames are MAVLink 2 (0xFD, signed or not) or MAVLink 1 (0xFE)."""
     i, n = 0, len(data)
