@@ -21,7 +21,7 @@ import pytest
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
 
-pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(1500)]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.heavy, pytest.mark.timeout(1500)]
 SOAK_SWARM_S, SPEED, UAVS, STEP_S = 1800.0, 4.0, 8, 0.5
 
 

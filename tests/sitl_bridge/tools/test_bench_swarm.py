@@ -74,6 +74,7 @@ def test_bench_swarm_4_and_8_uavs(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.heavy
 @pytest.mark.timeout(900)
 def test_bench_swarm_32_uavs(tmp_path: Path) -> None:
     result = _bench("32", 30.0, tmp_path, timeout_s=880)
