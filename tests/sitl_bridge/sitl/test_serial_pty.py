@@ -63,7 +63,10 @@ def test_the_links_fly_over_the_serial_line_within_its_bandwidth(backend: str, b
             sent0, received0, t0 = serial.bytes_sent, serial.bytes_received, time.monotonic()
             dropped0 = serial.bytes_dropped  # PX4's default streams overflow the radio until the link's requests land
             link.start_offboard((3.0, 0.0, 0.0))
-            time.sleep(4.0)
+            # A measurement window of at least 4 s that holds at least 80 setpoints (20 Hz): on a slow
+            # machine it simply lasts longer, so the rates below stay rates.
+            wait_until(lambda: time.monotonic() - t0 >= 4.0 and serial.bytes_received - received0 >= 80 * 40,
+                       60.0, "4 s of offboard flight with 80 setpoints over the serial line")
             wall = time.monotonic() - t0
             down, up = (serial.bytes_sent - sent0) / wall, (serial.bytes_received - received0) / wall
             log.warning("%s, serial %d baud: vehicle->agent %.0f B/s, agent->vehicle %.0f B/s, dropped %d bytes",
