@@ -89,6 +89,7 @@ class MavsdkLink(AutopilotLink):
                  "companion_computer": ComponentType.COMPANION_COMPUTER}
         if self._component_type not in kinds:
             raise LinkError(f"mavsdk link: component type {self._component_type!r} is not one of {sorted(kinds)}")
+        deadline_s = self._store.clock() + timeout_s
         self._mavsdk = Mavsdk(Configuration.create_with_component_type(kinds[self._component_type]))
         result = self._mavsdk.add_any_connection(self.url.mavsdk_url())
         if result != ConnectionResult.SUCCESS:
@@ -101,7 +102,11 @@ class MavsdkLink(AutopilotLink):
         self._subscribe()
         self._request_streams()
         self._monitor.start()
-        self._store.wait_for(lambda t: t.link_alive, min(timeout_s, 5.0), "the first HEARTBEAT")
+        # The autopilot was heard already, so its HEARTBEATs flow; on a loaded machine starting
+        # 32 agents the first one can still take seconds to reach the store, so the wait shares
+        # the connect deadline rather than a fixed 5 s of its own (at least 1 s remains).
+        remaining_s = max(deadline_s - self._store.clock(), 1.0)
+        self._store.wait_for(lambda t: t.link_alive, remaining_s, "the first HEARTBEAT")
         log.info("mavsdk link: connected to system %d on %s", self._sysid, self.url)
 
     def _find_system(self, timeout_s: float) -> Any:
