@@ -40,6 +40,38 @@ from sim.visits import VisitViews
 from sim.world import StepEvents
 
 
+def within_range(comm: Comm, receiver_pos: np.ndarray, sender_pos: np.ndarray) -> np.ndarray | bool:
+    """Whether a message sent from ``sender_pos`` reaches ``receiver_pos`` (both (..., 3) world
+    units, broadcast against each other): distance <= ``comm.range`` (True when the range is
+    omitted: any distance)."""
+    if comm.range is None:
+        return True
+    gap = receiver_pos - sender_pos
+    sq = gap * gap
+    dist_sq = sq[..., 0] + sq[..., 1]
+    dist_sq += sq[..., 2]
+    return dist_sq <= comm.range * comm.range
+
+
+def survives_loss(comm: Comm, uniforms: np.ndarray | float | None) -> np.ndarray | bool:
+    """Whether a message survives ``comm.drop_prob``, given one uniform draw in [0, 1) per message
+    (``uniforms``; None, only allowed without drops: no draw is made then)."""
+    if comm.drop_prob <= 0.0:
+        return True
+    if uniforms is None:
+        raise ValueError(f"comm.drop_prob = {comm.drop_prob:g} needs one uniform draw per message")
+    return np.asarray(uniforms) >= comm.drop_prob
+
+
+def message_reaches(comm: Comm, receiver_pos: np.ndarray, sender_pos: np.ndarray,
+                    uniforms: np.ndarray | float | None = None) -> np.ndarray | bool:
+    """The radio's rules for one message or a batch (:func:`within_range` and
+    :func:`survives_loss`); the delay is the caller's (the env's slots, the agent's queue).
+    The one place the simulator and the deployed agent (:mod:`sitl_bridge.agent.radio`) both
+    decide whether a team message is heard."""
+    return within_range(comm, receiver_pos, sender_pos) & survives_loss(comm, uniforms)
+
+
 class TeamRadio:
     """The per-UAV team knowledge of E worlds of U UAVs under ``scenario.comm``.
 
@@ -92,14 +124,8 @@ class TeamRadio:
         worlds = np.arange(E)
         pos = state.uav_pos
         reach = active_before[:, None, :] & self._not_self  # [e, u, p]: p sends, u is another UAV
-        if self.comm.range is not None:
-            gap = pos[:, :, None, :] - pos[:, None, :, :]
-            sq = gap * gap
-            dist_sq = sq[..., 0] + sq[..., 1]
-            dist_sq += sq[..., 2]
-            reach &= dist_sq <= self.comm.range * self.comm.range
-        if self.comm.drop_prob > 0.0:
-            reach &= rng.random((E, U, U)) >= self.comm.drop_prob
+        uniforms = rng.random((E, U, U)) if self.comm.drop_prob > 0.0 else None
+        reach &= message_reaches(self.comm, pos[:, :, None, :], pos[:, None, :, :], uniforms)
         own_found = self.known_found | (events.newly_found & active_before[:, :, None])
         self._sent[slot, worlds] = reach
         self._pos[slot, worlds] = pos

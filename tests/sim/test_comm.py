@@ -157,3 +157,21 @@ def test_bad_comm_values_name_the_file_and_key(tmp_path: Path, table: str, key: 
     with pytest.raises(ScenarioError) as err:
         load_scenario(path)
     assert f"'{key}'" in str(err.value) and str(path) in str(err.value)
+
+
+def test_the_shared_radio_rules_against_hand_made_cases() -> None:
+    """The pure rules the env and the deployed agent share (:func:`sim.comm.message_reaches`)."""
+    from sim.comm import message_reaches, survives_loss, within_range
+    from sim.scenario import Comm
+
+    receiver = np.array([0.0, 0.0, 0.0])
+    senders = np.array([[3.0, 4.0, 0.0], [3.0, 4.0, 0.1], [0.0, 0.0, 5.0]])  # 5, just over 5, 5 (vertical)
+    assert within_range(Comm(range=5.0), receiver, senders).tolist() == [True, False, True]
+    assert within_range(Comm(), receiver, senders) is True  # no range: any distance
+    lossy = Comm(drop_prob=0.25)
+    assert survives_loss(lossy, np.array([0.0, 0.2499, 0.25, 0.9])).tolist() == [False, False, True, True]
+    assert survives_loss(Comm(), None) is True  # no drops: no draw needed
+    with pytest.raises(ValueError, match="drop_prob"):
+        survives_loss(lossy, None)
+    both = Comm(range=5.0, drop_prob=0.25)
+    assert message_reaches(both, receiver, senders, np.array([0.9, 0.9, 0.1])).tolist() == [True, False, False]
