@@ -31,6 +31,9 @@ from sitl_bridge.tracking.registry import DEFAULT_TRACKER, TRACKERS
 
 #: What the agent may do once the team has found every target (``--on-complete``).
 ON_COMPLETE = ("hold", "land", "rtl")
+#: How the agent treats peers' team messages (``--comm-model``, :mod:`sitl_bridge.agent.radio`):
+#: through the scenario's ``[comm]`` radio, or as zenoh delivers them (a real radio's own limits).
+COMM_MODELS = ("scenario", "off")
 #: Default largest distance, metres, between the vehicle and where the scenario expects it.
 DEFAULT_MAX_HOME_OFFSET_M = 15.0
 
@@ -55,7 +58,10 @@ class AgentOptions:
     dry_run: never arm or send setpoints (``--dry-run``); greedy: the policy's most probable
     action, else sampled with ``sample_seed`` (``--sampled``, ``--sample-seed``);
     max_speed_m_s: the speed limit (``--max-speed``; None: the scenario's); max_mission_s:
-    give up after this long (``--max-mission-s``; None: the scenario's episode).
+    give up after this long (``--max-mission-s``; None: the scenario's episode); comm_model:
+    ``scenario`` (apply the scenario's ``[comm]`` radio to peers' team messages) or ``off``
+    (``--comm-model``, :mod:`sitl_bridge.agent.radio`); comm_seed: the seed of its losses,
+    combined with the UAV index (``--comm-seed``).
     """
 
     uav: int
@@ -70,6 +76,8 @@ class AgentOptions:
     linger_s: float = 1.0
     stall_wall_s: float = 1.5
     relink_settle_wall_s: float = 1.0
+    comm_model: str = "scenario"
+    comm_seed: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.uav, bool) or not isinstance(self.uav, int) or self.uav < 0:
@@ -77,6 +85,7 @@ class AgentOptions:
         if not self.swarm_id:
             raise ValueError("--swarm-id must not be empty")
         _require_choice(self.on_complete, "--on-complete", ON_COMPLETE)
+        _require_choice(self.comm_model, "--comm-model", COMM_MODELS)
         _require_positive(self.max_speed_m_s, "--max-speed")
         _require_positive(self.max_mission_s, "--max-mission-s")
 

@@ -8,7 +8,8 @@ Lifecycle (:meth:`AgentRunner.run`):
    zero-velocity setpoint (``--dry-run`` skips all of this: nothing is armed or sent);
 3. every decision step (the scenario's ``step_s`` of swarm time): read telemetry, feed the
    radar into the tracker (targets seen become found targets of the team), merge peers' team
-   messages and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`, which
+   messages (through the scenario's limited radio unless ``--comm-model off``:
+   :mod:`sitl_bridge.agent.radio`) and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`, which
    carries the policy's state and refuses a failed or late decision with a hold, logged as a
    ``policy`` event and counted in the summary's ``policy_refusals``), replace the streamed
    velocity setpoint, publish the team message, log the decision;
@@ -44,6 +45,7 @@ from sitl_bridge.agent.config import ON_COMPLETE, AgentOptions
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
 from sitl_bridge.agent.eventlog import EventLog
 from sitl_bridge.agent.obstacles import TrackedObstacles
+from sitl_bridge.agent.radio import TeamIntake
 from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock
 from sitl_bridge.agent.team import TeamKnowledge
@@ -79,6 +81,8 @@ class AgentSummary:
     search_cpu_s: float = 0.0
     search_wall_s: float = 0.0
     bus_timing: dict[str, Any] = field(default_factory=dict)
+    #: the comm model in force and what it did to peers' team messages (:meth:`TeamIntake.as_dict`)
+    comm: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: ``search_cpu_fraction`` is the process's CPU time over wall time while it
@@ -94,7 +98,7 @@ class AgentSummary:
                 "torch_imported": "torch" in sys.modules,
                 "search_cpu_fraction": self.search_cpu_s / self.search_wall_s if self.search_wall_s > 0 else None,
                 "search_wall_s": self.search_wall_s, "blas_threads": blas_thread_counts(),
-                "bus_timing": self.bus_timing}
+                "bus_timing": self.bus_timing, "comm": self.comm}
 
 
 def _process_cpu_s() -> float:
@@ -131,6 +135,7 @@ class AgentRunner:
         self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
                                           default_radius_m=0.5 * self._mpu)
         self.team = TeamKnowledge(scenario, options.uav)
+        self.intake = TeamIntake.for_scenario(scenario, options.comm_model, options.uav, options.comm_seed)
         self.bus_timing = BusTiming()
         self._search_start: tuple[float, float] | None = None  # (wall monotonic s, process CPU s)
         self.summary = AgentSummary(uav=options.uav)
@@ -187,6 +192,7 @@ class AgentRunner:
             self._enter_offboard()
             self._commanding = True
         self._log_policy_start()
+        self._log_comm_start()
         self.summary.outcome = "searching"
         self.start_s = self.clock.now()
         self._search_start = (time.monotonic(), _process_cpu_s())
@@ -239,6 +245,7 @@ class AgentRunner:
             self.summary.search_wall_s = time.monotonic() - self._search_start[0]
             self.summary.search_cpu_s = _process_cpu_s() - self._search_start[1]
         self.summary.bus_timing = self.bus_timing.as_dict()
+        self.summary.comm = self.intake.as_dict()
         self.events.write("summary", self.clock.now(), **self.summary.as_dict(), bus=self.bus.stats())
 
     def _complete_action(self) -> None:
@@ -307,6 +314,11 @@ class AgentRunner:
         self.events.write("policy", self.clock.now(), event="start", source=contract.source, mode=mode,
                           state_dim=contract.state_dim, state="zeros")
 
+    def _log_comm_start(self) -> None:
+        """Say which comm model the peers' team messages go through (``--comm-model``)."""
+        log.info("uav %d: comm model %s", self.options.uav, self.intake.describe())
+        self.events.write("comm", self.clock.now(), event="start", **self.intake.as_dict())
+
     def _log_refusal(self, now: float, why: str) -> None:
         """The decision guard refused the policy's decision: the vehicle holds; count and say why."""
         self.summary.policy_refusals += 1
@@ -365,12 +377,16 @@ class AgentRunner:
             if not event.alive:
                 self.bus_timing.forget(event.uav)
             self.events.write("bus", now, peer=event.uav, alive=event.alive)
+        own_pos = telemetry.position_ned_m if telemetry.has_position else world_to_ned_m(
+            np.asarray(self.scenario.uav.starts[self.options.uav]), self._mpu)
         for msg, heard in self.bus.poll_team():
-            self.team.merge(msg, heard)
             if msg.status == "searching":  # take-off and the end are silent by design: not gaps
-                self.bus_timing.record(msg.uav, msg.stamp_s, heard)
+                self.bus_timing.record(msg.uav, msg.stamp_s, heard)  # the bus's timing, before the radio model
             else:
                 self.bus_timing.forget(msg.uav)
+            self.intake.offer(msg, heard, np.nan_to_num(own_pos), self.summary.steps)
+        for msg, heard in self.intake.deliver(self.summary.steps, now):
+            self.team.merge(msg, heard)
         for radar, heard in self.bus.poll_radar():
             self.clock.observe(radar.stamp_s, heard)
             report = self.obstacles.ingest(radar, sensor_pos_m=telemetry.position_ned_m)

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sitl_bridge.agent.config import ON_COMPLETE
+from sitl_bridge.agent.config import COMM_MODELS, ON_COMPLETE
 
 if TYPE_CHECKING:
     from sitl_bridge.agent.config import AgentConfig
@@ -30,7 +30,8 @@ examples:
   swarmsearch agent --uav 0 --scenario paper --policy paper.onnx        # swarmsearch export, or any trainer
   swarmsearch agent --uav 0 --scenario paper --policy python:my_pkg.policies:make_policy
   swarmsearch agent --uav 2 --scenario paper --policy paper --backend pymavlink --signing-key swarm.key
-  swarmsearch agent --uav 0 --scenario paper --policy paper --connect serial:///dev/ttyACM0:921600 --dry-run"""
+  swarmsearch agent --uav 0 --scenario paper --policy paper --connect serial:///dev/ttyACM0:921600 --dry-run
+  swarmsearch agent --uav 3 --scenario attrition --policy large --comm-model off   # a real radio's own limits"""
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +73,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="take the policy's most probable action, whatever mode the policy recommends")
     parser.add_argument("--sample-seed", type=int, default=0,
                         help="seed of --sampled's draws, combined with --uav (default 0)")
+    parser.add_argument("--comm-model", choices=COMM_MODELS, default="scenario",
+                        help="peers' team messages: 'scenario' (default) passes them through the scenario's [comm] "
+                        "radio (heard only within comm.range of this UAV, lost with comm.drop_prob, "
+                        "comm.delay_steps decision steps late), as the policy saw in training; 'off' takes them "
+                        "as zenoh delivers them (a real radio, with its own range and losses). A scenario "
+                        "without [comm] has perfect comms either way")
+    parser.add_argument("--comm-seed", type=int, default=0,
+                        help="seed of the comm model's losses, combined with --uav and each message's sender "
+                        "and sequence number, so a run repeats (default 0)")
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
     parser.add_argument("--log", default=None, help="JSON-lines event log file (default: none)")
@@ -108,7 +118,7 @@ def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
 
     flight = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete, dry_run=args.dry_run,
                           greedy=not args.sampled, sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
-                          max_mission_s=args.max_mission_s)
+                          max_mission_s=args.max_mission_s, comm_model=args.comm_model, comm_seed=args.comm_seed)
     try:
         url = parse_link_url(args.connect if args.connect is not None else default_url(args.uav))
     except LinkUrlError as exc:

@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "seeded from --seed and their UAV index (default: the policy's recommended mode)")
     parser.add_argument("--greedy", action="store_true",
                         help="agents take the policy's most probable action, whatever mode it recommends")
+    parser.add_argument("--comm-model", choices=("scenario", "off"), default=None,
+                        help="the agents' --comm-model: 'scenario' (their default) passes peers' team messages "
+                        "through the scenario's [comm] radio, 'off' takes them as zenoh delivers them; the "
+                        "losses are seeded from --seed")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
     parser.add_argument("--web", action="store_true",
                         help="also serve the live 3D page (swarmsearch web) on loopback and print its address")
@@ -81,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
                          timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
-                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None)
+                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None,
+                         comm_model=args.comm_model)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

@@ -80,6 +80,8 @@ class SwarmConfig:
     #: the live browser page (sitl_bridge.web): None for none, else its TCP port on web_host (0: a free one)
     web_port: int | None = None
     web_host: str = "127.0.0.1"
+    #: the agents' ``--comm-model`` (None: theirs, ``scenario``); their ``--comm-seed`` is ``seed``
+    comm_model: str | None = None
 
 
 @dataclass
@@ -145,7 +147,7 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
-        sample_seed=config.seed if config.sampled else None,
+        sample_seed=config.seed if config.sampled else None, comm_model=config.comm_model, comm_seed=config.seed,
         extra=(*_mode_args(config), *config.agent_extra_args)),
         verbose=config.agent_verbose)
 
