@@ -34,6 +34,9 @@ ON_COMPLETE = ("hold", "land", "rtl")
 #: How the agent treats peers' team messages (``--comm-model``, :mod:`sitl_bridge.agent.radio`):
 #: through the scenario's ``[comm]`` radio, or as zenoh delivers them (a real radio's own limits).
 COMM_MODELS = ("scenario", "off")
+#: The scripted baselines the agent flies by name (``--policy NAME``) through the decision path
+#: of a trained policy: :mod:`sitl_bridge.agent.sweep_policy` and :mod:`sitl_bridge.agent.baseline_policy`.
+AGENT_BASELINES = ("lawnmower", "bayes-search", "greedy-frontier")
 #: Default largest distance, metres, between the vehicle and where the scenario expects it.
 DEFAULT_MAX_HOME_OFFSET_M = 15.0
 

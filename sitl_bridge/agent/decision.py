@@ -15,6 +15,11 @@ the policy's zeros). Its action becomes a world displacement per step through th
 action set, then a NED velocity in m/s, then passes the safety layer
 (:mod:`sitl_bridge.agent.safety`).
 
+A policy that keeps its own picture of the team (the scripted baselines flown by one UAV,
+:mod:`sitl_bridge.agent.baseline_policy`) has a ``see_team(inputs)`` method: the maker hands it
+the step's :class:`DecisionInputs` (own state, tracks, the team map, the peers heard) just
+before ``act``, inside the same guard and the same time budget.
+
 The run-time guard: a decision whose policy raised (any exception, among them
 :class:`policy.runtime.errors.PolicyRuntimeError` for NaN outputs or a foreign policy's bad
 result), returned an action outside the action set or a non-finite state, or took longer than
@@ -36,6 +41,7 @@ from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import ObservationInputs, build_observations
 from sim.scenario import Scenario
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig, apply_safety
+from sitl_bridge.agent.team import HeardPeers
 
 #: What the agent flies: a :class:`DeployablePolicy`, a numpy ``PolicyRuntime``, or an object with
 #: the older memoryless ``act(obs, greedy, rng, agent_index)`` (see ``policy.runtime.loading.as_deployable``).
@@ -46,7 +52,8 @@ Policy = Any
 class DecisionInputs:
     """Everything one decision needs (local NED metres and m/s; visits in the scenario grid).
 
-    visits: (gx, gy, gz) team visit counts; found_targets: how many the team has found.
+    visits: (gx, gy, gz) team visit counts; found_targets: how many the team has found;
+    heard: the peers' last messages as sent and who was heard this step (None: not given).
     """
 
     pos_ned_m: np.ndarray
@@ -56,6 +63,7 @@ class DecisionInputs:
     visits: np.ndarray
     found_targets: int
     step: int
+    heard: HeardPeers | None = None
 
 
 @dataclass
@@ -105,6 +113,8 @@ class DecisionMaker:
                  greedy: bool = True, seed: int = 0, decision_budget_s: float | None = None) -> None:
         self.scenario = scenario
         self.policy = as_deployable(policy, scenario)
+        see_team = getattr(policy, "see_team", None)
+        self._see_team = see_team if callable(see_team) else None
         self.state = self.policy.initial_state()
         self.decision_budget_s = decision_budget_s
         self.refusals = 0
@@ -143,6 +153,8 @@ class DecisionMaker:
         obs = self.observation(inp)
         t0 = time.perf_counter()
         try:
+            if self._see_team is not None:
+                self._see_team(inp)
             action, new_state = self.policy.act(obs, self.state, agent_index=self.uav, greedy=self.greedy,
                                                 rng=self.rng)
             action = np.asarray(action)

@@ -274,7 +274,8 @@ class AgentRunner:
             pos_ned_m=pos, vel_ned_m_s=np.asarray(telemetry.velocity_ned_m_s, float),
             obstacles=self.obstacles.estimates(now), peers=[PeerEstimate(p.pos_ned_m, p.vel_ned_m_s)
                                                    for p in self.team.peers(now)],
-            visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps)
+            visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps,
+            heard=self.team.take_heard(now))
         complete = self.team.all_found(self.scenario.n_targets)
         decision = self.maker.decide(inputs)
         if decision.refusal is not None:

@@ -61,6 +61,19 @@ class PeerState:
 
 
 @dataclass(frozen=True)
+class HeardPeers:
+    """What the merged team messages say of the live peers, for a policy that keeps its own map
+    (:mod:`sitl_bridge.agent.baseline_policy`). pos_ned_m / vel_ned_m_s: each live, non-stale
+    peer's last accepted message, as sent (not extrapolated); swept: the peers with a message
+    merged since the last :meth:`TeamKnowledge.take_heard` (each message is one radar sweep at
+    the position it names: the sender's radar found nothing there beyond the targets it reports)."""
+
+    pos_ned_m: dict[int, np.ndarray]
+    vel_ned_m_s: dict[int, np.ndarray]
+    swept: frozenset[int]
+
+
+@dataclass(frozen=True)
 class MergeResult:
     """What merging one team message did; ``reason`` says why it was refused."""
 
@@ -88,6 +101,7 @@ class TeamKnowledge:
         self._targets: list[FoundTarget] = []
         self._peers: dict[int, PeerState] = {}
         self._lost: set[int] = set()
+        self._merged_since: set[int] = set()
 
     # ------------------------------------------------------------------ visits
 
@@ -171,6 +185,7 @@ class TeamKnowledge:
             vel_ned_m_s=np.array(msg.vel_ned_m_s, dtype=float), status=msg.status,
             mission_complete=msg.mission_complete, seq=msg.seq, stamp_s=msg.stamp_s, heard_s=heard_s,
             alive=msg.uav not in self._lost, stale=False)
+        self._merged_since.add(msg.uav)
         new_targets = sum(self.add_found_target(t.pos_ned_m, msg.stamp_s, msg.uav, t.id) for t in msg.targets_found)
         cells = self._add_peer_cells(msg.explored)
         return MergeResult(True, new_targets=new_targets, cells=cells)
@@ -198,6 +213,16 @@ class TeamKnowledge:
                                  mission_complete=p.mission_complete, seq=p.seq, stamp_s=p.stamp_s,
                                  heard_s=p.heard_s, alive=alive, stale=stale))
         return out
+
+    def take_heard(self, now_s: float) -> HeardPeers:
+        """The live peers' last messages as sent and who was heard since the last call (see
+        :class:`HeardPeers`); forgets the latter. A stale peer is left out of both."""
+        live = {p.uav for p in self.peers(now_s)}
+        heard = HeardPeers(pos_ned_m={u: self._peers[u].pos_ned_m.copy() for u in sorted(live)},
+                           vel_ned_m_s={u: self._peers[u].vel_ned_m_s.copy() for u in sorted(live)},
+                           swept=frozenset(self._merged_since & live))
+        self._merged_since.clear()
+        return heard
 
     def stale_peers(self, now_s: float) -> list[int]:
         """Indices of peers heard from once that are now stale."""

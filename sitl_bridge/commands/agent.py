@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sitl_bridge.agent.config import COMM_MODELS, ON_COMPLETE
+from sitl_bridge.agent.config import AGENT_BASELINES, COMM_MODELS, ON_COMPLETE
 
 if TYPE_CHECKING:
     from sitl_bridge.agent.config import AgentConfig
@@ -31,6 +31,7 @@ examples:
   swarmsearch agent --uav 0 --scenario paper --policy python:my_pkg.policies:make_policy
   swarmsearch agent --uav 2 --scenario paper --policy paper --backend pymavlink --signing-key swarm.key
   swarmsearch agent --uav 0 --scenario paper --policy paper --connect serial:///dev/ttyACM0:921600 --dry-run
+  swarmsearch agent --uav 3 --scenario moving-targets --policy bayes-search    # a scripted baseline
   swarmsearch agent --uav 3 --scenario attrition --policy large --comm-model off   # a real radio's own limits"""
 
 log = logging.getLogger(__name__)
@@ -45,8 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="scenario name or .toml path (default: paper)")
     parser.add_argument("--policy", default=None,
                         help="the policy: a shipped name or .npz path, an exported .onnx model (the onnx extra), "
-                        "or python:package.module:factory (default: the scenario's name), or 'lawnmower' "
-                        "(the baseline's lanes flown through the decision path: any team size)")
+                        "or python:package.module:factory (default: the scenario's name); or a scripted baseline "
+                        f"({', '.join(AGENT_BASELINES)}) flown through the same decision path (guard, time budget, "
+                        "safety layer), torch-free and for any team size: lawnmower flies this UAV's lanes of the "
+                        "sweep from its own position; bayes-search keeps a target-probability map updated from its "
+                        "own radar sweeps and those of the peers it hears, and flies to the most expected "
+                        "detection per step of travel; greedy-frontier flies to the nearest least-visited cell of "
+                        "its team map")
     parser.add_argument("--connect", default=None, help="autopilot URL (default udpin://0.0.0.0:(14540+I))")
     parser.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                         help="MAVLink client: mavsdk (PX4, default) or pymavlink (ArduPilot, signing)")
@@ -171,11 +177,11 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
     from policy.runtime.loading import load_deployable_policy
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
+    from sitl_bridge.agent.baseline_policy import is_agent_baseline, make_agent_baseline
     from sitl_bridge.agent.decision import safety_config_for
     from sitl_bridge.agent.eventlog import EventLog
     from sitl_bridge.agent.runner import AgentRunner
     from sitl_bridge.agent.swarm_clock import SwarmClock
-    from sitl_bridge.agent.sweep_policy import LaneSweepPolicy, is_sweep_policy
     from sitl_bridge.bus.config import BusError
     from sitl_bridge.bus.session import SwarmBus
     from sitl_bridge.bus.wire import DEFAULT_LIMITS, MessageLimits
@@ -187,8 +193,8 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
     uav = config.uav
     if not uav < scenario.n_uav:
         raise ValueError(f"--uav {uav}: scenario '{scenario.name}' has UAVs 0..{scenario.n_uav - 1}")
-    if is_sweep_policy(config.policy):  # a baseline flown through the decision path (no policy file)
-        policy: Any = LaneSweepPolicy(scenario, uav)
+    if is_agent_baseline(config.policy):  # a baseline flown through the decision path (no policy file)
+        policy: Any = make_agent_baseline(str(config.policy), scenario, uav)
     else:
         policy = load_deployable_policy(config.policy or scenario.name, scenario)
     if mode_from_policy:

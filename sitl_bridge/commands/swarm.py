@@ -24,6 +24,7 @@ examples:
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
   swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
   swarmsearch swarm --scenario large --speed 1 --out runs/large8
+  swarmsearch swarm --scenario moving-targets --speed 2 --policy bayes-search   # a scripted baseline
   swarmsearch swarm --scenario paper --speed 4 --autopilot ardupilot --backend pymavlink   # ArduCopter swarm"""
 
 log = logging.getLogger(__name__)
@@ -34,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
     parser.add_argument("--policy", default=None,
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
-                        "(default: the scenario's)")
+                        "(default: the scenario's), or a scripted baseline the agents fly: lawnmower, bayes-search "
+                        "or greedy-frontier (see swarmsearch agent --help)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")

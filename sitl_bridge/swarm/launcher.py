@@ -101,12 +101,12 @@ def default_timeout_s(scenario: Scenario, speed: float) -> float:
 
 def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     """Resolve and load the policy here, so a wrong one fails before anything starts;
-    returns its path (the agents load the same file), or the name of the deployed lawnmower."""
+    returns its path (the agents load the same file), or the name of a scripted baseline."""
     from policy.runtime.artifact import resolve_policy_path
     from policy.runtime.loading import load_deployable_policy, policy_kind
-    from sitl_bridge.agent.sweep_policy import is_sweep_policy
+    from sitl_bridge.agent.baseline_policy import is_agent_baseline
 
-    if is_sweep_policy(config.policy):
+    if is_agent_baseline(config.policy):
         return str(config.policy)
     spec = config.policy or scenario.name
     kind = policy_kind(spec)
