@@ -5,8 +5,11 @@ publishes too.
 Obstacle returns come from :func:`sim.sensing.sense_obstacles` (the scenario's noise and
 detection probability, as in training). Targets: one within ``uav.radar_range`` of the
 vehicle is detected with ``sensing.target_detection_prob``, its position with the same
-Gaussian position noise. Sigmas are reported in metres (m/s), at least 1 cm (1 cm/s), the
-schema's lower bound. Crashed vehicles see nothing.
+Gaussian position noise, and names the target (``sensor_id`` ``"target-<index>"``: the
+simulator knows which target it saw), so the team counts a moving target found at two places
+once (:class:`sitl_bridge.agent.team.TeamKnowledge` merges reports by id). Sigmas are
+reported in metres (m/s), at least 1 cm (1 cm/s), the schema's lower bound. Crashed vehicles
+see nothing.
 """
 
 from __future__ import annotations
@@ -45,6 +48,11 @@ def _vec(row: np.ndarray) -> tuple[float, float, float]:
     return (float(row[0]), float(row[1]), float(row[2]))
 
 
+def target_sensor_id(index: int) -> str:
+    """The ``sensor_id`` of target ``index``'s radar returns."""
+    return f"target-{int(index)}"
+
+
 def scan(world: ScenarioWorld, pos_ned_m: np.ndarray, active: np.ndarray, stamp_s: float,
          rng: np.random.Generator) -> list[RadarMessage]:
     """One radar scan per vehicle: vehicles (N, 3) NED m, active (N,) bool."""
@@ -69,7 +77,7 @@ def scan(world: ScenarioWorld, pos_ned_m: np.ndarray, active: np.ndarray, stamp_
         found = [RadarDetection("obstacle", _vec(obstacle_ned[i, k]), pos_sigma, _vec(obstacle_vel[i, k]),
                                 vel_sigma, float(radius_m[i, k]))
                  for k in np.flatnonzero(det.valid[0, i]).tolist()]
-        found += [RadarDetection("target", _vec(target_ned[i, t]), pos_sigma)
+        found += [RadarDetection("target", _vec(target_ned[i, t]), pos_sigma, sensor_id=target_sensor_id(t))
                   for t in np.flatnonzero(in_range[i]).tolist()]
         out.append(RadarMessage(stamp_s=stamp_s, uav=i, detections=tuple(found)))
     return out

@@ -84,6 +84,7 @@ def test_radar_sees_obstacles_and_targets_in_range_with_noise(make_scenario):
     targets = [d for d in msgs[1].detections if d.kind == "target"]
     assert len(targets) == 1
     assert np.linalg.norm(np.subtract(targets[0].pos_ned_m, (130.0, 70.0, -20.0))) < 3.0
+    assert targets[0].sensor_id == "target-1"  # the target's index: a moving one found twice is one target
     assert msgs[2].detections == ()
     assert world.target_found.tolist() == [False, True, False]
     for m in msgs:  # what a receiver's strict decoder accepts
