@@ -2,7 +2,9 @@
 
 Axes are east, north and up in metres (the local NED of the messages turned upright).
 Vehicles: their tracks, start (circle) and end (square). Obstacles: spheres at their last
-position with the moving ones' tracks dotted. Targets: stars, filled green when found.
+position with the moving ones' tracks dotted. Targets: stars at their last position, filled
+green when found, with the moving ones' tracks (the world truth's target positions over time,
+as ``world.jsonl`` records them) dashed red.
 matplotlib is optional (the ``train`` / ``plot`` extras): :func:`plots_available` says
 whether it can be imported, and the launcher skips the pictures with a warning otherwise.
 """
@@ -45,6 +47,30 @@ def _obstacle_tracks(messages: Sequence[WorldMessage]) -> np.ndarray:
     return _enu(out)
 
 
+def target_tracks(messages: Sequence[WorldMessage]) -> np.ndarray:
+    """(M, T, 3) east, north, up metres: each target's world-truth position in each of the M
+    messages (NaN where a message holds a different number of targets than the last one)."""
+    n = len(messages[-1].targets) if messages else 0
+    out = np.full((len(messages), n, 3), np.nan)
+    for t, msg in enumerate(messages):
+        if len(msg.targets) == n:
+            out[t] = [target.pos_ned_m for target in msg.targets]
+    return _enu(out)
+
+
+def draw_target_tracks(ax, tracks: np.ndarray, three_d: bool, min_travel_m: float = 0.5) -> None:
+    """The tracks (M, T, 3) ENU m of the targets that moved more than ``min_travel_m``, dashed."""
+    labelled = False
+    for k in range(tracks.shape[1]):
+        track = tracks[:, k]
+        track = track[np.isfinite(track).all(axis=1)]
+        if len(track) < 2 or np.ptp(track, axis=0).max() <= min_travel_m:
+            continue
+        ax.plot(*(track.T if three_d else track[:, :2].T), "--", color="red", linewidth=0.9, alpha=0.7,
+                label=None if labelled else "target track")
+        labelled = True
+
+
 def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, space_m: tuple[float, float, float],
                           out_dir: str | Path, title: str) -> list[Path]:
     """Write ``trajectories_3d.png`` and ``trajectories_top.png``; returns their paths.
@@ -60,6 +86,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
         raise ValueError("no world messages were recorded: nothing to plot")
     out = Path(out_dir)
     tracks, obstacle_tracks = _tracks(messages, n_vehicles), _obstacle_tracks(messages)
+    moving_targets = target_tracks(messages)
     last = messages[-1]
     colors = plt.get_cmap("tab10")
     paths = [out / "trajectories_3d.png", out / "trajectories_top.png"]
@@ -74,6 +101,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
                         color="grey", alpha=0.35, linewidth=0)
         ax.plot(*obstacle_tracks[:, k].T, ":", color="grey", linewidth=1)
     _draw_vehicles(ax, tracks, colors, three_d=True)
+    draw_target_tracks(ax, moving_targets, three_d=True)
     _draw_targets(ax, last, three_d=True)
     exaggeration = max(1.0, min(3.0, 0.3 * max(space_m[0], space_m[1]) / max(space_m[2], 1e-9)))
     ax.set_box_aspect((space_m[0], space_m[1], space_m[2] * exaggeration))
@@ -89,6 +117,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
         ax.add_patch(plt.Circle((c[0], c[1]), obstacle.radius_m, color="grey", alpha=0.5))
         ax.plot(obstacle_tracks[:, k, 0], obstacle_tracks[:, k, 1], ":", color="grey", linewidth=1)
     _draw_vehicles(ax, tracks, colors, three_d=False)
+    draw_target_tracks(ax, moving_targets, three_d=False)
     _draw_targets(ax, last, three_d=False)
     ax.set(xlim=(0, space_m[0]), ylim=(0, space_m[1]), xlabel="east (m)", ylabel="north (m)",
            title=f"{title} (top view)", aspect="equal")
