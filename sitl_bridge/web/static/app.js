@@ -3,7 +3,7 @@
 // three.js's y-up: x = east, y = up (-down), z = -north.
 import * as THREE from './vendor/three.module.js';
 
-const TRAIL_POINTS = 600;        // positions kept per UAV trail / obstacle track
+const TRAIL_POINTS = 600;        // positions kept per UAV trail / obstacle track / target track
 const SILENT_AFTER_MS = 5000;    // a UAV with no new team message for this long (wall time here) is lost
 const UAV_COLOURS = [0x4aa3ff, 0xffb347, 0xc77dff, 0x2ec4b6, 0xff6fb5, 0xf9f871, 0x9bf6ff, 0xff9f1c];
 const UAV_FAILED_COLOUR = 0x555555;
@@ -104,7 +104,7 @@ function pushTrail(line, v) {
 }
 
 function clearTrails() {
-  for (const group of [uavGroup, obstacleGroup]) {
+  for (const group of [uavGroup, obstacleGroup, targetGroup]) {
     for (const item of group.children) item.userData.trail.geometry.setDrawRange(0, 0);
   }
 }
@@ -121,7 +121,14 @@ function makeObstacle() {
 }
 
 function makeTarget() {
-  return new THREE.Mesh(new THREE.ConeGeometry(2.5, 6, 16), new THREE.MeshStandardMaterial({ color: 0xe05555 }));
+  const item = new THREE.Group();
+  const body = new THREE.Mesh(new THREE.ConeGeometry(2.5, 6, 16), new THREE.MeshStandardMaterial({ color: 0xe05555 }));
+  body.position.set(0, 3, 0);
+  const trail = trailLine(0xff8080);  // the target's world-truth track: shown once it has moved
+  item.add(body);
+  item.userData = { body, trail };
+  scene.add(trail);
+  return item;
 }
 
 function makeUav(i) {
@@ -172,9 +179,11 @@ function drawWorld(world) {
   });
   syncCount(targetGroup, world.targets.length, makeTarget);
   world.targets.forEach((t, k) => {
-    const mesh = targetGroup.children[k];
-    mesh.position.copy(ned(t.pos_ned_m)).add(new THREE.Vector3(0, 3, 0));
-    mesh.material.color.setHex(t.found ? 0x4cd964 : 0xe05555);
+    const item = targetGroup.children[k];
+    const p = ned(t.pos_ned_m);
+    item.position.copy(p);
+    item.userData.body.material.color.setHex(t.found ? 0x4cd964 : 0xe05555);
+    pushTrail(item.userData.trail, p);  // its world-truth track (a static target's stays one point: nothing drawn)
   });
   const byIndex = [...world.vehicles].sort((a, b) => a.uav - b.uav);
   syncCount(uavGroup, byIndex.length, makeUav);
@@ -340,6 +349,11 @@ function frame(nowMs) {
   }
   requestAnimationFrame(frame);
 }
+
+// What the page draws, for tests and the console: points in each target's track.
+window.swarmsearchView = {
+  targetTrackPoints: () => targetGroup.children.map((item) => item.userData.trail.geometry.drawRange.count),
+};
 
 connect();
 requestAnimationFrame(frame);
