@@ -167,3 +167,20 @@ def test_the_runner_applies_range_and_delay_to_team_messages_over_real_zenoh(com
             np.testing.assert_allclose(peer.pos_ned_m, _ned(where[2]), atol=1e-6)
         else:
             assert runner.intake.counts[OUT_OF_RANGE] == 0
+
+
+def test_the_agent_log_says_which_comm_model_is_in_force_at_start(tmp_path) -> None:
+    from sitl_bridge.agent.eventlog import read_events
+
+    scenario = load_scenario("attrition")
+    for mode in ("scenario", "off"):
+        events = EventLog(tmp_path / f"{mode}.jsonl")
+        runner = AgentRunner(scenario, LaneSweepPolicy(scenario, 0), link=None, bus=None,  # type: ignore[arg-type]
+                             tracker=make_tracker("cv", tracker_config_for(scenario)),
+                             options=AgentOptions(uav=0, comm_model=mode, comm_seed=2), clock=SwarmClock(),
+                             events=events)
+        runner._log_comm_start()
+        events.close()
+        record, = [r for r in read_events(tmp_path / f"{mode}.jsonl") if r["kind"] == "comm"]
+        assert (record["event"], record["model"], record["seed"]) == ("start", mode, 2)
+        assert record["range"] == (15.0 if mode == "scenario" else None)

@@ -49,3 +49,18 @@ def test_agent_argv_parses_back_to_what_was_asked() -> None:
     assert args.sampled and args.sample_seed == 7 and args.dry_run and args.log == "out/agent2.jsonl"
     assert args.max_speed == 3.0  # extra arguments go last, as given
     assert (args.zenoh_connect, args.zenoh_multicast_scouting) == ([HUB], False)
+
+
+def test_the_comm_model_and_its_seed_reach_the_agent_from_the_swarm(tmp_path: Path) -> None:
+    from sitl_bridge.commands.agent import agent_config_from_args
+    from sitl_bridge.swarm.launcher import SwarmConfig, _agent_argv
+
+    argv = agent_argv(uav=1, scenario="attrition", comm_model="off", comm_seed=4)
+    flight = agent_config_from_args(build_parser().parse_args(argv)).flight
+    assert (flight.comm_model, flight.comm_seed) == ("off", 4)
+    defaults = agent_config_from_args(build_parser().parse_args(["agent", "--uav", "1"])).flight
+    assert (defaults.comm_model, defaults.comm_seed) == ("scenario", 0)
+    launched = _agent_argv(SwarmConfig(scenario="attrition", seed=9, policy="bayes-search"), 3, "bayes-search", 14543,
+                           "s", 0.0, HUB, tmp_path)
+    args = build_parser().parse_args(launched[launched.index("agent"):])
+    assert (args.comm_model, args.comm_seed, args.policy) == ("scenario", 9, "bayes-search")
