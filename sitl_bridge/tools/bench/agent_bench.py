@@ -37,7 +37,13 @@ sim-to-SITL gap over seeded full-team missions.
 examples:
   swarmsearch bench agent --json                          # 60 s stream, 50 tracking runs
   swarmsearch bench agent --seconds 300 --json            # the 5-minute setpoint-stream figure
-  swarmsearch bench agent --gap-runs 20 --speed 4 --json  # sim-to-SITL gap over 20 missions"""
+  swarmsearch bench agent --gap-runs 20 --speed 4 --json  # sim-to-SITL gap over 20 missions
+  swarmsearch bench agent --scenario moving-targets --policy bayes-search --tracking-runs 0 --json
+                                                          # a scripted baseline against its decision budget
+
+The stream's decision latency is set against the budget, one decision period (the scenario's
+step_s at speed 1: decision_budget_ms); a decision over it is refused and held
+(policy_refusals)."""
 
 log = logging.getLogger(__name__)
 SETPOINT_MSGID = 84  # SET_POSITION_TARGET_LOCAL_NED
@@ -45,7 +51,9 @@ SETPOINT_MSGID = 84  # SET_POSITION_TARGET_LOCAL_NED
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="scenario with a shipped policy (default paper)")
-    parser.add_argument("--policy", default=None, help="policy name or path (default: the scenario's name)")
+    parser.add_argument("--policy", default=None,
+                        help="policy name or path, or a scripted baseline (lawnmower, bayes-search, greedy-frontier) "
+                        "(default: the scenario's name)")
     parser.add_argument("--seconds", type=float, default=60.0, help="search seconds of the stream run (default 60)")
     parser.add_argument("--tracking-runs", type=int, default=50, help="seeded tracker runs (default 50; 0 skips)")
     parser.add_argument("--gap-runs", type=int, default=0, help="seeded full-team missions for the gap (default 0)")
@@ -69,6 +77,7 @@ def setpoint_stream(tlog_path: Path, sysid: int) -> dict[str, float]:
 
 
 def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    from sim.scenario import load_scenario
     from sitl_bridge.agent.eventlog import read_events
     from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
 
@@ -80,17 +89,27 @@ def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     return {"latency_ms_p50": summary["latency_ms_p50"], "latency_ms_p99": summary["latency_ms_p99"],
             "rss_mb": summary["rss_peak_mb"], "torch_imported": summary["torch_imported"],
             "decisions": summary["steps"], "watchdog_stops": summary.get("watchdog_stops", 0),
+            "policy_refusals": summary.get("policy_refusals", 0),
+            "decision_budget_ms": load_scenario(args.scenario).space.step_s * 1e3,  # speed 1
             **setpoint_stream(out / "tlogs" / "vehicle1.tlog", 1)}
 
 
 def _env_steps_to_find_all(scenario_name: str, policy: str | None, episodes: int) -> float:
+    from policy.baselines.base import Controller
+    from policy.baselines.registry import get_baseline
     from policy.evaluate import evaluate
     from policy.policy_controller import RuntimeController
     from sim.scenario import load_scenario
+    from sitl_bridge.agent.baseline_policy import is_agent_baseline
 
     scenario = load_scenario(scenario_name)
-    result = evaluate(scenario, lambda: RuntimeController.from_file(policy or scenario.name, scenario),
-                      episodes=episodes, seed=0)
+
+    def controller() -> Controller:
+        if is_agent_baseline(policy):  # the same baseline in the environment
+            return get_baseline(str(policy), scenario, 0)
+        return RuntimeController.from_file(policy or scenario.name, scenario)
+
+    result = evaluate(scenario, controller, episodes=episodes, seed=0)
     return float(result.summary["mean_steps_to_find_all"]) * scenario.space.step_s
 
 
