@@ -24,6 +24,7 @@ examples:
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
   swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
   swarmsearch swarm --scenario large --speed 1 --out runs/large8
+  swarmsearch swarm --scenario moving-targets --speed 2 --policy bayes-search   # a scripted baseline
   swarmsearch swarm --scenario paper --speed 4 --autopilot ardupilot --backend pymavlink   # ArduCopter swarm"""
 
 log = logging.getLogger(__name__)
@@ -34,7 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
     parser.add_argument("--policy", default=None,
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
-                        "(default: the scenario's)")
+                        "(default: the scenario's), or a scripted baseline the agents fly: lawnmower, bayes-search "
+                        "or greedy-frontier (see swarmsearch agent --help)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
@@ -57,6 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "seeded from --seed and their UAV index (default: the policy's recommended mode)")
     parser.add_argument("--greedy", action="store_true",
                         help="agents take the policy's most probable action, whatever mode it recommends")
+    parser.add_argument("--comm-model", choices=("scenario", "off"), default=None,
+                        help="the agents' --comm-model: 'scenario' (their default) passes peers' team messages "
+                        "through the scenario's [comm] radio, 'off' takes them as zenoh delivers them; the "
+                        "losses are seeded from --seed")
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
     parser.add_argument("--web", action="store_true",
                         help="also serve the live 3D page (swarmsearch web) on loopback and print its address")
@@ -81,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
                          timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
-                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None)
+                         sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None,
+                         comm_model=args.comm_model)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

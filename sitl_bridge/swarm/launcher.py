@@ -80,6 +80,8 @@ class SwarmConfig:
     #: the live browser page (sitl_bridge.web): None for none, else its TCP port on web_host (0: a free one)
     web_port: int | None = None
     web_host: str = "127.0.0.1"
+    #: the agents' ``--comm-model`` (None: theirs, ``scenario``); their ``--comm-seed`` is ``seed``
+    comm_model: str | None = None
 
 
 @dataclass
@@ -99,12 +101,12 @@ def default_timeout_s(scenario: Scenario, speed: float) -> float:
 
 def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     """Resolve and load the policy here, so a wrong one fails before anything starts;
-    returns its path (the agents load the same file), or the name of the deployed lawnmower."""
+    returns its path (the agents load the same file), or the name of a scripted baseline."""
     from policy.runtime.artifact import resolve_policy_path
     from policy.runtime.loading import load_deployable_policy, policy_kind
-    from sitl_bridge.agent.sweep_policy import is_sweep_policy
+    from sitl_bridge.agent.baseline_policy import is_agent_baseline
 
-    if is_sweep_policy(config.policy):
+    if is_agent_baseline(config.policy):
         return str(config.policy)
     spec = config.policy or scenario.name
     kind = policy_kind(spec)
@@ -145,7 +147,7 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
-        sample_seed=config.seed if config.sampled else None,
+        sample_seed=config.seed if config.sampled else None, comm_model=config.comm_model, comm_seed=config.seed,
         extra=(*_mode_args(config), *config.agent_extra_args)),
         verbose=config.agent_verbose)
 
