@@ -10,7 +10,7 @@ Exported ONNX models and ``python:package.module:factory`` policies are loaded b
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from policy.baselines import BASELINE_NAMES, Controller, get_baseline
@@ -27,26 +27,30 @@ def _shipped_policy_names() -> list[str]:
 
 
 def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
-                       mode: str = "greedy") -> Callable[[], Controller]:
+                       mode: str = "greedy", contract_fields: Mapping[str, str] | None = None
+                       ) -> Callable[[], Controller]:
     """A zero-argument factory of fresh controllers for ``name_or_path``.
 
     Baseline names (:data:`~policy.baselines.BASELINE_NAMES`) come first; then ``*.onnx`` models
     and ``python:...`` policies (checked against the scenario, as the agent checks them); otherwise
     a shipped policy name or a path to a ``.npz`` policy file, loaded once here (so a bad file fails before
     any episode runs) and checked against ``scenario``. ``mode``: greedy (most probable action)
-    or sampled (seeded). Raises ValueError naming the baselines and shipped policies for an
-    unknown name.
+    or sampled (seeded). ``contract_fields``: the contract of an ``.onnx`` model without this
+    project's metadata (``--policy-meta``; refused for any other kind). Raises ValueError naming
+    the baselines and shipped policies for an unknown name.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got '{mode}'")
     if name_or_path in BASELINE_NAMES:
+        if contract_fields:
+            raise ValueError(f"--policy-meta applies to .onnx models only, not to the baseline {name_or_path!r}")
         return lambda: get_baseline(name_or_path, scenario, seed)
     from policy.runtime.loading import load_deployable_policy, policy_kind
 
-    if policy_kind(name_or_path) != "npz":
+    if policy_kind(name_or_path) != "npz" or contract_fields:
         from policy.deployable_controller import DeployableController
 
-        deployable = load_deployable_policy(name_or_path, scenario)
+        deployable = load_deployable_policy(name_or_path, scenario, contract_fields)
         return lambda: DeployableController(deployable, greedy=mode == "greedy", seed=seed)
     path = Path(name_or_path)
     shipped = _shipped_policy_names()

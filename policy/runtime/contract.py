@@ -20,11 +20,13 @@ One decision of one UAV::
 - ``greedy``: the most probable action (or the mean); ``False`` samples with ``rng``.
 
 The metadata (:class:`PolicyContract`) is what a foreign policy must carry (ONNX
-``metadata_props``, a Python policy's ``contract`` attribute) or be given on the command line.
+``metadata_props``, a Python policy's ``contract`` attribute) or be given on the command line
+(``--policy-meta obs_dim=105,...``: :func:`parse_contract_fields`, fields :data:`CONTRACT_FIELDS`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -34,8 +36,77 @@ import numpy as np
 DEPLOY_MODES = ("greedy", "sampled")
 
 
+#: The contract's fields as ``--policy-meta`` takes them, with what each value may be.
+CONTRACT_FIELDS: dict[str, str] = {
+    "layout_version": "integer: the observation layout it reads (sim.observation.OBS_LAYOUT_VERSION)",
+    "obs_dim": "integer: values per observation",
+    "action_set": "name: the action set it acts in (sim.actions, the scenario's uav.action_set)",
+    "n_actions": "integer, or none for continuous velocities",
+    "n_agents": "integer, or any (the default): the team size it was built for",
+    "state_dim": "integer (default 0): length of its recurrent state",
+    "recommended_mode": "greedy (the default) or sampled",
+}
+#: The fields without a default: a model must carry them or be given them.
+REQUIRED_FIELDS = ("layout_version", "obs_dim", "action_set", "n_actions")
+METADATA_PREFIX = "swarmsearch."
+
+
 class PolicyContractError(ValueError):
     """A policy does not fit the scenario or breaks the contract; the message names what differs."""
+
+
+class MissingContractKeyError(PolicyContractError):
+    """A required contract key is in neither the model's metadata nor the command line (``key``:
+    the field name, without the ``swarmsearch.`` prefix)."""
+
+    def __init__(self, message: str, key: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def parse_contract_fields(texts: Iterable[str], flag: str = "--policy-meta") -> dict[str, str]:
+    """``--policy-meta`` values (``KEY=VALUE[,KEY=VALUE...]``, the option repeatable) as contract
+    metadata (``{"swarmsearch.obs_dim": "105", ...}``, the form :meth:`PolicyContract.from_metadata`
+    reads). Each key must be one of :data:`CONTRACT_FIELDS` and given once; each value is checked
+    here, so a bad one is a :class:`PolicyContractError` naming ``flag`` and the field.
+    ``n_actions=none`` (continuous) and ``n_agents=any`` are written as empty values."""
+    out: dict[str, str] = {}
+    for text in texts:
+        for item in (part.strip() for part in text.split(",")):
+            if not item:
+                continue
+            key, sep, value = (part.strip() for part in item.partition("="))
+            if not sep:
+                raise PolicyContractError(f"{flag} {item!r}: expected KEY=VALUE (keys: {', '.join(CONTRACT_FIELDS)})")
+            if key not in CONTRACT_FIELDS:
+                raise PolicyContractError(f"{flag}: unknown field {key!r} (fields: {', '.join(CONTRACT_FIELDS)})")
+            if METADATA_PREFIX + key in out:
+                raise PolicyContractError(f"{flag}: field {key!r} given twice")
+            out[METADATA_PREFIX + key] = _checked_field_value(flag, key, value)
+    return out
+
+
+def _checked_field_value(flag: str, key: str, value: str) -> str:
+    """One ``--policy-meta`` value in metadata form; PolicyContractError naming the field."""
+    def bad(expected: str) -> PolicyContractError:
+        return PolicyContractError(f"{flag}: {key} must be {expected}, got {value!r}")
+
+    if key in ("n_actions", "n_agents") and value.lower() in ({"none", "continuous"} if key == "n_actions"
+                                                             else {"any"}):
+        return ""
+    if key in ("layout_version", "obs_dim", "n_actions", "n_agents", "state_dim"):
+        try:
+            number = int(value)
+        except ValueError:
+            raise bad("an integer" + {"n_actions": " or none", "n_agents": " or any"}.get(key, "")) from None
+        if number < (0 if key == "state_dim" else 1):
+            raise bad(">= 0" if key == "state_dim" else ">= 1")
+        return str(number)
+    if key == "recommended_mode" and value not in DEPLOY_MODES:
+        raise bad(" or ".join(DEPLOY_MODES))
+    if not value:
+        raise bad("a name")
+    return value
 
 
 @dataclass(frozen=True)
@@ -97,10 +168,10 @@ class PolicyContract:
     def from_metadata(cls, props: dict[str, str], *, what: str = "policy") -> PolicyContract:
         """Inverse of :meth:`as_metadata`; a missing or malformed key is a :class:`PolicyContractError`."""
         def get(key: str, *, required: bool = True, default: str = "") -> str:
-            full = f"swarmsearch.{key}"
+            full = f"{METADATA_PREFIX}{key}"
             if full not in props:
                 if required:
-                    raise PolicyContractError(f"{what}: metadata key {full!r} is missing")
+                    raise MissingContractKeyError(f"{what}: metadata key {full!r} is missing", key)
                 return default
             return props[full]
 

@@ -15,16 +15,28 @@ checked against the scenario (observation layout and size, action set and size, 
 a mismatch raises :class:`~policy.runtime.contract.PolicyContractError` (or the artifact's
 :class:`~policy.runtime.artifact.ArtifactError`), both ``ValueError``, before anything is armed.
 To add a fourth way in, add a branch to :func:`load_deployable_policy`.
+
+An ``.onnx`` model exported by another trainer, without this project's metadata, is given its
+contract by ``contract_fields`` (the command line's ``--policy-meta KEY=VALUE,...``:
+:func:`~policy.runtime.contract.parse_contract_fields`); a missing key's error says which
+values the scenario needs (:func:`contract_hint`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from policy.runtime.contract import DeployablePolicy, PolicyContract, PolicyContractError
+from policy.runtime.contract import (
+    REQUIRED_FIELDS,
+    DeployablePolicy,
+    MissingContractKeyError,
+    PolicyContract,
+    PolicyContractError,
+)
 from policy.runtime.python_policy import PREFIX as PYTHON_PREFIX
 from sim.actions import action_set_for
 from sim.observation import OBS_LAYOUT_VERSION, observation_layout
@@ -53,6 +65,14 @@ def scenario_contract(scenario: Scenario, source: str = "python") -> PolicyContr
     action_set = action_set_for(scenario.uav.action_set)
     return PolicyContract(layout_version=OBS_LAYOUT_VERSION, obs_dim=observation_layout(scenario).dim,
                           action_set=action_set.name, n_actions=action_set.n, source=source)
+
+
+def contract_hint(scenario: Scenario) -> str:
+    """The ``--policy-meta`` value of the required fields that ``scenario`` needs, e.g.
+    ``layout_version=3,obs_dim=105,action_set=paper5,n_actions=5``."""
+    contract = scenario_contract(scenario)
+    values = {key: getattr(contract, key) for key in REQUIRED_FIELDS}
+    return ",".join(f"{key}={'none' if value is None else value}" for key, value in values.items())
 
 
 class MemorylessAdapter:
@@ -87,11 +107,15 @@ def as_deployable(policy: Any, scenario: Scenario) -> DeployablePolicy:
                     "act(obs, state, *, agent_index, greedy, rng))")
 
 
-def load_deployable_policy(spec: str, scenario: Scenario) -> DeployablePolicy:
+def load_deployable_policy(spec: str, scenario: Scenario,
+                           contract_fields: Mapping[str, str] | None = None) -> DeployablePolicy:
     """Load ``spec`` (module docstring) and check it against ``scenario``; raises ValueError
     (PolicyContractError or ArtifactError) with one line naming what differs, OSError for an
-    unreadable file."""
+    unreadable file. ``contract_fields`` (``--policy-meta``) applies to ``.onnx`` models only."""
     kind = policy_kind(spec)
+    if contract_fields and kind != "onnx":
+        raise PolicyContractError(f"--policy-meta applies to .onnx models only; {spec!r} is a {kind} policy, "
+                                  "which declares its own contract")
     if kind == "python":
         from policy.runtime.python_policy import load_python_policy
 
@@ -101,7 +125,12 @@ def load_deployable_policy(spec: str, scenario: Scenario) -> DeployablePolicy:
 
         if not Path(spec).is_file():
             raise PolicyContractError(f"{spec}: no such ONNX model file")
-        policy = OnnxPolicy(spec)
+        try:
+            policy = OnnxPolicy(spec, contract_fields)
+        except MissingContractKeyError as exc:
+            raise PolicyContractError(
+                f"{exc}; give a model without swarmsearch metadata its contract with --policy-meta "
+                f"(scenario '{scenario.name}' needs {contract_hint(scenario)})") from None
     else:
         from policy.runtime.numpy_runtime import NumpyPolicy, PolicyRuntime
 

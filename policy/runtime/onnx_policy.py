@@ -12,7 +12,9 @@ exported from any other trainer must offer)::
              log_std      float32 (N, 3)           optional, continuous only: for sampled actions
 
 and the :class:`~policy.runtime.contract.PolicyContract` in the model's ``metadata_props``
-(``swarmsearch.obs_dim``, ...: :meth:`PolicyContract.as_metadata`). The batch dimension N may
+(``swarmsearch.obs_dim``, ...: :meth:`PolicyContract.as_metadata`), or given from outside for a
+model exported elsewhere (``contract_fields``: the command line's ``--policy-meta``, which
+takes the place of the model's own keys where both have one). The batch dimension N may
 be symbolic or 1. The session runs with one intra-op and one inter-op thread: agents are many
 small processes on few cores. Actions are chosen here from ``logits`` exactly as the numpy
 runtime chooses them (argmax, or the inverse CDF of the softmax at one uniform draw).
@@ -21,6 +23,7 @@ runtime chooses them (argmax, or the inverse CDF of the softmax at one uniform d
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -130,9 +133,11 @@ class OnnxPolicy:
     Raises :class:`PolicyContractError` (one line naming what differs) for a file that is not
     ONNX, a missing or malformed metadata key, or inputs/outputs that do not match the
     contract; :meth:`act` raises :class:`PolicyRuntimeError` on NaN or infinite outputs.
+    ``contract_fields``: contract metadata from outside the model
+    (:func:`~policy.runtime.contract.parse_contract_fields`), over the model's own.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, contract_fields: Mapping[str, str] | None = None) -> None:
         ort = _import_onnxruntime()
         self.path = Path(path)
         what = str(self.path)
@@ -143,7 +148,11 @@ class OnnxPolicy:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise PolicyContractError(f"{what}: not a loadable ONNX model ({first[:200]})") from None
         props = dict(self.session.get_modelmeta().custom_metadata_map)
-        self.contract = PolicyContract.from_metadata(props, what=what)
+        for key, value in (contract_fields or {}).items():
+            if key in props and props[key] != value:
+                log.warning("%s: --policy-meta %s=%s replaces the model's own %r", what,
+                            key.removeprefix("swarmsearch."), value, props[key])
+        self.contract = PolicyContract.from_metadata({**props, **(contract_fields or {})}, what=what)
         check_session_io(self.session, self.contract, what)
         names = {arg.name for arg in self.session.get_inputs()}
         self._takes_agent = INPUT_AGENT in names

@@ -130,7 +130,9 @@ class AgentConfig:
     """Everything one agent process needs (see the module docstring for who takes what).
 
     scenario: a shipped scenario name or a .toml path (``--scenario``); policy: a shipped
-    policy name or .npz path (``--policy``; None: the scenario's name); zenoh_config: a ready
+    policy name or .npz path (``--policy``; None: the scenario's name); policy_meta: contract
+    metadata for an .onnx model (``--policy-meta``, as (key, value) pairs of
+    :func:`policy.runtime.contract.parse_contract_fields`); zenoh_config: a ready
     ``zenoh.Config``, described for error messages by ``zenoh_origin``; log_path: the
     JSON-lines event log (``--log``; None: none).
     """
@@ -139,6 +141,7 @@ class AgentConfig:
     flight: AgentOptions
     link: LinkSettings
     policy: str | None = None
+    policy_meta: tuple[tuple[str, str], ...] = ()
     hil: HilSettings = field(default_factory=HilSettings)
     clock: ClockSettings = field(default_factory=ClockSettings)
     zenoh_config: Any = None

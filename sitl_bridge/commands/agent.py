@@ -28,6 +28,8 @@ tcp://192.168.1.10:5760, udpout://10.0.0.2:14550).
 examples:
   swarmsearch agent --uav 0 --scenario paper --policy paper
   swarmsearch agent --uav 0 --scenario paper --policy paper.onnx        # swarmsearch export, or any trainer
+  swarmsearch agent --uav 0 --scenario paper --policy theirs.onnx \
+      --policy-meta layout_version=3,obs_dim=105,action_set=paper5,n_actions=5   # a model without our metadata
   swarmsearch agent --uav 0 --scenario paper --policy python:my_pkg.policies:make_policy
   swarmsearch agent --uav 2 --scenario paper --policy paper --backend pymavlink --signing-key swarm.key
   swarmsearch agent --uav 0 --scenario paper --policy paper --connect serial:///dev/ttyACM0:921600 --dry-run"""
@@ -36,6 +38,7 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.policy_options import add_policy_meta_argument
     from sitl_bridge.commands.zenoh_options import add_zenoh_arguments
     from sitl_bridge.links.factory import BACKENDS, DEFAULT_BACKEND
     from sitl_bridge.tracking.registry import DEFAULT_TRACKER, TRACKERS, describe_tracker
@@ -46,6 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the policy: a shipped name or .npz path, an exported .onnx model (the onnx extra), "
                         "or python:package.module:factory (default: the scenario's name), or 'lawnmower' "
                         "(the baseline's lanes flown through the decision path: any team size)")
+    add_policy_meta_argument(parser)
     parser.add_argument("--connect", default=None, help="autopilot URL (default udpin://0.0.0.0:(14540+I))")
     parser.add_argument("--backend", choices=BACKENDS, default=DEFAULT_BACKEND,
                         help="MAVLink client: mavsdk (PX4, default) or pymavlink (ArduPilot, signing)")
@@ -103,6 +107,7 @@ def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
         HilSettings,
         LinkSettings,
     )
+    from sitl_bridge.commands.policy_options import policy_meta_from_args
     from sitl_bridge.commands.zenoh_options import describe_zenoh_args, zenoh_config_from_args
     from sitl_bridge.mavlink.urls import LinkUrlError, default_url, parse_link_url
 
@@ -114,7 +119,8 @@ def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
     except LinkUrlError as exc:
         raise LinkUrlError(f"--connect: {exc}") from None
     return AgentConfig(
-        scenario=args.scenario, policy=args.policy, flight=flight,
+        scenario=args.scenario, policy=args.policy, policy_meta=tuple(policy_meta_from_args(args).items()),
+        flight=flight,
         link=LinkSettings(url=url, backend=args.backend,
                           signing_key_file=Path(args.signing_key) if args.signing_key else None),
         hil=HilSettings(arm=args.arm, real_vehicle=args.real_vehicle, geofence_m=args.geofence_m,
@@ -178,9 +184,11 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
     if not uav < scenario.n_uav:
         raise ValueError(f"--uav {uav}: scenario '{scenario.name}' has UAVs 0..{scenario.n_uav - 1}")
     if is_sweep_policy(config.policy):  # a baseline flown through the decision path (no policy file)
+        if config.policy_meta:
+            raise ValueError(f"--policy-meta applies to .onnx models only, not to --policy {config.policy}")
         policy: Any = LaneSweepPolicy(scenario, uav)
     else:
-        policy = load_deployable_policy(config.policy or scenario.name, scenario)
+        policy = load_deployable_policy(config.policy or scenario.name, scenario, dict(config.policy_meta))
     if mode_from_policy:
         config = with_policy_mode(config, policy)
     hil.check_arm_consent(config.link.url, arm=config.hil.arm, dry_run=config.flight.dry_run,

@@ -13,9 +13,10 @@ DESCRIPTION = """Evaluate one or more policies on the same seeded episodes of a 
 (one row per policy) or, with --json, one JSON object.
 
 A policy is a baseline (random, lawnmower, greedy-frontier, bayes-search), a shipped trained policy
-name, or a path to a .npz policy file; without --policy every baseline runs. Episodes are paired:
-with the same --seed and --n-envs every policy meets the same worlds (layouts, moving obstacles and
-moving targets), so rows compare like with like.
+name, a path to a .npz policy file, an .onnx model (--policy-meta gives the contract of one exported
+without swarmsearch metadata) or python:package.module:factory; without --policy every baseline
+runs. Episodes are paired: with the same --seed and --n-envs every policy meets the same worlds
+(layouts, moving obstacles and moving targets), so rows compare like with like.
 
 JSON shape: with one policy, the summary keys at top level (success_rate, success_ci95 [low, high],
 mean_steps_to_find_all, p95_steps_to_find_all, collisions_per_episode, coverage, ...) plus scenario,
@@ -28,7 +29,9 @@ examples:
   swarmsearch eval --scenario paper --policy random --policy greedy-frontier --policy lawnmower \\
       --episodes 200 --seed 0 --json
   swarmsearch eval --scenario large --policy lawnmower --policy bayes-search --episodes 200 --seed 0
-  swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv"""
+  swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv
+  swarmsearch eval --scenario paper --policy theirs.onnx --episodes 100 \
+      --policy-meta layout_version=3,obs_dim=105,action_set=paper5,n_actions=5   # a model without our metadata"""
 
 log = logging.getLogger(__name__)
 
@@ -48,11 +51,14 @@ TABLE_COLUMNS = (
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.policy_options import add_policy_meta_argument
+
     parser.add_argument("--scenario", required=True, help="a shipped scenario name or a path to a .toml file")
     parser.add_argument("--policy", action="append", dest="policies", metavar="NAME_OR_PATH",
                         help="a baseline, a shipped policy name, a .npz file, an .onnx model or "
                         "python:package.module:factory; repeat to compare "
                         "(default: every baseline)")
+    add_policy_meta_argument(parser)
     parser.add_argument("--episodes", type=int, default=100, help="episodes per policy (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (default 0)")
     parser.add_argument("--n-envs", type=int, default=64, help="worlds stepped together (default 64); "
@@ -105,7 +111,9 @@ def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
     from policy.controllers import resolve_controller
     from policy.evaluate import evaluate, write_episodes_csv
+    from policy.runtime.loading import policy_kind
     from sim.scenario import load_scenario
+    from sitl_bridge.commands.policy_options import policy_meta_from_args
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
@@ -114,8 +122,13 @@ def run(args: argparse.Namespace) -> int:
     names = args.policies or list(BASELINE_NAMES)
     if len(set(names)) != len(names):
         raise ValueError(f"--policy given twice: {names}")
+    meta = policy_meta_from_args(args)
+    onnx_names = [name for name in names if policy_kind(name) == "onnx"]
+    if meta and not onnx_names:
+        raise ValueError(f"--policy-meta applies to .onnx models only, and no --policy is one ({names})")
     scenario = load_scenario(args.scenario)
-    factories = [(name, resolve_controller(name, scenario, args.seed, args.mode)) for name in names]
+    factories = [(name, resolve_controller(name, scenario, args.seed, args.mode,
+                                           meta if name in onnx_names else None)) for name in names]
     results = [evaluate(scenario, factory, args.episodes, args.seed, n_envs=args.n_envs, policy_name=name,
                         progress=Progress(f"eval {name} on {scenario.name}"))
                for name, factory in factories]

@@ -30,11 +30,14 @@ log = logging.getLogger(__name__)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from sitl_bridge.commands.policy_options import add_policy_meta_argument
+
     parser.add_argument("--scenario", default="paper", help="shipped scenario name or .toml path (default paper)")
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
     parser.add_argument("--policy", default=None,
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
                         "(default: the scenario's)")
+    add_policy_meta_argument(parser)
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
@@ -73,10 +76,12 @@ def _hz(value: float | None) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sitl_bridge.commands.policy_options import policy_meta_from_args
     from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
 
     out = args.out or Path("runs") / f"swarm-{Path(args.scenario).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-    config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy, speed=args.speed,
+    config = SwarmConfig(scenario=args.scenario, vehicles=args.vehicles, policy=args.policy,
+                         policy_meta=tuple(policy_meta_from_args(args).items()), speed=args.speed,
                          out_dir=out, seed=args.seed, backend=args.backend, autopilot=args.autopilot,
                          timeout_s=args.timeout_s,
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,

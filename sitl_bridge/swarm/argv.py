@@ -9,7 +9,7 @@ interpreter. A value left None (or False) leaves its flag out: the command's def
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,3 +86,14 @@ def agent_argv(*, uav: int, scenario: str, policy: str | None = None, connect: s
         ("--on-complete", on_complete), ("--max-mission-s", max_mission_s), ("--log", log),
         ("--sampled", sample_seed is not None), ("--sample-seed", sample_seed), ("--dry-run", dry_run)]),
         *(zenoh.argv() if zenoh else ()), *extra]
+
+
+def policy_meta_args(fields: Mapping[str, str]) -> list[str]:
+    """Contract metadata (:func:`policy.runtime.contract.parse_contract_fields`'s form) as the
+    agent's ``--policy-meta KEY=VALUE,...`` arguments; [] when empty. Empty values (continuous
+    ``n_actions``, any-team ``n_agents``) are written as ``none`` and ``any``, which parse back."""
+    if not fields:
+        return []
+    items = [f"{key.removeprefix('swarmsearch.')}={value or ('none' if key.endswith('n_actions') else 'any')}"
+             for key, value in fields.items()]
+    return ["--policy-meta", ",".join(items)]

@@ -34,7 +34,7 @@ from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.swarm import report as rep
-from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, sitl_argv
+from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, policy_meta_args, sitl_argv
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
 from sitl_bridge.swarm.preflight import check_open_files, check_team_size
@@ -61,6 +61,8 @@ class SwarmConfig:
     scenario: str = "paper"
     vehicles: int | None = None
     policy: str | None = None
+    #: contract metadata of an .onnx model without swarmsearch metadata (--policy-meta), (key, value) pairs
+    policy_meta: tuple[tuple[str, str], ...] = ()
     speed: float = 1.0
     out_dir: Path = Path("runs/swarm")
     seed: int = 0
@@ -105,6 +107,8 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     from sitl_bridge.agent.sweep_policy import is_sweep_policy
 
     if is_sweep_policy(config.policy):
+        if config.policy_meta:
+            raise ValueError(f"--policy-meta applies to .onnx models only, not to --policy {config.policy}")
         return str(config.policy)
     spec = config.policy or scenario.name
     kind = policy_kind(spec)
@@ -112,7 +116,7 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
         spec = str(resolve_policy_path(spec))
     elif kind == "onnx":
         spec = str(Path(spec).resolve())
-    load_deployable_policy(spec, scenario)  # .npz, .onnx or python:...: the agents load the same
+    load_deployable_policy(spec, scenario, dict(config.policy_meta))  # the agents load the same
     return spec
 
 
@@ -146,7 +150,7 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
         sample_seed=config.seed if config.sampled else None,
-        extra=(*_mode_args(config), *config.agent_extra_args)),
+        extra=(*_mode_args(config), *policy_meta_args(dict(config.policy_meta)), *config.agent_extra_args)),
         verbose=config.agent_verbose)
 
 
