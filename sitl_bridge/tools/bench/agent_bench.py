@@ -6,9 +6,14 @@ Three parts, each a real run (no mocks):
    UAV 0 (through :func:`sitl_bridge.swarm.launcher.run_swarm`), flown in real time for
    ``--seconds`` of search. UAV 0 alone cannot find the whole team's targets, so it searches
    until the limit. From the agent's summary record: decision latency (radar and team input to
-   setpoint out) p50/p99, peak resident memory, whether torch was imported. From the vehicle's
-   tlog: the rate of SET_POSITION_TARGET_LOCAL_NED arriving at the vehicle and the longest gap
-   between two of them while the agent commanded.
+   setpoint out) p50/p99, peak resident memory (``rss_mb``, the agent's own ``ru_maxrss``),
+   whether torch was imported. The bench also samples the agent process from outside once a
+   second (psutil): its peak RSS, USS (pages no other process maps) and PSS (shared pages
+   divided among the processes mapping them), so a swarm's memory on one machine can be
+   added up. From the vehicle's tlog: the rate of SET_POSITION_TARGET_LOCAL_NED arriving at
+   the vehicle and the longest gap between two of them while the agent commanded.
+   ``memory_breakdown``: the agent's parts loaded one after another in a fresh interpreter
+   (:mod:`sitl_bridge.tools.bench.agent_memory`), where the memory goes.
 2. **Tracking** (``--tracking-runs``): RMSE and NEES of the obstacle tracker on the scenario's
    moving obstacle (:func:`sitl_bridge.tools.bench.tracking_bench.tracking_bench`).
 3. **Sim-to-SITL gap** (``--gap-runs N``, off by default: minutes): N seeded missions of the
@@ -24,6 +29,7 @@ import json
 import logging
 import sys
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +42,7 @@ sim-to-SITL gap over seeded full-team missions.
 
 examples:
   swarmsearch bench agent --json                          # 60 s stream, 50 tracking runs
+  swarmsearch bench agent --policy paper.onnx --seconds 20 --tracking-runs 0 --json   # an ONNX agent's memory
   swarmsearch bench agent --seconds 300 --json            # the 5-minute setpoint-stream figure
   swarmsearch bench agent --gap-runs 20 --speed 4 --json  # sim-to-SITL gap over 20 missions"""
 
@@ -45,7 +52,10 @@ SETPOINT_MSGID = 84  # SET_POSITION_TARGET_LOCAL_NED
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="scenario with a shipped policy (default paper)")
-    parser.add_argument("--policy", default=None, help="policy name or path (default: the scenario's name)")
+    parser.add_argument("--policy", default=None,
+                        help="policy name, .npz or .onnx path (default: the scenario's name)")
+    parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
+                        help="the agent's MAVLink backend (default mavsdk)")
     parser.add_argument("--seconds", type=float, default=60.0, help="search seconds of the stream run (default 60)")
     parser.add_argument("--tracking-runs", type=int, default=50, help="seeded tracker runs (default 50; 0 skips)")
     parser.add_argument("--gap-runs", type=int, default=0, help="seeded full-team missions for the gap (default 0)")
@@ -68,17 +78,55 @@ def setpoint_stream(tlog_path: Path, sysid: int) -> dict[str, float]:
             "setpoints": int(times.size), "stream_s": span}
 
 
+class AgentMemorySampler:
+    """Peak RSS, USS and PSS (MB) of this process's child agent processes (``swarmsearch agent``),
+    sampled once every ``period_s`` by a background thread while the context is open."""
+
+    def __init__(self, period_s: float = 1.0) -> None:
+        self.period_s = period_s
+        self.peak_mb = {"rss": 0.0, "uss": 0.0, "pss": 0.0}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="agent-memory", daemon=True)
+
+    def __enter__(self) -> AgentMemorySampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10.0)
+
+    def _loop(self) -> None:
+        import psutil
+
+        me = psutil.Process()
+        while not self._stop.wait(self.period_s):
+            for child in me.children(recursive=True):
+                try:
+                    argv = child.cmdline()
+                    if "agent" not in argv or "--uav" not in argv:
+                        continue
+                    info = child.memory_full_info()
+                except psutil.Error:  # ended between the listing and the read
+                    continue
+                for key in self.peak_mb:
+                    self.peak_mb[key] = max(self.peak_mb[key], getattr(info, key) / 2**20)
+
+
 def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
     from sitl_bridge.agent.eventlog import read_events
     from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
 
     config = SwarmConfig(scenario=args.scenario, vehicles=1, policy=args.policy, speed=1.0, out_dir=out,
-                         plots=False, progress_tty=False, timeout_s=args.seconds + 120.0,
+                         backend=args.backend, plots=False, progress_tty=False, timeout_s=args.seconds + 120.0,
                          agent_extra_args=("--max-mission-s", f"{args.seconds:g}"))
-    run_swarm(config)
+    with AgentMemorySampler() as sampler:
+        run_swarm(config)
     summary = next(r for r in reversed(read_events(out / "agent0.jsonl")) if r.get("kind") == "summary")
     return {"latency_ms_p50": summary["latency_ms_p50"], "latency_ms_p99": summary["latency_ms_p99"],
-            "rss_mb": summary["rss_peak_mb"], "torch_imported": summary["torch_imported"],
+            "rss_mb": summary["rss_peak_mb"], "sampled_peak_rss_mb": round(sampler.peak_mb["rss"], 1),
+            "sampled_peak_uss_mb": round(sampler.peak_mb["uss"], 1),
+            "sampled_peak_pss_mb": round(sampler.peak_mb["pss"], 1), "torch_imported": summary["torch_imported"],
             "decisions": summary["steps"], "watchdog_stops": summary.get("watchdog_stops", 0),
             **setpoint_stream(out / "tlogs" / "vehicle1.tlog", 1)}
 
@@ -116,13 +164,16 @@ def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sitl_bridge.tools.bench.agent_memory import measure_in_subprocess
     from sitl_bridge.tools.bench.tracking_bench import tracking_bench
 
     # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
     with tempfile.TemporaryDirectory(prefix="bench-agent-") as tmp, contextlib.redirect_stdout(sys.stderr):
         out = args.out or Path(tmp)
-        result: dict[str, Any] = {"scenario": args.scenario, "stream_seconds_requested": args.seconds}
+        result: dict[str, Any] = {"scenario": args.scenario, "policy": args.policy, "backend": args.backend,
+                                  "stream_seconds_requested": args.seconds}
         result.update(_stream_run(args, out / "stream"))
+        result["memory_breakdown"] = measure_in_subprocess(args.policy, args.backend, args.scenario)
         if args.tracking_runs > 0:
             result["tracking"] = tracking_bench(args.scenario, n_runs=args.tracking_runs, seed=0)
         if args.gap_runs > 0:

@@ -33,3 +33,20 @@ def test_rate_and_longest_gap_count_only_setpoints_sent_to_the_vehicle(tmp_path:
     assert stream["setpoints"] == 6
     assert abs(stream["setpoint_rate_hz"] - 5 / 0.5) < 1e-6
     assert abs(stream["setpoint_max_gap_ms"] - 300.0) < 1e-3
+
+
+def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_onnx_or_torch(tmp_path: Path) -> None:
+    import pytest
+
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    from sitl_bridge.tools.bench.agent_memory import STAGES, measure_in_subprocess
+    from tests.policy.runtime.onnx_models import linear_model
+
+    npz = measure_in_subprocess("paper", "pymavlink")
+    onnx = measure_in_subprocess(str(linear_model(tmp_path / "m.onnx")), "mavsdk")
+    for result in (npz, onnx):
+        assert [s["stage"] for s in result["stages"]] == list(STAGES)
+        assert all(s["rss_mb"] > 0 for s in result["stages"]) and not result["torch_imported"]
+        assert not result["onnx_imported"], "metadata comes from onnxruntime's get_modelmeta, not the onnx package"
+    assert not npz["onnxruntime_imported"] and onnx["onnxruntime_imported"]
