@@ -12,9 +12,11 @@
 - SET_POSITION_TARGET_LOCAL_NED is obeyed in GUIDED only (``GCS_MAVLINK_Copter::handle_message``:
   "exit if vehicle is not in Guided mode"); elsewhere it is dropped, counted as ``not_guided``.
 - A ground station's HEARTBEAT feeds the GCS failsafe (FS_GCS_ENABLE).
-- DO_SET_MODE / SET_MODE with an unknown mode number: MAV_RESULT_FAILED
-  (``GCS_MAVLINK::_set_mode_common`` returns FAILED when ``AP_Vehicle::set_mode`` refuses), with
-  "Mode change to N failed: unknown mode" as ``Copter::set_mode`` says.
+- DO_SET_MODE / SET_MODE: ``GCS_MAVLINK::_set_mode_common``
+  (:func:`~sitl_bridge.autopilot.set_mode.ardupilot_set_mode`): custom modes only (param1 /
+  ``base_mode`` with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, else DENIED), an unknown mode number
+  FAILED with "Mode change to N failed: unknown mode" as ``Copter::set_mode`` says; SET_MODE is
+  answered with a COMMAND_ACK for command 11 (``GCS_MAVLINK::handle_set_mode``).
 """
 
 from __future__ import annotations
@@ -24,8 +26,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_bridge.autopilot import commands
 from sitl_bridge.autopilot.arducopter import ArduCopterAutopilot
 from sitl_bridge.autopilot.handler import VehicleHandler
-from sitl_bridge.autopilot.mode_wire import mode_from_custom_mode, mode_from_set_mode
 from sitl_bridge.autopilot.modes import FlightMode
+from sitl_bridge.autopilot.set_mode import ardupilot_set_mode
 from sitl_bridge.autopilot.telemetry import HEARTBEAT, StreamSchedule
 from sitl_bridge.mavlink.dialects.ardupilot import DATA_STREAM_MESSAGES
 
@@ -47,12 +49,7 @@ class ArduCopterStreamSchedule(StreamSchedule):
 
 
 def _set_mode(h: VehicleHandler, c: commands.Command, now_s: float) -> int:
-    mode = mode_from_set_mode(c.params[1], c.params[2], h.ap.config.dialect)
-    if mode is None:
-        h.rejects["invalid_value"] += 1
-        h.ap.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {c.params[1]:g} failed: unknown mode")
-        return FAILED
-    return h.ap.set_mode(mode, now_s)
+    return ardupilot_set_mode(h, c.params[0], c.params[1], now_s)
 
 
 #: Commands ArduCopter answers unlike PX4 (the others go to :data:`commands.HANDLERS`).
@@ -92,12 +89,9 @@ class ArduCopterHandler(VehicleHandler):
         if msg.target_system not in (0, self.sysid):
             self.ignored["other_system"] += 1
             return
-        mode = mode_from_custom_mode(msg.custom_mode, self.ap.config.dialect)
-        if mode is None:
-            self.rejects["invalid_value"] += 1
-            self.ap.statustext(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {msg.custom_mode} failed: unknown mode")
-            return
-        self.ap.set_mode(mode, now_s)
+        result = ardupilot_set_mode(self, float(msg.base_mode), float(msg.custom_mode), now_s)
+        self.queue(mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0,
+                                                       msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _setpoint(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if self.ap.state.mode != FlightMode.OFFBOARD:

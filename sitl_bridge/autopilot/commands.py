@@ -2,7 +2,7 @@
 
 Implemented (PX4 semantics): COMPONENT_ARM_DISARM (400, p2 = 21196 forces), NAV_TAKEOFF (22,
 p7 altitude AMSL or NaN), NAV_LAND (21), NAV_RETURN_TO_LAUNCH (20), NAV_LOITER_UNLIM (17,
-Hold), DO_SET_MODE (176), DO_REPOSITION (192), SET_MESSAGE_INTERVAL (511),
+Hold), DO_SET_MODE (176, :mod:`~sitl_bridge.autopilot.set_mode`), DO_REPOSITION (192), SET_MESSAGE_INTERVAL (511),
 GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520),
 PREFLIGHT_REBOOT_SHUTDOWN (246, reboot only), MISSION_START (300), DO_SET_MISSION_CURRENT
 (224). Anything else: MAV_RESULT_UNSUPPORTED.
@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot.mission_flight import current_message
-from sitl_bridge.autopilot.mode_wire import mode_from_set_mode
 from sitl_bridge.autopilot.modes import FlightMode
+from sitl_bridge.autopilot.set_mode import px4_set_mode
 
 if TYPE_CHECKING:
     from sitl_bridge.autopilot.handler import VehicleHandler
@@ -65,14 +65,9 @@ def _takeoff(h: VehicleHandler, c: Command, now_s: float) -> int:
 
 
 def _set_mode(h: VehicleHandler, c: Command, now_s: float) -> int:
-    """DO_SET_MODE: params 2-3 name the mode in the vehicle's dialect. Known gap: PX4 acts only
-    when param1 has MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (``Commander::handle_command``); this
-    autopilot ignores param1 (every client sets the flag)."""
-    mode = mode_from_set_mode(c.params[1], c.params[2], h.ap.config.dialect)
-    if mode is None:
-        h.rejects["invalid_value" if not _finite(c.params[1], c.params[2]) else "unknown_mode"] += 1
-        return UNSUPPORTED
-    return h.ap.set_mode(mode, now_s)
+    """DO_SET_MODE as PX4's Commander answers it (:func:`~sitl_bridge.autopilot.set_mode.px4_set_mode`:
+    param1's MAV_MODE_FLAG_CUSTOM_MODE_ENABLED decides whether params 2-3 or the base mode choose)."""
+    return px4_set_mode(h, c.params[0], c.params[1], c.params[2], now_s)
 
 
 def _reposition(h: VehicleHandler, c: Command, now_s: float) -> int:

@@ -24,7 +24,7 @@ from sitl_bridge.autopilot.geofence import Geofence
 from sitl_bridge.autopilot.mission_flight import current_message, steps_from_items
 from sitl_bridge.autopilot.mission_items import FENCE, MISSION
 from sitl_bridge.autopilot.mission_protocol import MissionLists, MissionProtocol
-from sitl_bridge.autopilot.mode_wire import mode_from_custom_mode
+from sitl_bridge.autopilot.set_mode import px4_set_mode_message
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
 from sitl_bridge.mavlink.framing import RejectCounters
@@ -146,14 +146,14 @@ class VehicleHandler:
         self.deferred_requests.append(mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
 
     def _set_mode(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
+        """SET_MODE: PX4's DO_SET_MODE of its fields, acknowledged (:mod:`~sitl_bridge.autopilot.set_mode`)."""
         if msg.target_system not in (0, self.sysid):
             self.ignored["other_system"] += 1
             return
-        mode = mode_from_custom_mode(msg.custom_mode, self.ap.config.dialect)
-        if mode is None or not msg.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self.rejects["invalid_value"] += 1
-            return
-        self.ap.set_mode(mode, now_s)
+        result = px4_set_mode_message(self, msg.base_mode, msg.custom_mode, now_s)
+        # PX4 runs it as VEHICLE_CMD_DO_SET_MODE and mavlink_main sends Commander's ack of that command
+        self.queue(mavlink.MAVLink_command_ack_message(mavlink.MAV_CMD_DO_SET_MODE, result, 0, 0,
+                                                       msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _param_request_list(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if self._for_me(msg):

@@ -44,6 +44,11 @@ def _flown(name: str | None, dialect: Dialect) -> FlightMode | None:
     return None if role is None else _MODE_OF_ROLE.get(role)
 
 
+def mode_from_name(name: str | None, dialect: Dialect) -> FlightMode | None:
+    """The flown mode the dialect's mode ``name`` is, or None (no such name, or not flown here)."""
+    return _flown(name, dialect)
+
+
 def mode_from_custom_mode(value: int, dialect: Dialect) -> FlightMode | None:
     """The flown mode a SET_MODE / HEARTBEAT ``custom_mode`` (uint32) names, or None."""
     return _flown(dialect.decode_mode(value), dialect)

@@ -228,10 +228,15 @@ def test_takeoff_below_the_current_altitude_stays_there():
     assert -h.pos()[2] == pytest.approx(6.0, abs=0.3)
 
 
-def test_unknown_mode_numbers_are_unsupported_and_counted():
+def test_unknown_mode_numbers_are_answered_as_px4_commander_does_and_counted():
+    """Commander::handle_command: a main mode it does not know selects no navigation state and
+    is ACCEPTED without a change; an AUTO sub mode it does not know is TEMPORARILY_REJECTED with
+    "Unsupported auto mode"; a mode PX4 has that the simulator does not fly is UNSUPPORTED."""
     h = FleetHarness()
     h.run(1.1)
-    assert h.set_mode(99, 0) == mavlink.MAV_RESULT_UNSUPPORTED
-    assert h.set_mode(4, 42) == mavlink.MAV_RESULT_UNSUPPORTED
-    assert h.handlers[0].rejects["unknown_mode"] == 2
+    assert h.set_mode(99, 0) == mavlink.MAV_RESULT_ACCEPTED
+    assert h.set_mode(4, 42) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "Unsupported auto mode" in h.ap().state.texts
+    assert h.set_mode(2, 0) == mavlink.MAV_RESULT_UNSUPPORTED  # ALTCTL: PX4's, not flown here
+    assert h.handlers[0].rejects["unknown_mode"] == 3
     assert h.custom_mode() == PX4_HOLD

@@ -249,8 +249,8 @@ def test_unknown_commands_are_unsupported_and_nan_params_denied():
     h = FleetHarness()
     assert h.command(mavlink.MAV_CMD_DO_SET_SERVO, 1, 1500) == mavlink.MAV_RESULT_UNSUPPORTED
     assert h.command(ARM, math.nan) == mavlink.MAV_RESULT_DENIED
-    assert h.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 99, 0) == mavlink.MAV_RESULT_UNSUPPORTED
-    assert h.handlers[0].rejects["invalid_value"] == 1
+    assert h.command(mavlink.MAV_CMD_DO_SET_MODE, 1, math.nan, 0) == mavlink.MAV_RESULT_DENIED
+    assert h.handlers[0].rejects["invalid_value"] == 2
 
 
 def test_bad_setpoints_are_rejected_and_counted():
