@@ -6,6 +6,7 @@ carrying the contract does; every bad field is one line naming it, exit 2."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -72,7 +73,7 @@ def test_a_model_without_metadata_and_without_fields_is_refused_with_what_the_sc
     assert "metadata key 'swarmsearch.layout_version' is missing" in text and "\n" not in text
     assert f"--policy-meta (scenario 'paper' needs {PAPER_META})" in text and contract_hint(SCENARIO) == PAPER_META
     partial = parse_contract_fields(["layout_version=3,obs_dim=105,action_set=paper5"])
-    with pytest.raises(PolicyContractError, match="metadata key 'swarmsearch.n_actions' is missing"):
+    with pytest.raises(PolicyContractError, match=re.escape("metadata key 'swarmsearch.n_actions' is missing")):
         load_deployable_policy(str(bare), SCENARIO, partial)
 
 
@@ -87,7 +88,7 @@ def test_given_fields_are_still_checked_against_the_scenario_and_the_model(tmp_p
     narrow = linear_model(tmp_path / "narrow.onnx", metadata={}, n_out=4)  # the graph disagrees with the fields
     with pytest.raises(PolicyContractError, match="output 'logits' has 4 values per row, the contract says 5"):
         load_deployable_policy(str(narrow), SCENARIO, parse_contract_fields([PAPER_META]))
-    with pytest.raises(PolicyContractError, match="--policy-meta applies to .onnx models only"):
+    with pytest.raises(PolicyContractError, match=re.escape("--policy-meta applies to .onnx models only")):
         load_deployable_policy("paper", SCENARIO, parse_contract_fields([PAPER_META]))
 
 
