@@ -35,7 +35,13 @@ FAILED = mavlink.MAV_RESULT_FAILED
 
 
 class ArduCopterStreamSchedule(StreamSchedule):
-    """Every stream but HEARTBEAT off until asked for (see the module docstring)."""
+    """Every stream but HEARTBEAT off until asked for (see the module docstring). ArduPilot does
+    not scale its streams to a serial line's baud rate as PX4 does: ``GCS_MAVLINK::update_send``
+    sends what the client asked for while the port has room (``HAVE_PAYLOAD_SPACE`` /
+    ``comm_get_txspace``, ``libraries/GCS_MAVLink/GCS_Common.cpp``), so here a slow line keeps
+    the requested rates and drops what its queue cannot hold."""
+
+    scales_to_data_rate = False
 
     def __init__(self, heartbeat_interval_s: float = 1.0, start_s: float = 0.0) -> None:
         super().__init__(heartbeat_interval_s, start_s)

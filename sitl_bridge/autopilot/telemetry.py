@@ -6,6 +6,15 @@ LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION) 50; SYS_STATUS, EXTENDED_SYS_
 GPS_RAW_INT 5; HEARTBEAT, HOME_POSITION, BATTERY_STATUS, SYSTEM_TIME 1; GPS_GLOBAL_ORIGIN 0.1
 (ours; PX4 also answers SET_GPS_GLOBAL_ORIGIN with it). VFR_HUD is available but off until asked
 for. Message building lives in :mod:`.encoders`.
+
+On a link with a data rate (a serial line: :meth:`StreamSchedule.limit_data_rate`) the streams
+are thinned as PX4's MAVLink module thins them (``src/modules/mavlink/mavlink_main.cpp``): the
+instance's data rate is half the line's bytes (``_datarate = _baudrate / 20``), and
+``Mavlink::update_rate_mult`` divides every stream's interval but the constant-rate ones
+(HEARTBEAT) by ``min(1, (datarate - const_rate) / rate)`` (no flow control on the line), where
+``const_rate`` and ``rate`` are the bytes per second the constant and the other streams would
+take at their set intervals; never below MAVLINK_MIN_MULTIPLIER (0.0005). Frame sizes are the
+MAVLink 2 frames' largest (header, full payload, checksum).
 """
 
 from __future__ import annotations
@@ -47,6 +56,17 @@ DEFAULT_RATES_HZ: dict[int, float] = {
 
 #: Fastest interval a client may ask for, s (PX4 caps streams too).
 MIN_INTERVAL_S = 0.001
+#: PX4's MAVLINK_MIN_MULTIPLIER (``src/modules/mavlink/mavlink_main.h``): the rate multiplier's floor.
+MIN_RATE_MULTIPLIER = 0.0005
+#: Streams PX4 sends at their set rate whatever the link (``const_rate()``: HEARTBEAT).
+CONSTANT_RATE = frozenset({HEARTBEAT})
+#: MAVLink 2 framing around a payload: 10 header bytes and 2 checksum bytes.
+_FRAME_OVERHEAD_BYTES = 12
+
+
+def frame_bytes(msgid: int) -> int:
+    """Bytes of message ``msgid``'s largest MAVLink 2 frame (unsigned)."""
+    return mavlink.mavlink_map[msgid].unpacker.size + _FRAME_OVERHEAD_BYTES
 
 
 class StreamSchedule:
@@ -54,8 +74,12 @@ class StreamSchedule:
 
     ``heartbeat_interval_s`` overrides the HEARTBEAT interval (the server shortens it in
     simulated time when running slower than real time, so clients still see one per
-    wall-clock second).
+    wall-clock second). :meth:`limit_data_rate` thins the streams to a link's data rate (module
+    docstring); ``scales_to_data_rate`` False (a firmware that does not) makes it a no-op.
     """
+
+    #: PX4 scales its streams to the link (``Mavlink::update_rate_mult``).
+    scales_to_data_rate = True
 
     def __init__(self, heartbeat_interval_s: float = 1.0, start_s: float = 0.0) -> None:
         self._default_s = {msgid: (1.0 / hz if hz > 0 else None) for msgid, hz in DEFAULT_RATES_HZ.items()}
@@ -63,11 +87,46 @@ class StreamSchedule:
         self.interval_s: dict[int, float | None] = dict(self._default_s)
         self._next_s: dict[int, float] = dict.fromkeys(self.interval_s, start_s)
         self._order = list(self.interval_s)
+        #: the link's data rate, bytes per simulated second (None: unlimited)
+        self.data_rate_bytes_per_s: float | None = None
+        self.rate_mult = 1.0
+
+    def limit_data_rate(self, bytes_per_s: float | None) -> None:
+        """Thin the streams to ``bytes_per_s`` (bytes per simulated second; None: no limit)."""
+        if not self.scales_to_data_rate:
+            return
+        self.data_rate_bytes_per_s = bytes_per_s
+        self._update_rate_mult()
+
+    def _update_rate_mult(self) -> None:
+        """``Mavlink::update_rate_mult`` (module docstring) over the set intervals."""
+        if self.data_rate_bytes_per_s is None:
+            self.rate_mult = 1.0
+            return
+        const_rate = rate = 0.0
+        for msgid, interval in self.interval_s.items():
+            if interval is None:
+                continue
+            if msgid in CONSTANT_RATE:
+                const_rate += frame_bytes(msgid) / interval
+            else:
+                rate += frame_bytes(msgid) / interval
+        mult = 1.0 if rate <= 0 else min(1.0, (self.data_rate_bytes_per_s - const_rate) / rate)
+        self.rate_mult = max(mult, MIN_RATE_MULTIPLIER)
+
+    def effective_interval_s(self, msgid: int) -> float | None:
+        """The interval ``msgid`` goes out at: its set interval, divided by the rate multiplier
+        unless it is a constant-rate stream; None when off."""
+        interval = self.interval_s.get(msgid)
+        if interval is None or msgid in CONSTANT_RATE:
+            return interval
+        return interval / self.rate_mult
 
     def reset(self, now_s: float) -> None:
         """Back to the default rates (a reboot)."""
         self.interval_s = dict(self._default_s)
         self._next_s = dict.fromkeys(self.interval_s, now_s)
+        self._update_rate_mult()
 
     def streamable(self, msgid: int) -> bool:
         return msgid in self.interval_s
@@ -87,6 +146,7 @@ class StreamSchedule:
         else:
             return False
         self._next_s[msgid] = now_s
+        self._update_rate_mult()
         return True
 
     def interval_us(self, msgid: int) -> int:
@@ -97,11 +157,13 @@ class StreamSchedule:
     def due(self, now_s: float) -> list[int]:
         """Message ids due at ``now_s``; advances their schedule."""
         out = []
-        next_s, interval_s = self._next_s, self.interval_s
+        next_s, interval_s, mult = self._next_s, self.interval_s, self.rate_mult
         for msgid in self._order:
             interval = interval_s[msgid]
             if interval is None or now_s < next_s[msgid] - 1e-6:
                 continue
+            if mult != 1.0 and msgid not in CONSTANT_RATE:
+                interval /= mult
             out.append(msgid)
             nxt = next_s[msgid] + interval
             next_s[msgid] = nxt if nxt > now_s else now_s + interval

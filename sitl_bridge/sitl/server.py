@@ -123,6 +123,9 @@ class VehicleIO:
         if config.serial_baud:
             serial = SerialPtyLink(f"vehicle{ap.config.sysid}-serial", config.serial_baud)
             self.links.append(serial)  # type: ignore[arg-type]
+            # PX4's MAVLink instance on a UART: half the line's bytes (mavlink_main.cpp, _baudrate / 20),
+            # per simulated second; one schedule serves all of the vehicle's links, so all of them are thinned
+            self.schedule.limit_data_rate(config.serial_baud / 20.0 / config.speed)
             self.decoders[serial.fileno()] = FrameDecoder(self.signing)
         if config.tlog_dir is not None:
             self.tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle{ap.config.sysid}.tlog")

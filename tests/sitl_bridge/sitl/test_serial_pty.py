@@ -84,3 +84,47 @@ def test_the_links_fly_over_the_serial_line_within_its_bandwidth(backend: str, b
             assert link.telemetry().position_ned_m[0] > north - 1.0
         finally:
             link.close()
+
+
+def test_px4_thins_its_own_streams_to_a_57600_line_as_mavlink_main_does():
+    """No client asks for anything: PX4's default streams (about 9 kB/s of position and attitude
+    at 50 Hz) would overflow a 5760 B/s radio. The server thins them as PX4's MAVLink module does
+    (``update_rate_mult`` to half the line's bytes), so nothing is dropped, heartbeats keep their
+    rate and position still flows."""
+    baud = 57600
+    with running_sitl([free_udp_port()], speed=1.0, serial_baud=baud) as server:
+        serial = server.vehicles[0].links[-1]
+        assert isinstance(serial, SerialPtyLink)
+        schedule = server.vehicles[0].schedule
+        assert 0.0 < schedule.rate_mult < 1.0
+        fd = os.open(serial.device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        parser = mavlink.MAVLink(None)
+        parser.robust_parsing = True
+        counts: dict[str, int] = {}
+
+        def read_some() -> int:
+            try:
+                data = os.read(fd, 4096)
+            except BlockingIOError:
+                return 0
+            for msg in parser.parse_buffer(data) or []:
+                counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+            return len(data)
+
+        try:
+            wait_until(lambda: read_some() >= 0 and counts.get("HEARTBEAT", 0) >= 1, 20.0, "a first heartbeat")
+            counts.clear()
+            got, dropped0, t0 = 0, serial.bytes_dropped, time.monotonic()
+            while time.monotonic() - t0 < 5.0:
+                got += read_some()
+                time.sleep(0.01)
+            wall = time.monotonic() - t0
+        finally:
+            os.close(fd)
+        rate = got / wall
+        log.warning("57600 baud, no requests: %.0f B/s from the vehicle, rate_mult %.3f, counts %s",
+                    rate, schedule.rate_mult, counts)
+        assert rate < 0.6 * baud / 10  # PX4's data rate is half the line; a little slack for the window's edges
+        assert serial.bytes_dropped == dropped0, "the thinned streams fit the line: nothing dropped"
+        assert counts.get("HEARTBEAT", 0) >= 3  # the constant-rate stream keeps its 1 Hz (5 s window)
+        assert counts.get("GLOBAL_POSITION_INT", 0) >= 5 * 5 and counts.get("LOCAL_POSITION_NED", 0) >= 5 * 5
