@@ -38,7 +38,8 @@ def test_an_agent_completes_its_search_over_a_57600_serial_line(tmp_path: Path) 
     scenario = _one_uav_scenario(tmp_path / "serial-one.toml")
     hub = f"tcp/127.0.0.1:{free_tcp_port()}"
     port = free_udp_block(1, "127.0.0.1")
-    swarm = ["--swarm-id", f"serial{port}", "--clock-epoch", repr(time.time())]  # the radar's topics and clock
+    # the radar's topics (the server publishes none without a swarm id) and one clock, as the launcher gives them
+    swarm = ["--swarm-id", f"serial{port}", "--clock-epoch", repr(time.time())]
     server = start(swarm_cli("sitl", "--scenario", str(scenario), *swarm, "--speed", "1", "--base-port", str(port),
                              "--bind-base-port", "0", "--gcs-bind-base-port", "0", "--serial-pty",
                              "--serial-baud", str(BAUD), "--stats-json", str(tmp_path / "stats.json"),
