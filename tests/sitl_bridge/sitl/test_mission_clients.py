@@ -135,3 +135,74 @@ def test_pymavlink_uploads_by_hand_and_sees_every_item_reached():
             client.wait_type("HEARTBEAT", lambda m: m.custom_mode == rtl, 5)
     finally:
         client.close()
+
+
+def test_mavsdk_mission_raw_flies_an_arducopter_mission_to_its_last_item(mavsdk_system):
+    """ArduCopter's numbering: item 0 is home, the takeoff comes first (``ModeAuto::init``);
+    MAVSDK's MissionRaw uploads and reads back the items as they are and starts AUTO."""
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port, sdk = mavsdk_system
+    with running_sitl([port], speed=SPEED, autopilot="ardupilot", ready_after_s=0.0) as server:
+        system = sdk.first_autopilot(15.0)
+        assert system is not None
+        raw, action, tel = MissionRaw(system), Action(system), Telemetry(system)
+
+        def item(seq: int, command: int, north_m: float, east_m: float, alt_m: float) -> MissionItem:
+            lat, lon = _offsets_deg(server, north_m, east_m)
+            return MissionItem(seq, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command, int(seq == 0), 1, 0.0, 0.0,
+                               0.0, math.nan, round(lat * 1e7), round(lon * 1e7), alt_m, 0)
+
+        plan = [item(0, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 0, 0.0), item(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 5.0),
+                item(2, mavlink.MAV_CMD_NAV_WAYPOINT, 10, 0, 5.0), item(3, mavlink.MAV_CMD_NAV_LAND, 10, 0, 0.0)]
+        raw.upload_mission(plan)
+        assert [(m.seq, m.command, m.x, m.y) for m in raw.download_mission()] == \
+            [(m.seq, m.command, m.x, m.y) for m in plan]
+        action.arm()
+        wait_until(tel.armed, 5, "armed")
+        raw.start_mission()
+        wait_until(lambda: (p := raw.mission_progress()).current == p.total == 4, 90,
+                   lambda: f"the last item (progress {raw.mission_progress()})")
+        wait_until(lambda: not tel.armed(), 60, "landed and disarmed at the mission's end")
+        end = server.fleet.batch.pos_ned_m[0] - server.fleet.starts_ned_m[0]
+        assert math.hypot(end[0] - 10.0, end[1]) < 1.5 and server.fleet.batch.on_ground[0]
+
+
+def test_mavsdk_mission_plugin_against_arducopter_needs_a_takeoff_first_and_then_flies(mavsdk_system):
+    """MAVSDK's Mission plugin sends waypoints (and their speed changes) only, no takeoff item:
+    on the ground AUTO is refused ("Auto: Missing Takeoff Cmd", ``ModeAuto::init``); taken off
+    first (GUIDED), the same mission flies to its last item."""
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.mission import Mission, MissionError, MissionItem, MissionPlan
+    from mavsdk.plugins.telemetry import Telemetry
+
+    port, sdk = mavsdk_system
+    with running_sitl([port], speed=SPEED, autopilot="ardupilot", ready_after_s=0.0) as server:
+        system = sdk.first_autopilot(15.0)
+        assert system is not None
+        mission, action, tel = Mission(system), Action(system), Telemetry(system)
+        points = [(0.0, 0.0), (12.0, 0.0), (12.0, 12.0)]
+        items = [MissionItem(*_offsets_deg(server, n, e), relative_altitude_m=6.0, speed_m_s=3.0,
+                             is_fly_through=False, acceptance_radius_m=1.0) for n, e in points]
+        mission.upload_mission(MissionPlan(items))
+        downloaded = mission.download_mission()
+        assert [(round(m.latitude_deg, 6), round(m.longitude_deg, 6)) for m in downloaded.mission_items] == \
+            [(round(m.latitude_deg, 6), round(m.longitude_deg, 6)) for m in items]
+        action.arm()
+        wait_until(tel.armed, 5, "armed")
+        with pytest.raises(MissionError):
+            mission.start_mission()
+        assert "Auto: Missing Takeoff Cmd" in server.fleet.autopilots[0].state.texts
+        action.set_takeoff_altitude(6.0)
+        action.takeoff()
+        # MAVSDK asks ArduCopter for no position stream: the height is read from the server
+        height_m = lambda: float(server.fleet.starts_ned_m[0][2] - server.fleet.batch.pos_ned_m[0][2])  # noqa: E731
+        wait_until(lambda: height_m() > 5.0, 60, lambda: f"airborne (height {height_m():.1f} m, "
+                   f"{server.fleet.autopilots[0].state.texts[-3:]})")
+        mission.start_mission()
+        wait_until(lambda: (p := mission.mission_progress()).current == p.total == 3, 90,
+                   lambda: f"the last item (progress {mission.mission_progress()})")
+        end = server.fleet.batch.pos_ned_m[0] - server.fleet.starts_ned_m[0]
+        assert math.hypot(end[0] - 12.0, end[1] - 12.0) < 1.5
