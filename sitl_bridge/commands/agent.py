@@ -28,7 +28,7 @@ tcp://192.168.1.10:5760, udpout://10.0.0.2:14550).
 examples:
   swarmsearch agent --uav 0 --scenario paper --policy paper
   swarmsearch agent --uav 0 --scenario paper --policy paper.onnx        # swarmsearch export, or any trainer
-  swarmsearch agent --uav 0 --scenario paper --policy theirs.onnx \
+  swarmsearch agent --uav 0 --scenario paper --policy theirs.onnx \\
       --policy-meta layout_version=3,obs_dim=105,action_set=paper5,n_actions=5   # a model without our metadata
   swarmsearch agent --uav 0 --scenario paper --policy python:my_pkg.policies:make_policy
   swarmsearch agent --uav 2 --scenario paper --policy paper --backend pymavlink --signing-key swarm.key

@@ -30,7 +30,7 @@ examples:
       --episodes 200 --seed 0 --json
   swarmsearch eval --scenario large --policy lawnmower --policy bayes-search --episodes 200 --seed 0
   swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv
-  swarmsearch eval --scenario paper --policy theirs.onnx --episodes 100 \
+  swarmsearch eval --scenario paper --policy theirs.onnx --episodes 100 \\
       --policy-meta layout_version=3,obs_dim=105,action_set=paper5,n_actions=5   # a model without our metadata"""
 
 log = logging.getLogger(__name__)
