@@ -8,7 +8,11 @@ run but not counted. Layouts are drawn at the batch reset and the env's Generato
 consumed the same way whatever the actions (motion and sensing noise have fixed shapes), so
 episode ``j`` (batch ``j // n_envs``, world ``j % n_envs``) is the same world, moving
 obstacles included, for every controller given the same ``seed`` and ``n_envs``: comparisons
-between policies are paired, and a shorter run is a prefix of a longer one.
+between policies are paired, and a shorter run is a prefix of a longer one. A controller's own
+random draws (sampled actions, the random baseline) restart at each batch from its seed and the
+batch's index (its count of resets), so a batch comes out the same whichever batches ran before
+it: ``swarmsearch eval --ray`` shards the batches over workers (:mod:`policy.ray_eval`) with
+results identical to this function's.
 
 Summary keys (:func:`summarize`): ``episodes``; ``success_rate`` (all targets found by T) and
 ``success_ci95`` = (low, high), the 95% Wilson score interval; ``mean_steps_to_find_all`` and
@@ -129,17 +133,51 @@ def evaluate(scenario: Scenario, controller_factory: Callable[[], Controller], e
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     width = min(int(n_envs), int(episodes))
-    env = SearchEnv(scenario, n_envs=width, seed=batch_seed(seed, 0), autoreset=False)
+    env = batch_env(scenario, seed, width)
     controller = controller_factory()
     rows: list[dict[str, Any]] = []
-    for batch in range(math.ceil(episodes / width)):
-        env.reset(seed=batch_seed(seed, batch))
-        wanted = min(width, episodes - batch * width)
-        first = _run_batch(env, controller, wanted)
-        for slot in range(wanted):
-            rows.append({"episode": batch * width + slot, "batch": batch, "slot": slot, **first[slot]})
+    for batch in range(batch_count(episodes, width)):
+        rows += evaluate_batch(env, controller, seed, batch, episodes)
         if progress is not None:
             progress(len(rows), episodes)
+    return eval_result(scenario, policy_name, seed, width, rows)
+
+
+# The pieces of evaluate(), which a sharded evaluation (policy.ray_eval) runs batch by batch.
+def batch_count(episodes: int, width: int) -> int:
+    """How many batches of ``width`` worlds ``episodes`` episodes take."""
+    return math.ceil(episodes / width)
+
+
+def batch_env(scenario: Scenario, seed: int, width: int) -> SearchEnv:
+    """The env every batch of an evaluation resets: ``width`` worlds, no auto-reset."""
+    return SearchEnv(scenario, n_envs=width, seed=batch_seed(seed, 0), autoreset=False)
+
+
+def evaluate_batch(env: SearchEnv, controller: Controller, seed: int, batch: int,
+                   episodes: int) -> list[dict[str, Any]]:
+    """Batch ``batch`` of an evaluation of ``episodes`` episodes: reset ``env`` to its seed, run it
+    with ``controller`` (reset first); one row per counted episode (``episode``, ``batch``,
+    ``slot`` and the env's metrics)."""
+    width = env.n_envs
+    env.reset(seed=batch_seed(seed, batch))
+    wanted = min(width, episodes - batch * width)
+    first = _run_batch(env, controller, wanted)
+    return [{"episode": batch * width + slot, "batch": batch, "slot": slot, **first[slot]} for slot in range(wanted)]
+
+
+def skip_batch(env: SearchEnv, controller: Controller, seed: int, batch: int) -> None:
+    """The resets batch ``batch`` makes, without its steps: a controller's draws depend only on
+    its seed and how many resets came before (the trained-policy controllers re-seed at each
+    reset from that count, the random baseline too), so a fresh controller reset once per earlier
+    batch acts in a later batch as it would in a run of every batch."""
+    env.reset(seed=batch_seed(seed, batch))
+    controller.reset(env)
+
+
+def eval_result(scenario: Scenario, policy_name: str, seed: int, width: int,
+                rows: Sequence[dict[str, Any]]) -> EvalResult:
+    """The :class:`EvalResult` of the rows of every batch, in batch order."""
     per_episode = {key: np.asarray([row[key] for row in rows]) for key in EPISODE_COLUMNS}
     return EvalResult(scenario=scenario.name, policy=policy_name, seed=int(seed), n_envs=width,
                       per_episode=per_episode, summary=summarize(per_episode))

@@ -13,9 +13,14 @@ class RandomController:
     def __init__(self, seed: int = 0) -> None:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
+        self._resets = 0
 
     def reset(self, env: SearchEnv) -> None:
-        del env  # the Generator runs on across batches: each batch gets fresh draws
+        """A Generator of its own per batch, from the seed and the count of resets (as the trained
+        policies' controllers): batch ``b`` draws the same whichever batches ran before it."""
+        del env
+        self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._resets]))
+        self._resets += 1
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
         del obs
