@@ -26,7 +26,14 @@ class RunningMeanStd:
     def update(self, batch: np.ndarray) -> None:
         """Fold a batch (..., dim) into the statistics."""
         flat = np.asarray(batch, dtype=np.float64).reshape(-1, self.mean.shape[0])
-        b_mean, b_var, b_count = flat.mean(axis=0), flat.var(axis=0), flat.shape[0]
+        self.merge(flat.mean(axis=0), flat.var(axis=0), flat.shape[0])
+
+    def merge(self, b_mean: np.ndarray, b_var: np.ndarray, b_count: float) -> None:
+        """Fold in the statistics of ``b_count`` samples with per-feature mean and (population)
+        variance ``b_mean``, ``b_var`` (Chan's parallel update): the same as updating with those
+        samples. Ray's rollout workers report their samples so (:mod:`policy.train.ray_rollout`)."""
+        if b_count <= 0:
+            return
         delta = b_mean - self.mean
         total = self.count + b_count
         self.mean = self.mean + delta * b_count / total

@@ -10,6 +10,11 @@
 
 The run folder's files are those of :mod:`policy.train.loop`. Time comes from the injected
 ``clock`` (monotonic seconds); this module never reads the wall clock itself.
+
+With ``TrainConfig.ray`` set, rollouts are collected by Ray actors
+(:mod:`policy.train.ray_rollout`) on the Ray this process is connected to: connect first
+(``ray.init``, or :func:`sitl_bridge.commands.ray_options.ray_cluster`, which ``swarmsearch
+train --ray`` uses and which checks the address and the worker count).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from policy.train.config import TrainConfig
 from policy.train.loop import RunSetup, run_training
 from policy.train.paper_algorithm import PaperConfig, PaperTrainer
 from policy.train.ppo import PPOConfig, PPOTrainer
-from sim.scenario import load_scenario
+from sim.scenario import Scenario, load_scenario
 
 Progress = Callable[[dict], None]
 
@@ -82,11 +87,31 @@ def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress
     torch.set_num_threads(config.threads)
     scenario = load_scenario(config.scenario)
     device = resolve_device(config.device)
-    trainer_cls, _ = TRAINERS[config.algo]
-    # TRAINERS pairs each trainer with its own config class, a pairing the union types cannot express
-    trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)  # type: ignore[arg-type]
     command = config.command if config.command is not None else f"swarmsearch train {config.scenario} (API)"
     setup = RunSetup(run_dir=config.out, scenario=scenario, command=command, seed=config.seed, device=str(device),
                      eval_episodes=config.eval_episodes, checkpoint_every_s=config.checkpoint_every_s)
+    if config.ray is not None:
+        return _train_on_ray(config, scenario, device, setup, clock, progress)
+    trainer_cls, _ = TRAINERS[config.algo]
+    # TRAINERS pairs each trainer with its own config class, a pairing the union types cannot express
+    trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)  # type: ignore[arg-type]
     summary = run_training(trainer, setup, config.budget(), clock=clock, resume=config.resume, on_progress=progress)
+    return TrainResult.from_summary(config.out, summary)
+
+
+def _train_on_ray(config: TrainConfig, scenario: Scenario, device: torch.device, setup: RunSetup,
+                  clock: Callable[[], float], progress: Progress | None) -> TrainResult:
+    """The run on Ray rollout workers (PPO only; :class:`TrainConfig` refuses the others)."""
+    from policy.train.ray_rollout import RayPPOTrainer, cluster_cpus
+
+    ppo_config = trainer_config(config)
+    assert isinstance(ppo_config, PPOConfig)  # TrainConfig allows --ray with --algo ppo only
+    workers = config.ray_workers if config.ray_workers is not None else cluster_cpus()
+    trainer = RayPPOTrainer(scenario, ppo_config, seed=config.seed, device=device, workers=workers, clock=clock)
+    try:
+        setup.ray_figures = lambda: {"address": config.ray, **trainer.figures()}
+        summary = run_training(trainer, setup, config.budget(), clock=clock, resume=config.resume,
+                               on_progress=progress)
+    finally:
+        trainer.close()
     return TrainResult.from_summary(config.out, summary)

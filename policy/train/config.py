@@ -81,9 +81,14 @@ _RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
     "stop_window": (_positive, ">= 1"),
     "eval_episodes": (_non_negative, ">= 0"),
     "checkpoint_every_s": (_non_negative, ">= 0"),
+    "ray_workers": (_positive, ">= 1"),
 }
 _INTEGERS = ("seed", "threads", "episodes", "uav_steps", "n_envs", "n_steps", "epochs", "minibatches",
-             "anneal_uav_steps", "stop_window", "eval_episodes")
+             "anneal_uav_steps", "stop_window", "eval_episodes", "ray_workers")
+#: ``--device`` values (``cuda:N`` picks one of several GPUs)
+DEVICE_CHOICES = ("auto", "cpu", "cuda")
+#: ``--ray`` without an address: start a Ray instance on this machine
+RAY_LOCAL = "local"
 
 
 @dataclass(frozen=True)
@@ -98,7 +103,11 @@ class TrainConfig:
     ``command`` is what run.json records as the command (None: ``swarmsearch train SCENARIO
     (API)``). ``checkpoint_every_s`` is seconds of wall clock between checkpoints.
     ``memory`` (PPO): None or ``"none"`` for the memoryless MLP, ``"gru"`` for the recurrent,
-    team-size-independent actor.
+    team-size-independent actor. ``device``: where the learner runs (``auto``: CUDA when torch
+    sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
+    otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
+    named by the address (:data:`RAY_LOCAL`: a Ray instance on this machine, ``auto`` or
+    ``HOST:PORT``: a running cluster), ``ray_workers`` of them (None: one per CPU of the cluster).
     """
 
     scenario: str
@@ -138,6 +147,9 @@ class TrainConfig:
     eval_episodes: int = 1000
     checkpoint_every_s: float = 30.0
     command: str | None = None
+    # distributed rollouts (ppo)
+    ray: str | None = None
+    ray_workers: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", str(self.scenario))
@@ -185,6 +197,15 @@ def _validate(config: TrainConfig) -> None:
     if config.hidden is not None and (not config.hidden or any(
             isinstance(size, bool) or not isinstance(size, int) or size < 1 for size in config.hidden)):
         raise ValueError(f"--hidden sizes must be positive whole numbers, got {config.hidden!r}")
+    if config.device not in DEVICE_CHOICES and not (config.device.startswith("cuda:")
+                                                    and config.device[5:].isdigit()):
+        raise ValueError(f"--device must be one of {', '.join(DEVICE_CHOICES)} (or cuda:N), got {config.device!r}")
+    if config.ray is not None and not config.ray.strip():
+        raise ValueError("--ray takes a cluster address (HOST:PORT or auto), or nothing for a local instance")
+    if config.ray_workers is not None and config.ray is None:
+        raise ValueError("--ray-workers needs --ray")
+    if config.ray is not None and config.algo != "ppo":
+        raise ValueError(f"--ray trains --algo ppo only, not --algo {config.algo}")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:
         raise ValueError(f"--memory must be one of {', '.join(MEMORY_CHOICES)}, got {config.memory!r}")
     other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY

@@ -45,7 +45,9 @@ class RunSetup:
     """Where a run writes (``run_dir``), what it trains on, and how it records and evaluates:
     ``command`` goes into run.json and the artifact, ``eval_episodes`` greedy episodes from
     ``eval_seed`` score the final policy, a checkpoint is written every ``checkpoint_every_s``
-    seconds of the injected clock."""
+    seconds of the injected clock. ``ray_figures``, for a run on Ray rollout workers, gives their
+    figures (:meth:`policy.train.ray_rollout.RayPPOTrainer.figures`), recorded under ``ray`` in
+    run.json and in summary.json's ``training``."""
 
     run_dir: Path
     scenario: Scenario
@@ -55,6 +57,7 @@ class RunSetup:
     eval_episodes: int = 1000
     eval_seed: int = 1_000_003
     checkpoint_every_s: float = 30.0
+    ray_figures: Callable[[], dict] | None = None
 
 
 class _LoopState:
@@ -173,7 +176,8 @@ def _run_record(trainer: Any, setup: RunSetup, budget: Budget) -> dict:
                                                "source": setup.scenario.source},
             "seed": setup.seed, "command": setup.command, "device": setup.device,
             "config": trainer.config.to_dict(), "budget": asdict(budget),
-            "ablate_avoidance": bool(trainer.config.ablate_avoidance)}
+            "ablate_avoidance": bool(trainer.config.ablate_avoidance),
+            **({"ray": setup.ray_figures()} if setup.ray_figures is not None else {})}
 
 
 def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, clock: Clock) -> dict:
@@ -185,7 +189,8 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
                 "episodes": state.episodes, "uav_steps": state.uav_steps, "wall_s": round(state.elapsed_s, 2),
                 "uav_steps_per_s": round(state.uav_steps / max(state.elapsed_s, 1e-9)),
                 "stopped_because": stopped, "reached_0.99_in_training": state.milestone,
-                "torch": torch.__version__, "python": platform.python_version()}
+                "torch": torch.__version__, "python": platform.python_version(),
+                **({"ray": setup.ray_figures()} if setup.ray_figures is not None else {})}
     common = {"spec": exported.spec, "weights": exported.weights, "obs_mean": exported.obs_mean,
               "obs_std": exported.obs_std, "obs_clip": exported.obs_clip,
               "layout_version": env.layout.version, "obs_names": _obs_names(env),

@@ -325,8 +325,8 @@ class PPOTrainer(BatchedTrainer):
     def _epoch_batches(self, n_rows: int) -> list[torch.Tensor]:
         """One epoch's minibatch index sets: shuffled rows, or for a recurrent policy sets of
         whole envs (the axis 1 of (T, E, ...))."""
-        if self.recurrent:
-            return env_minibatches(self.env.n_envs, self.config.minibatches, self.torch_gen)
+        if self.recurrent:  # n_rows envs: this trainer's, or every Ray worker's (policy.train.ray_rollout)
+            return env_minibatches(n_rows, self.config.minibatches, self.torch_gen)
         size = max(1, n_rows // self.config.minibatches)
         order = torch.randperm(n_rows, generator=self.torch_gen)
         return [order[start:start + size] for start in range(0, n_rows - size + 1, size)]
@@ -359,3 +359,16 @@ class PPOTrainer(BatchedTrainer):
         uav_steps = self.config.n_steps * self.env.n_envs * self.env.n_uav
         self.uav_steps += uav_steps
         return IterationResult(episodes=concat_episodes(episodes), uav_steps=uav_steps, losses=losses)
+
+    # ------------------------------------------------------------------ the seam Ray workers share
+    def collect_rollout(self) -> tuple[dict[str, np.ndarray], list[dict]]:
+        """One rollout of ``n_steps`` in this trainer's envs with its current networks and running
+        statistics (updated as it goes): the buffer, arrays (T, E, U, ...) with advantages and
+        returns, and the ``info["episode"]`` dicts of the episodes it finished. The very rollout
+        :meth:`iterate` runs, and the one each Ray worker runs (:mod:`policy.train.ray_rollout`)."""
+        return self._rollout()
+
+    def update_from(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
+        """``epochs`` passes of minibatch PPO over a rollout buffer (its env axis may hold several
+        workers' envs, joined in worker order); returns the mean losses."""
+        return self._update(buf)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import shlex
@@ -34,7 +35,16 @@ examples:
   swarmsearch train --scenario paper --algo paper --max-seconds 300 --out runs/paper-alg1
   swarmsearch train --scenario paper --out runs/paper --resume
   swarmsearch train --scenario paper --ablate-avoidance --out runs/paper-ablation
-  swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru"""
+  swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru
+  swarmsearch train --scenario large --ray --ray-workers 2 --out runs/large-ray
+  swarmsearch train --scenario large --ray 10.0.0.1:6379 --ray-workers 32 --n-envs 512 --out runs/large-cluster
+
+Ray (--ray, the [ray] extra): rollout workers are Ray actors, each stepping its share of the
+--n-envs worlds with the current weights on one CPU; this process is the learner (on --device),
+gathers their rollouts every iteration and sends the new weights back. Synchronous: the same
+--seed and --ray-workers repeat the same run. A worker that dies is restarted and its rollout
+collected again; checkpoints, --resume, the artifact and the progress bar are as without Ray.
+The README's "Training on several machines: Ray" shows a cluster of N machines."""
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--seed", type=int, help=f"seed of the environments and networks (default {TrainConfig.seed})")
     parser.add_argument("--out", required=True, help="run folder (created)")
     add("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    add("--device", help=f"auto (CUDA if present), cpu or cuda[:N] (default {TrainConfig.device})")
+    add("--device", metavar="{auto,cpu,cuda}", help="where the learner runs: auto (CUDA when torch sees a GPU), "
+        f"cpu, or cuda (cuda:N for one of several); the envs always step on CPU cores (default {TrainConfig.device})")
     add("--threads", type=int, help=f"torch CPU threads (default {TrainConfig.threads}: the env "
         "and the small networks interleave best on one thread)")
     budget = _adder(parser.add_argument_group("budget (first limit reached ends training)"))
@@ -98,6 +109,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add("--checkpoint-every", type=float, dest="checkpoint_every_s",
         help=f"seconds between checkpoints (default {TrainConfig.checkpoint_every_s:g})")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from sitl_bridge.commands.ray_options import add_ray_arguments
+
+    add_ray_arguments(parser, what="ppo: collect the rollouts on workers", suppress_defaults=True)
 
 
 def _adder(group: argparse.ArgumentParser | argparse._ArgumentGroup):
@@ -127,9 +141,15 @@ def _command_line() -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from policy.train.api import train
+    from policy.train.base import resolve_device
+    from sitl_bridge.commands.ray_options import ray_cluster
 
     config = train_config(args, command=_command_line())
-    with _progress_bar(config.budget(), disabled=args.no_progress) as on_progress:
+    resolve_device(config.device)  # a GPU asked for where there is none: one line, exit 2, before any work
+    with contextlib.ExitStack() as stack:
+        if config.ray is not None:
+            stack.enter_context(ray_cluster(config.ray, config.ray_workers))
+        on_progress = stack.enter_context(_progress_bar(config.budget(), disabled=args.no_progress))
         result = train(config, clock=time.perf_counter, progress=on_progress)
     print(json.dumps({"stopped_because": result.stopped_because, "policy": str(result.artifact_path),  # noqa: T201
                       "training": {k: result.training[k] for k in
