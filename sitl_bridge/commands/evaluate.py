@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import json
 import logging
 import sys
+from collections.abc import Callable
 from typing import Any, TextIO
 
 HELP = "evaluate baselines or trained policies on seeded episodes of a scenario"
@@ -28,7 +31,11 @@ examples:
   swarmsearch eval --scenario paper --policy random --policy greedy-frontier --policy lawnmower \\
       --episodes 200 --seed 0 --json
   swarmsearch eval --scenario large --policy lawnmower --policy bayes-search --episodes 200 --seed 0
-  swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv"""
+  swarmsearch eval --scenario paper --policy paper --mode sampled --episodes 100 --csv runs/eval.csv
+  swarmsearch eval --scenario large --policy bayes-search --episodes 1000 --ray --ray-workers 2
+
+--ray (the [ray] extra) runs the batches of --n-envs worlds on Ray workers, one batch at a time
+each, and joins them in batch order: the same episodes and the very same figures as without it."""
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +68,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="trained policies: most probable action or seeded sampling (default greedy)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--csv", metavar="FILE", help="also write one row per episode per policy to FILE")
+    from sitl_bridge.commands.ray_options import add_ray_arguments
+
+    add_ray_arguments(parser, what="run the batches of episodes on workers")
 
 
 def format_cell(summary: dict[str, Any], key: str, fmt: str) -> str:
@@ -84,6 +94,23 @@ def render_table(scenario: str, seed: int, n_envs: int, results: list[tuple[str,
     return "\n".join([title, line(headers), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
+def _local_evaluation() -> Callable[..., Any]:
+    from policy.evaluate import evaluate
+
+    return evaluate
+
+
+def _ray_evaluation(stack: contextlib.ExitStack, args: argparse.Namespace) -> Callable[..., Any]:
+    """:func:`policy.ray_eval.evaluate_on_ray` on the cluster ``--ray`` names (connected and checked
+    now, before any episode; disconnected when ``stack`` closes)."""
+    from policy.ray_eval import evaluate_on_ray
+    from sitl_bridge.commands.ray_options import ray_cluster
+
+    cluster = stack.enter_context(ray_cluster(args.ray, args.ray_workers))
+    workers = args.ray_workers if args.ray_workers is not None else cluster.cpus
+    return functools.partial(evaluate_on_ray, workers=workers)
+
+
 class Progress:
     """A carriage-return progress line on a terminal's stderr; log lines otherwise."""
 
@@ -104,21 +131,25 @@ class Progress:
 def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
     from policy.controllers import resolve_controller
-    from policy.evaluate import evaluate, write_episodes_csv
+    from policy.evaluate import write_episodes_csv
     from sim.scenario import load_scenario
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.n_envs < 1:
         raise ValueError(f"--n-envs must be >= 1, got {args.n_envs}")
+    if args.ray_workers is not None and args.ray is None:
+        raise ValueError("--ray-workers needs --ray")
     names = args.policies or list(BASELINE_NAMES)
     if len(set(names)) != len(names):
         raise ValueError(f"--policy given twice: {names}")
     scenario = load_scenario(args.scenario)
     factories = [(name, resolve_controller(name, scenario, args.seed, args.mode)) for name in names]
-    results = [evaluate(scenario, factory, args.episodes, args.seed, n_envs=args.n_envs, policy_name=name,
-                        progress=Progress(f"eval {name} on {scenario.name}"))
-               for name, factory in factories]
+    with contextlib.ExitStack() as stack:
+        evaluate = _local_evaluation() if args.ray is None else _ray_evaluation(stack, args)
+        results = [evaluate(scenario, factory, args.episodes, args.seed, n_envs=args.n_envs, policy_name=name,
+                            progress=Progress(f"eval {name} on {scenario.name}"))
+                   for name, factory in factories]
     if args.csv:
         log.info("wrote %s", write_episodes_csv(args.csv, results))
     n_envs = results[0].n_envs
