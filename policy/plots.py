@@ -32,9 +32,20 @@ UAV_COLOURS = cast("tuple[tuple[float, float, float], ...]", cast(ListedColormap
 
 def plot_curve(x: np.ndarray, y: np.ndarray, path: Path, title: str, xlabel: str, ylabel: str) -> Path:
     """One line plot (NaN points skipped)."""
-    ok = np.isfinite(x) & np.isfinite(y)
+    return plot_curves({"": (x, y)}, path, title, xlabel, ylabel)
+
+
+def plot_curves(series: dict[str, tuple[np.ndarray, np.ndarray]], path: Path, title: str, xlabel: str,
+                ylabel: str) -> Path:
+    """Line plots overlaid on one axis, one per ``label: (x, y)`` (NaN points skipped; a legend
+    when the labels are not empty), e.g. two runs' learning curves."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.plot(x[ok], y[ok], lw=1.4)
+    for label, (xs, ys) in series.items():
+        x, y = np.asarray(xs, float), np.asarray(ys, float)
+        ok = np.isfinite(x) & np.isfinite(y)
+        ax.plot(x[ok], y[ok], lw=1.4, label=label or None)
+    if any(series):
+        ax.legend()
     ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
     ax.grid(alpha=0.3)
     fig.tight_layout()

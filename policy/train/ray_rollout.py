@@ -207,6 +207,9 @@ class RayPPOTrainer:
         self.states: list[Any] = [None] * len(self.workers)  # ObjectRefs of each worker's last state
         self.timing = {"iterations": 0, "snapshot_s": 0.0, "collect_s": 0.0, "worker_rollout_s": 0.0,
                        "slowest_rollout_s": 0.0, "join_s": 0.0, "update_s": 0.0, "recollections": 0}
+        start = self._tick()
+        self.worker_pids()  # every worker built (torch, its worlds, the compiled kernels) before training starts
+        self.startup_s = self._tick() - start
 
     # ------------------------------------------------------------------ the trainer interface
     @property
@@ -316,13 +319,15 @@ class RayPPOTrainer:
         return [int(pid) for pid in ray.get([w.pid.remote() for w in self.workers])]
 
     def figures(self) -> dict:
-        """The workers, the worlds each steps, and (once iterations ran in this process: a resumed
+        """The workers, the worlds each steps, the seconds they took to start (before training's
+        clock starts, as a single-process trainer's set-up), and (once iterations ran here: a resumed
         run counts from the resume) ``timing``, seconds by the injected clock: ``collect_s`` is the
         learner's wait for every rollout, ``slowest_rollout_s`` the sum over iterations of the
         slowest worker's own rollout, ``worker_rollout_s`` of all of them, ``update_s`` the PPO
         updates; ``ray_overhead_s`` what Ray adds on the critical path (the wait beyond the slowest
         rollout: transfers, serialisation, scheduling; the snapshot and the join)."""
-        out: dict = {"workers": len(self.shares), "envs_per_worker": list(self.shares)}
+        out: dict = {"workers": len(self.shares), "envs_per_worker": list(self.shares),
+                     "startup_s": round(self.startup_s, 3)}
         t = self.timing
         if t["iterations"]:
             overhead = t["collect_s"] - t["slowest_rollout_s"] + t["snapshot_s"] + t["join_s"]

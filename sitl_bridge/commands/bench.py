@@ -24,6 +24,7 @@ BENCHMARKS: dict[str, str] = {
     "agent": "sitl_bridge.tools.bench.agent_bench",
     "tracking": "sitl_bridge.tools.bench.tracking_bench",
     "train": "sitl_bridge.tools.bench.train_bench",
+    "ray-train": "sitl_bridge.tools.bench.ray_train_bench",
     "swarm": "sitl_bridge.tools.bench.swarm_bench",
 }
 

@@ -125,7 +125,6 @@ def ray_cluster(address: str, workers: int | None = None) -> Iterator[RayCluster
     if not ray.is_initialized():
         if address != RAY_LOCAL:
             check_reachable(address)
-        os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")  # Ray's C++ processes: errors only
         kwargs: dict = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": False}
         try:
             if address == RAY_LOCAL:

@@ -159,3 +159,21 @@ def test_the_learner_on_cuda_with_workers_on_the_cpu(tmp_path, tiny_scenario, ra
     finally:
         trainer.close()
     assert summary["evaluation"]["success_rate"] >= 0.9
+
+
+def test_bench_ray_train_reports_both_runs_and_rays_overhead(tmp_path, capsys, tiny_scenario_path, ray_local):
+    import json
+
+    from sitl_bridge.cli import main
+
+    assert main(["bench", "ray-train", "--scenario", str(tiny_scenario_path), "--uav-steps", "2048", "--n-envs", "8",
+                 "--eval-episodes", "0", "--out", str(tmp_path), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["runs"]) == {"local", "ray"} and report["cluster_cpus"] == 2
+    for run in report["runs"].values():
+        assert run["uav_steps"] >= 2048 and run["uav_steps_per_s"] > 0
+    timing = report["runs"]["ray"]["ray"]["timing"]
+    assert timing["iterations"] == report["runs"]["ray"]["iterations"]
+    assert timing["ray_overhead_s"] >= 0  # a worker's rollout lies within the learner's wait for it
+    assert report["ray_speed_vs_local"] > 0 and (tmp_path / "learning_curve.png").stat().st_size > 0
+    assert json.loads((tmp_path / "bench.json").read_text()) == report
