@@ -13,6 +13,7 @@
 ``ValueError`` line (``swarmsearch`` prints it and exits 2):
 
 - Ray is not importable: the extra to install;
+- a local instance that does not start (Ray gives its raylet 30 s; a heavily loaded machine);
 - nothing answers at ``HOST:PORT`` (a TCP connection within :data:`CONNECT_TIMEOUT_S`; Ray itself
   would wait minutes);
 - Ray cannot join what answers there;
@@ -131,8 +132,9 @@ def ray_cluster(address: str, workers: int | None = None) -> Iterator[RayCluster
                 ray.init(address="local", num_cpus=os.cpu_count(), **kwargs)
             else:
                 ray.init(address=address, **kwargs)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            raise ValueError(f"--ray {address}: could not join the Ray cluster there: {exc}") from None
+        except Exception as exc:  # ray.init raises bare Exception too (a raylet that did not start in its 30 s)
+            what = "could not start a local Ray instance" if address == RAY_LOCAL else "could not join the Ray cluster"
+            raise ValueError(f"--ray {address}: {what}: {exc}") from None
         started_here = True
     else:
         log.info("using the Ray this process is already connected to")

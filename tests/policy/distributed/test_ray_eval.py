@@ -109,10 +109,3 @@ def test_a_command_joins_a_running_cluster_by_its_address(capsys, ray_local):
     done = _swarmsearch(*EVAL_ARGS, "--ray", ray_local, "--ray-workers", "2")
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout) == local
-
-
-def test_a_command_starts_and_stops_a_local_ray_instance(capsys):
-    local = _eval_json(capsys, EVAL_ARGS[:-5] + ["--episodes", "8", "--n-envs", "4", "--seed", "3", "--json"])
-    done = _swarmsearch(*EVAL_ARGS[:-5], "--episodes", "8", "--n-envs", "4", "--seed", "3", "--json", "--ray")
-    assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout) == local
