@@ -150,6 +150,10 @@ class RolloutWorker:
         obs_rms, ret_rms = _RecordingMeanStd(snapshot["obs_rms"]), _RecordingMeanStd(snapshot["ret_rms"])
         trainer.obs_rms, trainer.ret_rms = obs_rms, ret_rms
         buffer, episodes = trainer.collect_rollout()
+        seen = buffer["obs"].shape[0] * buffer["obs"].shape[1] * buffer["obs"].shape[2]
+        if trainer.config.normalize_obs and obs_rms.fresh.count != seen:
+            raise RuntimeError(f"the rollout folded {obs_rms.fresh.count:g} observations into obs_rms.update, not "
+                               f"{seen}: it updates its statistics another way, which this worker cannot report")
         self.token += 1
         rollout_s = self.clock() - start if self.clock is not None else 0.0
         return (WorkerRollout(buffer, episodes, obs_rms.moments(), ret_rms.moments(), rollout_s),
