@@ -274,6 +274,8 @@ class ArduCopterAutopilot(Autopilot):
     def update(self, kin: Kinematics, now_s: float) -> Guidance:
         """One tick: the GUIDED timeout and the GCS failsafe, then the shared flight logic."""
         s = self.state
+        if s.failed:  # motors stopped for good (.vehicle_failure): no GUIDED, no failsafe
+            return flight.update(self, kin, now_s)
         stale = now_s - s.setpoint_at_s > max(self.params["COM_OF_LOSS_T"], 0.1)
         if s.mode == FlightMode.OFFBOARD and s.setpoint is not None and is_velocity_setpoint(s.setpoint) and stale:
             s.setpoint, s.hold_ned_m = None, None  # stop: hold the stopping point, still GUIDED

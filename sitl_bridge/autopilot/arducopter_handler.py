@@ -76,18 +76,6 @@ class ArduCopterHandler(VehicleHandler):
         special = ARDUCOPTER_COMMANDS.get(command.command)
         return special(self, command, now_s) if special is not None else commands.execute(self, command, now_s)
 
-    def _command_long(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
-        if not self._for_me(msg):
-            return
-        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._ack(msg, self._execute(commands.Command(msg.command, params), now_s))
-
-    def _command_int(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
-        if not self._for_me(msg):
-            return
-        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        self._ack(msg, self._execute(commands.Command(msg.command, params, is_int=True, frame=msg.frame), now_s))
-
     def _set_mode(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if msg.target_system not in (0, self.sysid):
             self.ignored["other_system"] += 1

@@ -25,6 +25,7 @@ from sitl_bridge.autopilot.mission_flight import MissionRun, MissionStep
 from sitl_bridge.autopilot.modes import FlightMode
 from sitl_bridge.autopilot.params import ParamTable
 from sitl_bridge.autopilot.setpoints import OffboardSetpoint
+from sitl_bridge.autopilot.vehicle_failure import FAILURE_SEVERITY, FAILURE_TEXT
 from sitl_bridge.mavlink.dialects import PX4, Dialect
 
 NAN = math.nan
@@ -63,6 +64,8 @@ class FlightState:
     mode: FlightMode = FlightMode.HOLD
     armed: bool = False
     crashed: bool = False
+    failed: bool = False  # a planned vehicle failure (:mod:`.vehicle_failure`): motors stopped for good
+    failed_at_s: float | None = None
     airborne: bool = False
     was_airborne: bool = False
     armed_at_s: float = 0.0
@@ -112,8 +115,14 @@ class Autopilot:
     # ------------------------------------------------------------------ status
 
     def is_ready(self, now_s: float) -> bool:
-        """GPS fix, estimator and home are up (PX4's pre-arm checks would pass)."""
-        return now_s >= self.config.ready_after_s and not self.state.crashed
+        """GPS fix, estimator and home are up (PX4's pre-arm checks would pass); never for a
+        crashed or failed vehicle."""
+        return now_s >= self.config.ready_after_s and not self.state.crashed and not self.state.failed
+
+    @property
+    def out_of_action(self) -> bool:
+        """Crashed or failed: it flies no more, its radar sees nothing."""
+        return self.state.crashed or self.state.failed
 
     @property
     def in_air(self) -> bool:
@@ -299,7 +308,7 @@ class Autopilot:
         self.state.setpoint, self.state.setpoint_at_s = setpoint, now_s
 
     def request_reboot(self) -> int:
-        if self.state.armed:
+        if self.state.armed or self.state.failed:
             return DENIED
         self.state.reboot_requested = True
         return ACCEPTED
@@ -318,12 +327,22 @@ class Autopilot:
         s.crashed, s.armed, s.airborne, s.landed_since_s = True, False, False, None
         self.statustext(mavlink.MAV_SEVERITY_EMERGENCY, f"Crash: {reason}")
 
+    def fail(self, now_s: float) -> bool:
+        """A planned vehicle failure (:mod:`.vehicle_failure`): the motors stop for good, one
+        STATUSTEXT at emergency severity says so. False if it had already failed."""
+        s = self.state
+        if s.failed:
+            return False
+        s.failed, s.failed_at_s, s.setpoint = True, now_s, None
+        self.statustext(FAILURE_SEVERITY, FAILURE_TEXT)
+        return True
+
     def fence_breach(self, now_s: float, what: str) -> None:
         """GF_ACTION for a breach: 1 warn, 2 Hold, 3 RTL, 4 terminate (lands here), 5 Land.
         Called every tick the vehicle presses against the fence; acts once per mode change."""
         s = self.state
         action = int(self.params["GF_ACTION"])
-        if action == 0 or not s.armed:
+        if action == 0 or not s.armed or s.failed:
             return
         target = {2: FlightMode.HOLD, 3: FlightMode.RTL, 4: FlightMode.LAND, 5: FlightMode.LAND}.get(action)
         if target is None or s.mode == target:

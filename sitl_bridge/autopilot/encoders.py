@@ -138,7 +138,7 @@ class MessageBuilder:
     def heartbeat(self, snap: TelemetrySnapshot, now_s: float) -> mavlink.MAVLink_message:
         s = self.ap.state
         base = BASE_MODE_FLAGS | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if s.armed else 0)
-        if s.crashed:
+        if s.crashed or s.failed:  # a failure: sitl_bridge.autopilot.vehicle_failure
             status = mavlink.MAV_STATE_EMERGENCY
         elif not self.ap.is_ready(now_s):
             status = mavlink.MAV_STATE_BOOT

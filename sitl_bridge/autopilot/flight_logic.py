@@ -11,6 +11,8 @@ what each mode flies (PX4 semantics; scalar Python, no I/O).
   around home and the fence a client uploaded (:mod:`.geofence`); a breach is GF_ACTION.
 - Auto-disarm: COM_DISARM_LAND after landing, COM_DISARM_PRFLT after arming without
   taking off (PX4 ``Commander``).
+- A failed vehicle (:mod:`.vehicle_failure`): motors off whatever the mode, disarmed once it
+  is on the ground; no failsafe or fence acts on it any more.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.autopilot.kinematics import Guidance, Kinematics
 from sitl_bridge.autopilot.modes import FlightMode
+from sitl_bridge.autopilot.vehicle_failure import failed_guidance
 
 if TYPE_CHECKING:
     from sitl_bridge.autopilot.autopilot import Autopilot
@@ -41,6 +44,10 @@ def update(ap: Autopilot, kin: Kinematics, now_s: float) -> Guidance:
     s = ap.state
     s.last_kin = kin
     _track_air_ground(ap, kin, now_s)
+    if s.failed:
+        if s.armed and not s.airborne:
+            ap.disarm(now_s, force=True, reason="vehicle failure")
+        return failed_guidance()
     _auto_disarm(ap, now_s)
     if s.mode == FlightMode.OFFBOARD and not ap.offboard_signal_ok(now_s):
         ap.statustext(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: offboard signal lost, Hold")

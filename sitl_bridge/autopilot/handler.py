@@ -6,6 +6,10 @@ Replies go to :attr:`VehicleHandler.outbox`; messages that need the current tele
 Messages addressed to another system (target_system not 0 and not ours) or to another
 component (not 0 and not ours) are ignored and counted in :attr:`VehicleHandler.ignored`.
 Bad values are counted in :attr:`VehicleHandler.rejects` and never raise.
+
+A failed vehicle (:mod:`.vehicle_failure`) answers every command but the telemetry requests
+with MAV_RESULT_FAILED and ignores setpoints and SET_MODE, each counted in
+:attr:`VehicleHandler.ignored` under ``vehicle_failed``.
 """
 
 from __future__ import annotations
@@ -27,10 +31,13 @@ from sitl_bridge.autopilot.mission_protocol import MissionLists, MissionProtocol
 from sitl_bridge.autopilot.mode_wire import mode_from_custom_mode
 from sitl_bridge.autopilot.setpoints import SetpointRejectedError, parse_local_ned
 from sitl_bridge.autopilot.telemetry import StreamSchedule
+from sitl_bridge.autopilot.vehicle_failure import REFUSED_RESULT, SERVED_WHILE_FAILED
 from sitl_bridge.mavlink.framing import RejectCounters
 
 log = logging.getLogger(__name__)
 
+#: Messages that would fly the vehicle: a failed one ignores them.
+FLYING_MESSAGES = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_MODE"})
 MISSION_PROTOCOL_MESSAGES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_INT",
                              "MISSION_REQUEST", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL", "MISSION_ACK")
 
@@ -77,6 +84,9 @@ class VehicleHandler:
         if handler is None:
             self.ignored[msg.get_type()] += 1
             return
+        if self.ap.state.failed and msg.get_type() in FLYING_MESSAGES and self._for_me(msg):
+            self.ignored["vehicle_failed"] += 1
+            return
         try:
             handler(msg, now_s)
         except Exception:
@@ -105,14 +115,26 @@ class VehicleHandler:
         if not self._for_me(msg):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._ack(msg, commands.execute(self, commands.Command(msg.command, params), now_s))
+        self._ack(msg, self._run_command(commands.Command(msg.command, params), now_s))
 
     def _command_int(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if not self._for_me(msg):
             return
         params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         command = commands.Command(msg.command, params, is_int=True, frame=msg.frame)
-        self._ack(msg, commands.execute(self, command, now_s))
+        self._ack(msg, self._run_command(command, now_s))
+
+    def _run_command(self, command: commands.Command, now_s: float) -> int:
+        """The MAV_RESULT of ``command``: refused by a failed vehicle unless it only asks for
+        telemetry (module docstring), else what the personality does (:meth:`_execute`)."""
+        if self.ap.state.failed and command.command not in SERVED_WHILE_FAILED:
+            self.ignored["vehicle_failed"] += 1
+            return REFUSED_RESULT
+        return self._execute(command, now_s)
+
+    def _execute(self, command: commands.Command, now_s: float) -> int:
+        """Run ``command`` (PX4 semantics, :mod:`.commands`)."""
+        return commands.execute(self, command, now_s)
 
     def _setpoint(self, msg: mavlink.MAVLink_message, now_s: float) -> None:
         if not self._for_me(msg):

@@ -25,7 +25,14 @@ With --signing-key the vehicles sign everything they send and refuse unsigned co
 setpoints (only RADIO_STATUS, RADIO, ADSB_VEHICLE and COLLISION may come unsigned, as on
 PX4/ArduPilot), wrongly signed frames and replays; refusals are counted in the statistics.
 The last signing timestamp is kept in --signing-state (default KEY.sitl.state) so a restart
-cannot reopen replays. MAVSDK cannot sign: use the pymavlink agent backend with the same key."""
+cannot reopen replays. MAVSDK cannot sign: use the pymavlink agent backend with the same key.
+
+A scenario with [attrition] (e.g. attrition) fails vehicles as the simulator fails UAVs: the
+same seeded draw (from --seed) picks which and at which step, and step k is simulated second
+k * step_s of the server. A failed vehicle's motors stop: it falls where it is, lands and
+disarms there, its HEARTBEAT says MAV_STATE_EMERGENCY from then on (both --autopilot kinds),
+one STATUSTEXT says "Vehicle failure: motors stopped", it refuses commands (MAV_RESULT_FAILED)
+and ignores setpoints, and its radar sees nothing. --stats-json lists them under uav_failures."""
 
 log = logging.getLogger(__name__)
 
@@ -114,6 +121,7 @@ def _stats(server, wall_s: float, cpu_s: float) -> dict:
         "datagrams_received": sum(link.datagrams_received for vio in server.vehicles for link in vio.links),
         "frames_decoded": sum(d.frames_ok for vio in server.vehicles for d in vio.decoders.values()),
         "ignored_input": dict(sum((Counter(vio.handler.ignored) for vio in server.vehicles), Counter())),
+        "uav_failures": [record.as_dict() for record in server.fleet.failure_records],
     }
 
 
@@ -142,6 +150,22 @@ def _signing(args: argparse.Namespace) -> tuple[bytes | None, Path | None]:
     return read_key_file(args.signing_key), args.signing_state or default_state_path(args.signing_key, "sitl")
 
 
+def _planned_failures(scenario, world, world_rng, n: int) -> tuple:
+    """The scenario's failure plan for ``n`` vehicles (:mod:`sitl_bridge.sitl.failures`): the
+    world's own; without a world (--no-obstacles) the plan a world of this seed would draw."""
+    from sitl_bridge.sitl.failures import planned_failures
+    from sitl_bridge.sitl.world_truth import ScenarioWorld
+
+    if scenario.attrition is None:
+        return ()
+    plan_world = world if world is not None else ScenarioWorld(scenario, world_rng)
+    failures = planned_failures(scenario, plan_world.failure_steps(), n)
+    for f in failures:
+        log.info("planned failure: vehicle %d (sysid %d) at scenario step %d, t=%.1f s", f.uav, f.uav + 1, f.step,
+                 f.time_s)
+    return failures
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -161,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     config = ServerConfig(
         fleet=FleetConfig(scenario, n, ready_after_s=args.ready_after, battery_drain_pct_per_min=args.battery_drain,
                           origin=args.origin,
-                          autopilot=args.autopilot),
+                          autopilot=args.autopilot, failures=_planned_failures(scenario, world, world_rng, n)),
         speed=args.speed, rate_hz=args.rate_hz, bind_host=args.bind_host, bind_base_port=args.bind_base_port,
         target_host=args.target_host, base_port=args.base_port,
         gcs=parse_udp_address(args.gcs) if args.gcs else None, gcs_bind_base_port=args.gcs_bind_base_port,

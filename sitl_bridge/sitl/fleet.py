@@ -13,6 +13,12 @@ targets) advances; a vehicle inside an obstacle or on its surface, or within
 ``uav.separation`` of another airborne vehicle, crashes: the world's own collision rule
 (:func:`sim.world.step_world`, step 4: surface distance <= 0, distance <= separation; see
 :func:`obstacle_contacts` and :func:`separation_contacts`).
+
+Planned failures (``FleetConfig.failures``, :mod:`.failures`): at the start of the first step
+at or after a failure's time the vehicle fails (:meth:`Autopilot.fail`: motors off for good).
+As in the env (:func:`sim.attrition.fail_due_uavs`) a failed vehicle is no collision and no
+searcher: it is left out of the collision checks (falling, or on the ground), the world is told
+it does not fly, and the radar sees nothing for it.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from sim.scenario import Scenario
 from sim.vehicle import MulticopterBatch, MulticopterLimits, velocity_to_reach
 from sitl_bridge.autopilot.autopilot import Autopilot, AutopilotConfig
 from sitl_bridge.autopilot.kinematics import Kinematics
+from sitl_bridge.sitl.failures import FailureRecord, PlannedFailure
 from sitl_bridge.sitl.personalities import personality_named
 
 log = logging.getLogger(__name__)
@@ -92,7 +99,8 @@ ORIGINS = ("per-vehicle", "scenario")
 class FleetConfig:
     """n_vehicles of ``scenario``; ready_after_s: simulated boot time before arming is
     allowed; battery_drain_pct_per_min: charge used per minute with motors on (0: none);
-    origin: one of :data:`ORIGINS`."""
+    origin: one of :data:`ORIGINS`; failures: the planned vehicle failures
+    (:func:`sitl_bridge.sitl.failures.planned_failures`)."""
 
     scenario: Scenario
     n_vehicles: int
@@ -100,10 +108,14 @@ class FleetConfig:
     battery_drain_pct_per_min: float = 0.0
     autopilot: str = "px4"  # the personality (sitl_bridge.sitl.personalities): "px4" or "ardupilot"
     origin: str = "per-vehicle"
+    failures: tuple[PlannedFailure, ...] = ()
 
     def __post_init__(self) -> None:
         if self.origin not in ORIGINS:
             raise ValueError(f"origin must be one of {ORIGINS}, got {self.origin!r}")
+        bad = [f for f in self.failures if f.uav >= self.n_vehicles]
+        if bad:
+            raise ValueError(f"planned failures of vehicles the fleet does not have ({self.n_vehicles}): {bad}")
 
 
 class Fleet:
@@ -126,6 +138,9 @@ class Fleet:
         self.autopilots = [self._make_autopilot(i) for i in range(config.n_vehicles)]
         self.battery_pct = np.full(config.n_vehicles, 100.0)
         self.crashes = 0
+        self.failed = np.zeros(config.n_vehicles, dtype=bool)
+        self.failure_records: list[FailureRecord] = []
+        self._pending_failures = sorted(config.failures, key=lambda f: f.time_s)
 
     def _make_autopilot(self, i: int, boot_s: float = 0.0) -> Autopilot:
         home = tuple(self.starts_ned_m[i].tolist())
@@ -148,6 +163,7 @@ class Fleet:
 
     def step(self, now_s: float, dt_s: float) -> None:
         """Advance every vehicle from ``now_s`` by ``dt_s`` simulated seconds."""
+        self._fail_due(now_s)
         b = self.batch
         pos, vel = b.pos_ned_m.tolist(), b.vel_ned_m_s.tolist()
         yaw, ground = b.yaw_rad.tolist(), b.on_ground.tolist()
@@ -167,7 +183,7 @@ class Fleet:
         later = now_s + dt_s
         self._apply_fence(later)
         if self.world is not None:
-            self.world.observe_vehicles(b.pos_ned_m, ~b.on_ground)
+            self.world.observe_vehicles(b.pos_ned_m, ~b.on_ground & ~self.failed)
             self.world.advance(dt_s)
             self._obstacle_collisions(later)
         self._vehicle_collisions(later)
@@ -194,7 +210,8 @@ class Fleet:
         centres, radii = self.world.obstacles_ned_m()  # type: ignore[union-attr]
         if len(radii) == 0:
             return
-        hit = obstacle_contacts(self.batch.pos_ned_m, centres, radii) & ~self.batch.on_ground[:, None]
+        in_play = ~self.batch.on_ground & ~self.failed
+        hit = obstacle_contacts(self.batch.pos_ned_m, centres, radii) & in_play[:, None]
         for i in np.flatnonzero(hit.any(axis=1)).tolist():
             k = int(np.argmax(hit[i]))
             self.crash(i, f"collided with obstacle {k}", now_s)
@@ -203,7 +220,7 @@ class Fleet:
         if self.n < 2 or self.separation_m <= 0:
             return
         b = self.batch
-        flying = ~b.on_ground
+        flying = ~b.on_ground & ~self.failed
         if flying.sum() < 2:
             return
         idx = np.flatnonzero(flying)
@@ -211,6 +228,19 @@ class Fleet:
         for a in np.flatnonzero(close.any(axis=1)).tolist():
             other = int(idx[int(np.argmax(close[a]))])
             self.crash(int(idx[a]), f"collided with vehicle {other + 1}", now_s)
+
+    def _fail_due(self, now_s: float) -> None:
+        """Fail the vehicles whose planned time has come (see the module docstring)."""
+        while self._pending_failures and self._pending_failures[0].time_s <= now_s + 1e-6:
+            planned = self._pending_failures.pop(0)
+            i = planned.uav
+            if not self.autopilots[i].fail(now_s):
+                continue
+            self.failed[i] = True
+            north_m, east_m, down_m = (float(v) for v in self.batch.pos_ned_m[i])
+            self.failure_records.append(FailureRecord(i, planned.step, now_s, (north_m, east_m, down_m)))
+            log.warning("vehicle %d failed as planned (scenario step %d) at t=%.2f s, %.1f m up: motors stopped",
+                        i + 1, planned.step, now_s, max(-down_m, 0.0))
 
     def crash(self, i: int, reason: str, now_s: float) -> None:
         """Vehicle i crashed: motors off, dropped onto the ground where it was."""

@@ -6,7 +6,7 @@ Obstacle returns come from :func:`sim.sensing.sense_obstacles` (the scenario's n
 detection probability, as in training). Targets: one within ``uav.radar_range`` of the
 vehicle is detected with ``sensing.target_detection_prob``, its position with the same
 Gaussian position noise. Sigmas are reported in metres (m/s), at least 1 cm (1 cm/s), the
-schema's lower bound. Crashed vehicles see nothing.
+schema's lower bound. Crashed and failed vehicles see nothing (their scans are empty).
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ class WorldPublisher:
         try:
             if self.radar_interval_s is not None and sim_time_s >= self._next_radar_s - 1e-9:
                 self._next_radar_s = max(self._next_radar_s + self.radar_interval_s, sim_time_s)
-                active = np.array([not ap.state.crashed for ap in fleet.autopilots])
+                active = np.array([not ap.out_of_action for ap in fleet.autopilots])
                 for msg in scan(self.world, pos_ned_m, active, stamp_s, self.rng):
                     self.feed.publish_radar(msg)
                     self.radar_published += 1

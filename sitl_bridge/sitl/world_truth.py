@@ -4,7 +4,8 @@ The simulator moves obstacles and targets once per scenario step (``step_s`` sec
 :func:`sim.world.move_world_objects`, the first step of :func:`sim.world.step_world`; the server ticks far
 more often, so positions in between are interpolated linearly from the step before to the
 step after (exact at step boundaries; each step's motion is straight). The layout comes from
-:func:`sim.layout.reset_worlds` with the seeded Generator (random layouts are drawn once).
+:func:`sim.layout.reset_worlds` with the seeded Generator (random layouts are drawn once), and
+with it the episode's planned UAV failures (:meth:`ScenarioWorld.failure_steps`).
 
 Frames: the world state is in world units; :meth:`ScenarioWorld.obstacles_ned_m` and friends
 give local NED metres and m/s.
@@ -38,6 +39,12 @@ class ScenarioWorld:
         self._elapsed_s = 0.0
         self.time_s = 0.0
         self.target_found = np.zeros(self.n_targets, dtype=bool)
+
+    def failure_steps(self) -> np.ndarray:
+        """(U,) int32: the step at which each UAV of the scenario fails this episode, -1 for
+        none: the plan :func:`sim.attrition.draw_failure_steps` drew at the reset (all -1
+        without ``[attrition]``)."""
+        return self.state.uav_failure_step[0].copy()
 
     @property
     def n_obstacles(self) -> int:

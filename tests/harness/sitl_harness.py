@@ -131,7 +131,7 @@ def running_sitl(target_ports: list[int], speed: float = 1.0, scenario: Scenario
     """A real server on loopback in a thread, vehicle i sending to ``target_ports[i]``;
     always stopped and closed. Vehicles share the scenario's local origin unless ``origin``
     says ``"per-vehicle"`` (the CLI's default)."""
-    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min", "autopilot", "origin"}
+    fleet_keys = {"ready_after_s", "battery_drain_pct_per_min", "autopilot", "origin", "failures"}
     fleet_kw = {"origin": "scenario"} | {k: config.pop(k) for k in list(config) if k in fleet_keys}
     fleet = FleetConfig(scenario or load_scenario("paper"), len(target_ports), **fleet_kw)
     server = SitlServer(ServerConfig(fleet, speed=speed, bind_host="127.0.0.1", bind_base_port=0,
@@ -155,6 +155,7 @@ class MavClient:
         self.port = self.conn.port.getsockname()[1]
         self.last: dict[str, Any] = {}
         self.texts: list[str] = []
+        self.statustexts: list[Any] = []  # the STATUSTEXT messages themselves (severity and text)
 
     def close(self) -> None:
         self.conn.close()
@@ -163,6 +164,7 @@ class MavClient:
         self.last[msg.get_type()] = msg
         if msg.get_type() == "STATUSTEXT":
             self.texts.append(msg.text)
+            self.statustexts.append(msg)
 
     def wait(self, predicate: Callable[[Any], bool], timeout_s: float = 10.0,
              every: Callable[[], None] | None = None, every_s: float = 0.05) -> Any:
