@@ -32,6 +32,11 @@ HEARTBEAT_TIMEOUT_S = 2.8
 #: Minimum setpoint stream rate PX4 needs is 2 Hz; the links stream at this rate.
 SETPOINT_RATE_HZ = 20.0
 
+#: HEARTBEAT ``system_status`` (MAVLink MAV_STATE) of a vehicle that "lost control over parts or
+#: over the whole airframe; in mayday and going down": how a failed vehicle says it is lost
+#: (:mod:`sitl_bridge.autopilot.vehicle_failure`).
+MAV_STATE_EMERGENCY = 6
+
 LANDED_STATES = ("UNKNOWN", "ON_GROUND", "IN_AIR", "TAKING_OFF", "LANDING")
 AIRBORNE_STATES = frozenset({"IN_AIR", "TAKING_OFF", "LANDING"})
 
@@ -62,7 +67,7 @@ class VehicleTelemetry:
     until the first position message; ``lat_deg``/``lon_deg``/``alt_amsl_m`` likewise;
     ``relative_alt_m`` is metres above home. ``last_update_s`` is the link clock's time of
     the latest message of any kind, ``last_heartbeat_s`` of the latest HEARTBEAT (``-inf``
-    before any).
+    before any). ``system_status`` is the latest HEARTBEAT's MAV_STATE (0, UNINIT, before any).
     """
 
     position_ned_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
@@ -77,6 +82,7 @@ class VehicleTelemetry:
     landed_state: str = "UNKNOWN"
     autopilot: str = "unknown"
     system_id: int = 0
+    system_status: int = 0
     last_update_s: float = -math.inf
     last_heartbeat_s: float = -math.inf
     link_alive: bool = False
@@ -85,6 +91,11 @@ class VehicleTelemetry:
     def in_air(self) -> bool:
         """True while the landed state says the vehicle is off the ground."""
         return self.landed_state in AIRBORNE_STATES
+
+    @property
+    def in_emergency(self) -> bool:
+        """True while the vehicle's HEARTBEAT says MAV_STATE_EMERGENCY (it is lost)."""
+        return self.system_status == MAV_STATE_EMERGENCY
 
     @property
     def has_position(self) -> bool:

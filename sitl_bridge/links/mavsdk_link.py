@@ -5,7 +5,8 @@ streams (position/velocity NED, global position, heading, flight mode, armed, la
 health, home) are subscribed once; their callbacks, on MAVSDK's callback thread, only store
 the latest values in a :class:`~sitl_bridge.links.state.TelemetryStore`. HEARTBEATs come
 through the ``MavlinkDirect`` plugin so link loss uses the same 3 s rule as the pymavlink
-backend. Offboard setpoints are re-sent by MAVSDK itself at 20 Hz.
+backend, and their ``system_status`` (MAV_STATE) is kept as the pymavlink backend keeps it.
+Offboard setpoints are re-sent by MAVSDK itself at 20 Hz.
 
 MAVSDK has no MAVLink 2 signing (it sends unsigned and does not check signatures), so this
 backend takes no key; :func:`sitl_bridge.links.factory.open_link` refuses the combination.
@@ -13,6 +14,7 @@ backend takes no key; :func:`sitl_bridge.links.factory.open_link` refuses the co
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -56,6 +58,16 @@ STREAM_RATES_HZ: dict[str, float] = {
     "attitude_euler": 0.1,
     "attitude_quaternion": 0.1,
 }
+
+
+def heartbeat_system_status(fields_json: str) -> int | None:
+    """``system_status`` (MAV_STATE) of a HEARTBEAT as ``MavlinkDirect`` hands it over (its
+    fields as JSON); None when the text has no such integer field."""
+    try:
+        value = json.loads(fields_json).get("system_status")
+    except (ValueError, AttributeError):
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) else None
 
 
 class MavsdkLink(AutopilotLink):
@@ -156,7 +168,8 @@ class MavsdkLink(AutopilotLink):
 
         def on_heartbeat(msg: Any, _ud: Any) -> None:
             if msg.system_id == self._sysid and msg.component_id == 1:
-                store.update(heartbeat=True)
+                status = heartbeat_system_status(msg.fields_json)
+                store.update(heartbeat=True, **({} if status is None else {"system_status": status}))
 
         tel.subscribe_position_velocity_ned(on_pos_vel)
         tel.subscribe_position(on_position)

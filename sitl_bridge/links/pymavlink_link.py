@@ -205,7 +205,7 @@ class PymavlinkLink(AutopilotLink):
             return
         self._custom_mode = msg.custom_mode
         self._store.update(heartbeat=True, armed=bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED),
-                           flight_mode=self._dialect.mode_name(msg.custom_mode))
+                           flight_mode=self._dialect.mode_name(msg.custom_mode), system_status=int(msg.system_status))
 
     def _on_local_position(self, msg: Any) -> None:
         self._store.update(position_ned_m=(msg.x, msg.y, msg.z), velocity_ned_m_s=(msg.vx, msg.vy, msg.vz))
