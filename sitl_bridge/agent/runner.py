@@ -15,6 +15,18 @@ Lifecycle (:meth:`AgentRunner.run`):
 4. when the team has found all targets: hold (or land / return to launch) and say so on the
    bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
 
+Its vehicle failing (HEARTBEAT ``system_status`` MAV_STATE_EMERGENCY, e.g. a planned failure of
+the simulated autopilot, :mod:`sitl_bridge.autopilot.vehicle_failure`) ends the run at once,
+whenever it is seen (also during take-off): the agent logs it, stops commanding (no hold, no
+landing: the vehicle refuses them), publishes one team message with status ``failsafe`` (the
+schema's word for it; peers also see its liveliness token go when the bus closes) and ends with
+outcome ``vehicle failed`` (:mod:`sitl_bridge.agent.exit_codes`: the command exits 3).
+
+Peers lost (:class:`~sitl_bridge.agent.team_losses.TeamLosses`: status ``failsafe`` or their
+liveliness gone): a policy that plans over its team
+(:class:`~sitl_bridge.agent.sweep_policy.TeamAwarePolicy`, the deployed lawnmower) is told the
+members left and where they are, and plans its lanes again over them.
+
 A lost autopilot link stops commanding until the link is back and has stayed up for
 ``relink_settle_wall_s`` (so the telemetry read is the vehicle's present state, not the last
 before the loss). Then a vehicle still in the air is put back into OFFBOARD; one found
@@ -37,16 +49,19 @@ from typing import Any
 
 import numpy as np
 
-from sim.geo import world_to_ned_m
+from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.scenario import Scenario
 from sitl_bridge.agent.bus_timing import BusTiming
 from sitl_bridge.agent.config import ON_COMPLETE, AgentOptions
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, Policy, safety_config_for
 from sitl_bridge.agent.eventlog import EventLog
+from sitl_bridge.agent.exit_codes import VEHICLE_FAILED_OUTCOME
 from sitl_bridge.agent.obstacles import TrackedObstacles
 from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock
+from sitl_bridge.agent.sweep_policy import TeamAwarePolicy
 from sitl_bridge.agent.team import TeamKnowledge
+from sitl_bridge.agent.team_losses import FAILED_STATUS, TeamLosses
 from sitl_bridge.agent.thread_pools import blas_thread_counts
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
@@ -131,6 +146,8 @@ class AgentRunner:
         self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
                                           default_radius_m=0.5 * self._mpu)
         self.team = TeamKnowledge(scenario, options.uav)
+        self.losses = TeamLosses(scenario.n_uav, options.uav)
+        self._team_policy = policy if isinstance(policy, TeamAwarePolicy) else None
         self.bus_timing = BusTiming()
         self._search_start: tuple[float, float] | None = None  # (wall monotonic s, process CPU s)
         self.summary = AgentSummary(uav=options.uav)
@@ -146,9 +163,9 @@ class AgentRunner:
         """Fly the mission; returns the summary (also logged). Never raises on Ctrl-C."""
         watchdog = threading.Thread(target=self._watchdog, name=f"agent{self.options.uav}-watchdog", daemon=True)
         try:
-            self._start()
-            watchdog.start()
-            self._loop()
+            if self._start():
+                watchdog.start()
+                self._loop()
         except KeyboardInterrupt:
             self.summary.outcome = "interrupted"
         finally:
@@ -173,9 +190,27 @@ class AgentRunner:
         """Take-off altitude above home: the scenario start height of this UAV, metres."""
         return float(self.scenario.uav.starts[self.options.uav][2] * self._mpu)
 
-    def _start(self) -> None:
+    def _start(self) -> bool:
+        """Connect, get airborne, enter OFFBOARD; False when the vehicle failed meanwhile."""
         self.summary.outcome = "connecting"
         self.link.connect(self.options.connect_timeout_s)
+        if self._vehicle_failed_now():  # already lost: the first HEARTBEAT says so
+            return False
+        try:
+            self._get_ready()
+        except LinkError:
+            if not self._vehicle_failed_now():
+                raise
+            return False
+        if self._vehicle_failed_now():
+            return False
+        self._log_policy_start()
+        self.summary.outcome = "searching"
+        self.start_s = self.clock.now()
+        self._search_start = (time.monotonic(), _process_cpu_s())
+        return True
+
+    def _get_ready(self) -> None:
         self.link.wait_healthy(self.options.connect_timeout_s)
         self._log_link("connected")
         self.link.on_link_change(self._on_link_change)
@@ -186,10 +221,21 @@ class AgentRunner:
             self.summary.took_off = ensure_airborne(self.link, self.start_altitude_m())
             self._enter_offboard()
             self._commanding = True
-        self._log_policy_start()
-        self.summary.outcome = "searching"
-        self.start_s = self.clock.now()
-        self._search_start = (time.monotonic(), _process_cpu_s())
+
+    def _vehicle_failed_now(self) -> bool:
+        """If the vehicle says it is lost (MAV_STATE_EMERGENCY on a live link), end the run as
+        the module docstring says and return True."""
+        telemetry = self.link.telemetry()
+        if not (telemetry.link_alive and telemetry.in_emergency):
+            return False
+        with self._link_lock:
+            self._commanding = False
+            self.summary.outcome = VEHICLE_FAILED_OUTCOME
+        log.error("uav %d: VEHICLE FAILED: the autopilot reports MAV_STATE_EMERGENCY; no more commands, "
+                  "telling the team and leaving the swarm", self.options.uav)
+        self._log_link("vehicle failed: MAV_STATE_EMERGENCY, not commanding, leaving")
+        self._publish(FAILED_STATUS)
+        return True
 
     def _enter_offboard(self, attempts: int = 4, retry_wall_s: float = 0.5) -> None:
         """Stream a zero velocity and switch to OFFBOARD, retried on a refusal: a vehicle refuses
@@ -233,7 +279,8 @@ class AgentRunner:
                 self._complete_action()
         except LinkError as exc:
             log.warning("could not hand the vehicle back: %s", exc)
-        self._publish("done" if self.summary.mission_complete else "holding")
+        if self.summary.outcome != VEHICLE_FAILED_OUTCOME:  # a failed one said "failsafe", its last word
+            self._publish("done" if self.summary.mission_complete else "holding")
         self.summary.targets_found = len(self.team.found_targets)
         if self._search_start is not None:
             self.summary.search_wall_s = time.monotonic() - self._search_start[0]
@@ -257,6 +304,8 @@ class AgentRunner:
         """One decision step; True when the mission is complete."""
         t0 = time.perf_counter()
         now = self.clock.now()
+        if self._vehicle_failed_now():
+            return True
         telemetry = self.link.telemetry()
         if not self._link_ok(telemetry):
             return False
@@ -360,12 +409,15 @@ class AgentRunner:
         return False
 
     def _ingest_bus(self, now: float, telemetry: VehicleTelemetry) -> None:
+        lost_before = self.losses.lost
         for event in self.bus.poll_peer_events():
+            self.losses.note_liveliness(event.uav, event.alive)
             self.team.peer_alive(event.uav, event.alive)
             if not event.alive:
                 self.bus_timing.forget(event.uav)
             self.events.write("bus", now, peer=event.uav, alive=event.alive)
         for msg, heard in self.bus.poll_team():
+            self.losses.note_status(msg.uav, msg.status)
             self.team.merge(msg, heard)
             if msg.status == "searching":  # take-off and the end are silent by design: not gaps
                 self.bus_timing.record(msg.uav, msg.stamp_s, heard)
@@ -382,6 +434,24 @@ class AgentRunner:
                 self.events.write("track", now, initiated=report.initiated, deleted=report.deleted,
                                   confirmed_ids=report.confirmed_ids,
                                   confirmed=self.obstacles.confirmed())
+        if self.losses.lost != lost_before:
+            self._team_lost_peers(now, telemetry, sorted(self.losses.lost - lost_before))
+
+    def _team_lost_peers(self, now: float, telemetry: VehicleTelemetry, newly_lost: list[int]) -> None:
+        """Peers were lost: log it, and let a team-aware policy plan over the members left
+        (positions: own telemetry, peers' last team messages, the scenario start if never heard)."""
+        members = self.losses.members()
+        log.warning("uav %d: lost peer(s) %s; the team searches on with UAVs %s", self.options.uav, newly_lost,
+                    np.flatnonzero(members).tolist())
+        self.events.write("team", now, lost=newly_lost, members=np.flatnonzero(members).tolist())
+        if self._team_policy is None:
+            return
+        positions = np.asarray(self.scenario.uav.starts, float).copy()
+        for peer in self.team.peers(now, include_stale=True):
+            positions[peer.uav] = ned_m_to_world(peer.pos_ned_m, self._mpu)
+        if telemetry.has_position:
+            positions[self.options.uav] = ned_m_to_world(np.asarray(telemetry.position_ned_m, float), self._mpu)
+        self._team_policy.plan_over(members, positions)
 
     def _publish(self, status: str) -> None:
         telemetry = self.link.telemetry()

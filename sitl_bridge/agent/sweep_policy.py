@@ -13,9 +13,20 @@ only its own position, decoded from the observation's ``own_pos`` slice
 detour (:class:`~policy.baselines.steering.Steering`, which reads the simulator's state); the
 agent's safety layer does the avoiding, and a waypoint the reflex keeps it from counts as
 reached once the UAV has passed level with it (``stall_steps`` decisions without progress).
+
+Losing a peer. As the baseline (:meth:`policy.baselines.lawnmower.Lawnmower._replan_after_losses`)
+the lanes are planned again over the surviving UAVs when the team loses one: the agent's runner
+calls :meth:`LaneSweepPolicy.plan_over` (the :class:`TeamAwarePolicy` hook) with the UAVs it
+still counts as members and where they are, and the strips are split again among them by
+:func:`~policy.baselines.sweep_plan.plan_sweep` with ``members``, the baseline's own call; this
+UAV flies its new strip from where it is. Which peers are lost the runner learns from the bus
+(:class:`sitl_bridge.agent.team_losses.TeamLosses`), so each survivor plans from what it heard.
 """
 
 from __future__ import annotations
+
+import logging
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -25,8 +36,19 @@ from sim.actions import action_set_for, nearest_discrete_action
 from sim.observation import observation_layout
 from sim.scenario import Scenario
 
+log = logging.getLogger(__name__)
+
 #: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file.
 SWEEP_POLICY_NAMES = ("lawnmower",)
+
+
+@runtime_checkable
+class TeamAwarePolicy(Protocol):
+    """A policy that plans over the team it is told of: ``members`` (U,) bool, the UAVs still
+    searching (this one among them); ``positions_world`` (U, 3) world units, where each is now
+    (any value for non-members)."""
+
+    def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None: ...
 
 
 class LaneSweepPolicy:
@@ -47,6 +69,23 @@ class LaneSweepPolicy:
         self._stalled = 0
         self._own = observation_layout(scenario).slice("own_pos")
         self._size = np.asarray(scenario.space.size, float)
+
+    def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None:
+        """Plan this UAV's lanes again over the team ``members`` (:class:`TeamAwarePolicy`),
+        as the baseline does after a loss: the new plan's strip, from where it is now."""
+        members = np.asarray(members, bool).reshape(self.scenario.n_uav)
+        positions = np.asarray(positions_world, float).reshape(self.scenario.n_uav, 3)
+        if not members[self.uav]:
+            raise ValueError(f"UAV {self.uav} plans over a team it is not a member of: {members.tolist()}")
+        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members)
+        self.waypoints = plan.waypoints[self.uav, : int(plan.count[self.uav])]
+        self.wrap_to = int(plan.wrap_to[self.uav])
+        self.index = 0
+        self.origin = positions[self.uav].copy()
+        self._best_remaining, self._stalled = np.inf, 0
+        log.info("uav %d: lanes planned again over %d UAVs %s: strip x %.1f..%.1f", self.uav, int(members.sum()),
+                 np.flatnonzero(members).tolist(), float(self.waypoints[:, 0].min()),
+                 float(self.waypoints[:, 0].max()))
 
     def position(self, obs: np.ndarray) -> np.ndarray:
         """Own position (3,) world units from the observation's ``own_pos`` slice."""

@@ -21,6 +21,12 @@ knows with its peers over zenoh (peer-to-peer by default) and tracking obstacles
 topic swarmsearch/<swarm-id>/uav/<I>/radar with Kalman filters. When the team has found every
 target it holds (or lands / returns, by --on-complete). Ctrl-C holds the vehicle and leaves.
 
+If the vehicle fails (its HEARTBEAT says MAV_STATE_EMERGENCY, e.g. a planned failure of
+`swarmsearch sitl --scenario attrition`) the agent stops commanding it, tells its peers (team
+status "failsafe"), leaves the bus and exits 3. With --policy lawnmower the survivors plan their
+lanes again over the UAVs they still hear. Exit codes: 0 mission complete or interrupted, 1 other
+ends (time limit, ...), 2 refused to start or an error, 3 the vehicle failed.
+
 The default connection is udpin://0.0.0.0:(14540+I), where PX4 SITL (and `swarmsearch sitl`)
 instance I sends. Serial and TCP URLs work the same way (serial:///dev/ttyUSB0:57600,
 tcp://192.168.1.10:5760, udpout://10.0.0.2:14550).
@@ -157,12 +163,14 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
     build the link, bus and tracker from ``config`` and fly
     (:class:`~sitl_bridge.agent.runner.AgentRunner`). ``mode_from_policy``: fly the policy's
     recommended mode instead of ``config.flight.greedy`` (neither --greedy nor --sampled given).
-    Returns the process exit code: 0 when the mission completed or was interrupted."""
+    Returns the process exit code (:mod:`sitl_bridge.agent.exit_codes`): 0 when the mission
+    completed or was interrupted, 3 when the vehicle failed, 1 otherwise."""
     from policy.runtime.loading import load_deployable_policy
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
     from sitl_bridge.agent.decision import safety_config_for
     from sitl_bridge.agent.eventlog import EventLog
+    from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED, VEHICLE_FAILED_OUTCOME
     from sitl_bridge.agent.runner import AgentRunner
     from sitl_bridge.agent.swarm_clock import SwarmClock
     from sitl_bridge.agent.sweep_policy import LaneSweepPolicy, is_sweep_policy
@@ -216,4 +224,6 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
         events.close()
     print(f"uav {uav}: {summary.outcome}; {summary.steps} steps, "  # noqa: T201
           f"{summary.targets_found}/{scenario.n_targets} targets known", file=sys.stderr)
+    if summary.outcome == VEHICLE_FAILED_OUTCOME:
+        return EXIT_VEHICLE_FAILED
     return 0 if summary.outcome in ("complete", "interrupted") else 1
