@@ -1,8 +1,10 @@
 """Pictures of a swarm run from the recorded world truth: a 3D view and a top-down view.
 
 Axes are east, north and up in metres (the local NED of the messages turned upright).
-Vehicles: their tracks, start (circle) and end (square). Obstacles: spheres at their last
-position with the moving ones' tracks dotted. Targets: stars, filled green when found.
+Vehicles: their tracks, start (circle) and end (square); a vehicle that failed (the report's
+``uav_failures``) has a black cross where it failed, and its legend entry says "failed at T s".
+Obstacles: spheres at their last position with the moving ones' tracks dotted. Targets: stars,
+filled green when found.
 matplotlib is optional (the ``train`` / ``plot`` extras): :func:`plots_available` says
 whether it can be imported, and the launcher skips the pictures with a warning otherwise.
 """
@@ -10,8 +12,9 @@ whether it can be imported, and the launcher skips the pictures with a warning o
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,16 +43,19 @@ def _obstacle_tracks(messages: Sequence[WorldMessage]) -> np.ndarray:
     n = len(messages[-1].obstacles)
     out = np.full((len(messages), n, 3), np.nan)
     for t, msg in enumerate(messages):
-        if len(msg.obstacles) == n:
-            out[t] = [o.pos_ned_m for o in msg.obstacles]
+        if len(msg.obstacles) == n:  # (a world without obstacles has none: shape (0, 3))
+            out[t] = np.asarray([o.pos_ned_m for o in msg.obstacles], float).reshape(n, 3)
     return _enu(out)
 
 
 def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, space_m: tuple[float, float, float],
-                          out_dir: str | Path, title: str) -> list[Path]:
+                          out_dir: str | Path, title: str,
+                          failures: Sequence[Mapping[str, Any]] = ()) -> list[Path]:
     """Write ``trajectories_3d.png`` and ``trajectories_top.png``; returns their paths.
 
-    space_m: the scenario box (east, north, up) in metres. Needs matplotlib (Agg backend).
+    space_m: the scenario box (east, north, up) in metres; failures: the report's
+    ``uav_failures`` (``uav``, ``time_s``, ``pos_ned_m`` world NED m), each marked with a cross.
+    Needs matplotlib (Agg backend).
     """
     import matplotlib
 
@@ -73,7 +79,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
         ax.plot_surface(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v),
                         color="grey", alpha=0.35, linewidth=0)
         ax.plot(*obstacle_tracks[:, k].T, ":", color="grey", linewidth=1)
-    _draw_vehicles(ax, tracks, colors, three_d=True)
+    _draw_vehicles(ax, tracks, colors, three_d=True, failures=failures)
     _draw_targets(ax, last, three_d=True)
     exaggeration = max(1.0, min(3.0, 0.3 * max(space_m[0], space_m[1]) / max(space_m[2], 1e-9)))
     ax.set_box_aspect((space_m[0], space_m[1], space_m[2] * exaggeration))
@@ -88,7 +94,7 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
         c = _enu(np.asarray(obstacle.pos_ned_m))
         ax.add_patch(plt.Circle((c[0], c[1]), obstacle.radius_m, color="grey", alpha=0.5))
         ax.plot(obstacle_tracks[:, k, 0], obstacle_tracks[:, k, 1], ":", color="grey", linewidth=1)
-    _draw_vehicles(ax, tracks, colors, three_d=False)
+    _draw_vehicles(ax, tracks, colors, three_d=False, failures=failures)
     _draw_targets(ax, last, three_d=False)
     ax.set(xlim=(0, space_m[0]), ylim=(0, space_m[1]), xlabel="east (m)", ylabel="north (m)",
            title=f"{title} (top view)", aspect="equal")
@@ -98,16 +104,23 @@ def save_trajectory_plots(messages: Sequence[WorldMessage], n_vehicles: int, spa
     return paths
 
 
-def _draw_vehicles(ax, tracks: np.ndarray, colors, three_d: bool) -> None:
+def _draw_vehicles(ax, tracks: np.ndarray, colors, three_d: bool, failures: Sequence[Mapping[str, Any]] = ()) -> None:
+    failed_at = {int(f["uav"]): f for f in failures}
     for i in range(tracks.shape[1]):
         track = tracks[:, i]
         track = track[np.isfinite(track).all(axis=1)]
         if len(track) == 0:
             continue
         dims = (track.T if three_d else track[:, :2].T)
-        ax.plot(*dims, color=colors(i % 10), linewidth=1.5, label=f"UAV {i}")
+        failure = failed_at.get(i)
+        label = f"UAV {i}" if failure is None else f"UAV {i} (failed at {float(failure['time_s']):.0f} s)"
+        ax.plot(*dims, color=colors(i % 10), linewidth=1.5, label=label)
         ax.plot(*(track[0] if three_d else track[0, :2]), "o", color=colors(i % 10))
         ax.plot(*(track[-1] if three_d else track[-1, :2]), "s", color=colors(i % 10))
+    for k, failure in enumerate(sorted(failed_at.values(), key=lambda f: f["uav"])):
+        where = _enu(np.asarray(failure["pos_ned_m"], float))
+        ax.plot(*(where if three_d else where[:2]), "x", color="black", markersize=11, markeredgewidth=2.5,
+                label="UAV failure" if k == 0 else None)
 
 
 def _draw_targets(ax, last: WorldMessage, three_d: bool) -> None:
