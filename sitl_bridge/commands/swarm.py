@@ -16,14 +16,18 @@ progress on stderr. At the end (every agent done, --timeout-s, Ctrl-C) it stops 
 and writes to --out: report.json (from the simulator's ground truth), world.jsonl (the
 recorded world truth), trajectories_3d.png and trajectories_top.png, stats.json (the
 server's), tlogs/vehicle<sysid>.tlog, agent<i>.jsonl (the agents' logs) and *.out (their
-output). A crashed agent is reported and the others fly on. Exit code 0 on mission success
-(every target found, no collision, every agent ended normally), 1 otherwise.
+output). A crashed agent is reported and the others fly on. A scenario with [attrition] (e.g.
+attrition) fails UAVs at its seeded times: a failed UAV's agent leaves (exit 3), report.json
+lists it under uav_failures and the pictures mark it with a cross; it is no failed mission.
+Exit code 0 on mission success (every target found by the UAVs still flying, no collision,
+every agent ended normally or left on its vehicle's planned failure), 1 otherwise.
 
 examples:
   swarmsearch swarm --scenario paper --speed 4
   swarmsearch swarm --scenario paper --policy runs/paper/policy.npz --out runs/swarm-paper
   swarmsearch swarm --scenario paper --policy paper.onnx --speed 4     # an exported ONNX model
   swarmsearch swarm --scenario large --speed 1 --out runs/large8
+  swarmsearch swarm --scenario attrition --policy lawnmower --speed 1   # 2 of 8 UAVs fail mid-search
   swarmsearch swarm --scenario paper --speed 4 --autopilot ardupilot --backend pymavlink   # ArduCopter swarm"""
 
 log = logging.getLogger(__name__)
@@ -34,7 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
     parser.add_argument("--policy", default=None,
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
-                        "(default: the scenario's)")
+                        "(default: the scenario's), or lawnmower (the baseline's lanes, planned again over "
+                        "the survivors when a UAV fails)")
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/swarm-<scenario>-<time>)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
@@ -89,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"swarmsearch swarm: {verdict}: {found}/{total} targets found"  # noqa: T201
           f"{f' in {t_all:.1f} s simulated' if t_all is not None else ''}, {report['collisions']} collisions, "
           f"agents failed {report['agents_failed'] or 'none'} ({report['run']['stop_reason']})")
+    for failure in report["uav_failures"]:
+        print(f"swarmsearch swarm: UAV {failure['uav']} failed as planned at {failure['time_s']:.1f} s simulated "  # noqa: T201
+              f"(scenario step {failure['step']}); the others searched on")
     rt = report["real_time"]
     if not rt["holds_real_time"]:
         print(f"swarmsearch swarm: did NOT hold real time: worst decision p99 {_ms(rt['decision_ms_p99_worst'])}, "  # noqa: T201

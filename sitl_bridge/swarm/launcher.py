@@ -12,7 +12,10 @@ target, or at its mission time limit), on ``timeout_s``, on Ctrl-C / SIGTERM, or
 server dies. A crashed agent (a non-zero exit the launcher did not ask for, e.g. SIGKILL) is
 reported and the others fly on: the swarm is built to lose a member (its liveliness token
 lapses and its peers carry on), and the report then says ``success: false`` with the UAV
-listed in ``agents_failed``. Agents are stopped first (SIGINT: they hold and leave the bus),
+listed in ``agents_failed``. A planned vehicle failure (scenario ``[attrition]``: the server
+fails the vehicle, its agent exits :data:`~sitl_bridge.agent.exit_codes.EXIT_VEHICLE_FAILED`)
+is no crash: the report lists it in ``uav_failures`` (the server's record) and the survivors'
+search decides ``success``. Agents are stopped first (SIGINT: they hold and leave the bus),
 then the server (SIGINT: it writes its statistics); anything left gets SIGTERM, then SIGKILL
 to its process group.
 """
@@ -32,6 +35,7 @@ from typing import Any
 
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
+from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED
 from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, sitl_argv
@@ -89,6 +93,7 @@ class _RunState:
     agents: list[Child]
     stop_reason: str = ""
     crashed: list[int] = field(default_factory=list)
+    vehicle_failed: list[int] = field(default_factory=list)
     all_found_wall_s: float | None = None
 
 
@@ -197,8 +202,15 @@ def _supervise(state: _RunState, watcher: SwarmWatcher, progress: ProgressDispla
             state.all_found_wall_s = elapsed
         progress.update(snap, elapsed, len(running))
         for uav, agent in enumerate(state.agents):
-            if uav not in reported and agent.poll() not in (None, 0):
-                reported.add(uav)
+            code = agent.poll()
+            if uav in reported or code in (None, 0):
+                continue
+            reported.add(uav)
+            if code == EXIT_VEHICLE_FAILED:
+                state.vehicle_failed.append(uav)
+                log.warning("agent %d left the swarm: its vehicle failed (MAV_STATE_EMERGENCY); the others search on",
+                            uav)
+            else:
                 state.crashed.append(uav)
                 log.warning("agent %d ended abnormally (%s; output in %s); the other agents fly on",
                             uav, agent.describe_exit(), agent.output_path)
@@ -246,8 +258,10 @@ def _write_outputs(config: SwarmConfig, scenario: Scenario, n: int, out: Path, s
     elif config.plots and messages:
         mpu = scenario.space.meters_per_unit
         sx, sy, sz = scenario.space.size
-        title = f"{scenario.name}: {report['targets_found']}/{report['targets_total']} targets, {n} UAVs"
-        pictures = [str(p) for p in save_trajectory_plots(messages, n, (sx * mpu, sy * mpu, sz * mpu), out, title)]
+        lost = f" ({len(report['uav_failures'])} failed)" if report["uav_failures"] else ""
+        title = f"{scenario.name}: {report['targets_found']}/{report['targets_total']} targets, {n} UAVs{lost}"
+        pictures = [str(p) for p in save_trajectory_plots(messages, n, (sx * mpu, sy * mpu, sz * mpu), out, title,
+                                                          failures=report["uav_failures"])]
     report["pictures"] = pictures
     tlog_paths = [out / "tlogs" / f"vehicle{i + 1}.tlog" for i in range(n)]
     rates = [setpoint_rate_hz(p, i + 1) if p.exists() else None for i, p in enumerate(tlog_paths)]

@@ -16,8 +16,15 @@ start, within 1/world_hz) to the first in which every target is found, None if n
 ``collisions``: the server's crash count (obstacle or vehicle collisions).
 ``min_separation_m``: the smallest distance between two airborne vehicles (more than
 ``AIRBORNE_M`` above home) over the recorded world messages. ``path_length_m[i]``: the sum of
-the distances vehicle i moved between consecutive world messages. ``success``: every target
-found, no collision and every agent ended normally (:attr:`AgentResult.ended_normally`).
+the distances vehicle i moved between consecutive world messages. ``uav_failures``: the planned
+vehicle failures (scenario ``[attrition]``) as the server recorded them when it failed each
+vehicle (its ``--stats-json``: ``uav`` 0-based, ``time_s`` the server's simulated seconds since
+its start, ``step`` the scenario step of the plan, ``pos_ned_m`` where it was), the simulator's
+own record rather than the agents' word. ``success``: every target found (by the surviving UAVs
+once some failed), no collision and every agent ended normally
+(:attr:`AgentResult.ended_normally`), where an agent that left because its vehicle failed
+(:attr:`AgentResult.left_on_vehicle_failure`) ends normally only if the server did fail that
+vehicle; a planned failure is no failed mission.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED
 from sitl_bridge.bus.messages import MessageError, WorldMessage, decode_world
 from sitl_bridge.swarm.tlogs import TlogSummary
 
@@ -53,6 +61,12 @@ class AgentResult:
         """It wrote its summary and exited 0 (mission complete or interrupted) or 1 (its
         mission time limit); a kill, a crash or a refusal to start (exit 2) is abnormal."""
         return self.exit_code in (0, 1) and self.summary is not None
+
+    @property
+    def left_on_vehicle_failure(self) -> bool:
+        """It wrote its summary and exited :data:`~sitl_bridge.agent.exit_codes.EXIT_VEHICLE_FAILED`:
+        its vehicle reported MAV_STATE_EMERGENCY and it left the swarm."""
+        return self.exit_code == EXIT_VEHICLE_FAILED and self.summary is not None
 
     def as_dict(self) -> dict[str, Any]:
         s = self.summary or {}
@@ -135,6 +149,13 @@ def _events(tlogs: Sequence[TlogSummary], t0: float | None) -> tuple[list[dict],
     return sorted(failsafes, key=lambda e: e["t_s"]), sorted(crashes, key=lambda e: e["t_s"])
 
 
+def uav_failures(stats: dict[str, Any] | None) -> list[dict[str, Any]]:
+    """The server's record of the vehicles it failed (module docstring), by time; [] without one."""
+    if stats is None:
+        return []
+    return sorted((dict(f) for f in stats.get("uav_failures", [])), key=lambda f: (f["time_s"], f["uav"]))
+
+
 def latency_figures(agents: Sequence[AgentResult]) -> dict[str, float | None]:
     """Worst per-agent p50 and p99 decision latency (ms) over the agents that reported one."""
     p50 = [a.summary["latency_ms_p50"] for a in agents if a.summary and a.summary.get("steps")]
@@ -153,7 +174,10 @@ def build_report(*, scenario_name: str, n_vehicles: int, messages: Sequence[Worl
     failsafes, crashes = _events(tlogs, messages[0].stamp_s if messages else None)
     collisions = int(stats["crashes"]) if stats is not None else len(crashes)
     all_found = targets_total is not None and targets_found == targets_total
-    agents_ok = all(a.ended_normally for a in agents) and len(agents) == n_vehicles
+    failures = uav_failures(stats)
+    failed_uavs = {f["uav"] for f in failures}
+    ok = [a.ended_normally or (a.left_on_vehicle_failure and a.uav in failed_uavs) for a in agents]
+    agents_ok = all(ok) and len(agents) == n_vehicles
     report: dict[str, Any] = {
         "schema": "swarmsearch.report/1",
         "scenario": scenario_name,
@@ -168,7 +192,8 @@ def build_report(*, scenario_name: str, n_vehicles: int, messages: Sequence[Worl
         "min_separation_m": min_separation_m(pos),
         "path_length_m": path_lengths_m(pos),
         "failsafe_events": failsafes,
-        "agents_failed": [a.uav for a in agents if not a.ended_normally],
+        "agents_failed": [a.uav for a, fine in zip(agents, ok, strict=True) if not fine],
+        "uav_failures": failures,
         "agents": [a.as_dict() for a in agents],
         **latency_figures(agents),
         "world_messages": len(messages),

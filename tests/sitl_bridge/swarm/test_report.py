@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED
 from sitl_bridge.bus.messages import TargetTruth, VehicleTruth, WorldMessage
 from sitl_bridge.mavlink.tlog import TlogWriter
 from sitl_bridge.swarm.report import (
@@ -69,6 +70,29 @@ def test_report_success_needs_targets_no_collision_and_healthy_agents() -> None:
     partial = build_report(stats={"crashes": 0}, agents=_agents([0, 0]), **{**common, "messages": MESSAGES[:3]})
     assert partial["targets_found"] == 1 and partial["time_to_find_all_s"] is None and not partial["success"]
     json.dumps(ok, allow_nan=False)
+
+
+def test_a_planned_vehicle_failure_is_no_failed_mission_when_the_server_failed_that_vehicle() -> None:
+    common = {"scenario_name": "hand", "n_vehicles": 2, "messages": MESSAGES, "world_refused": 0, "tlogs": [],
+              "agent_logs": [[], []], "run": {}}
+    latency = {"latency_ms_p50": 1.0, "latency_ms_p99": 2.0}
+    left = [AgentResult(0, "exit code 0", 0, {"outcome": "complete", "steps": 9, **latency}),
+            AgentResult(1, "exit code 3", EXIT_VEHICLE_FAILED, {"outcome": "vehicle failed", "steps": 4, **latency})]
+    record = {"uav": 1, "time_s": 1.5, "step": 3, "pos_ned_m": [0.0, 20.0, -10.0]}
+    planned = build_report(stats={"crashes": 0, "uav_failures": [record]}, agents=left, **common)
+    assert planned["uav_failures"] == [record]
+    assert planned["success"] is True and planned["agents_failed"] == []
+    assert planned["agents"][1]["outcome"] == "vehicle failed" and planned["agents"][1]["exit_code"] == 3
+    unplanned = build_report(stats={"crashes": 0, "uav_failures": []}, agents=left, **common)
+    assert unplanned["success"] is False and unplanned["agents_failed"] == [1]  # the server failed no vehicle
+    other = build_report(stats={"crashes": 0, "uav_failures": [{**record, "uav": 0}]}, agents=left, **common)
+    assert other["agents_failed"] == [1]  # the failed vehicle was another one
+    missing = build_report(stats=None, agents=_agents([0, 0]), **common)
+    assert missing["uav_failures"] == [] and set(planned) == set(missing)  # the same keys either way
+    unfound = build_report(stats={"crashes": 0, "uav_failures": [record]}, agents=left,
+                           **{**common, "messages": MESSAGES[:3]})
+    assert unfound["success"] is False  # the survivors must still find every target
+    json.dumps(planned, allow_nan=False)
 
 
 def test_world_log_skips_torn_and_invalid_lines(tmp_path: Path) -> None:
