@@ -30,8 +30,24 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from sim.actions import ActionSet
 from sim.env import SearchEnv
+from sim.scenario import Scenario
+from sim.state import WorldState
 from sim.world import obstacle_surface_distance
+
+
+class TeamWorld(Protocol):
+    """What the shared steering reads of a batch of worlds (:func:`sensed_obstacles`,
+    :class:`policy.baselines.steering.Steering`): a :class:`~sim.env.SearchEnv` is one; the
+    deployed lawnmower's view of its own UAV and tracked obstacles
+    (:class:`sitl_bridge.agent.sweep_policy.OwnView`) is another."""
+
+    scenario: Scenario
+    action_set: ActionSet
+    n_envs: int
+    n_uav: int
+    state: WorldState
 
 
 @runtime_checkable
@@ -60,7 +76,7 @@ class SensedObstacles:
     known: np.ndarray
 
 
-def sensed_obstacles(env: SearchEnv) -> SensedObstacles:
+def sensed_obstacles(env: TeamWorld) -> SensedObstacles:
     """The obstacles within radar range of each active UAV, with a one-step position forecast."""
     st = env.state
     surface = obstacle_surface_distance(st.uav_pos, st.obstacle_pos, st.obstacle_radius)

@@ -26,9 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policy.baselines.base import sensed_obstacles
+from policy.baselines.base import TeamWorld, sensed_obstacles
 from sim.actions import ActionSet, nearest_discrete_action
-from sim.env import SearchEnv
 
 _AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
 
@@ -83,7 +82,7 @@ def leg_displacement(pos: np.ndarray, origin: np.ndarray, goal: np.ndarray, spee
                       arrived=arrived, passed=along[..., 0] <= tol, remaining=along[..., 0])
 
 
-def blocked_points(env: SearchEnv, points: np.ndarray, margin: float = 0.1) -> np.ndarray:
+def blocked_points(env: TeamWorld, points: np.ndarray, margin: float = 0.1) -> np.ndarray:
     """(E,U) bool: points (E,U,3) that no safe move can reach, because they lie within one step
     of a known obstacle's keep-out (surface distance <= avoid_distance + margin + speed)."""
     obs = sensed_obstacles(env)
@@ -109,7 +108,7 @@ def _take(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
 class Steering:
     """Picks safe actions for desired displacements, with the detour of the module docstring."""
 
-    def __init__(self, env: SearchEnv, margin: float = 0.1, max_detour_steps: int = 60) -> None:
+    def __init__(self, env: TeamWorld, margin: float = 0.1, max_detour_steps: int = 60) -> None:
         self.scenario = env.scenario
         self.action_set: ActionSet = env.action_set
         self.speed = float(env.scenario.uav.speed)
@@ -163,7 +162,7 @@ class Steering:
                                (self.blocked * self.speed)[:, :, None]], axis=2)
         return cand, np.full((E, U), 7), np.full((E, U), 8), np.full((E, U), 9)
 
-    def _hazards(self, env: SearchEnv) -> tuple[np.ndarray, np.ndarray]:
+    def _hazards(self, env: TeamWorld) -> tuple[np.ndarray, np.ndarray]:
         """Hazard centres (E,U,H,3) and keep-out radii (E,U,H), H = obstacles then peers; an
         unknown obstacle, an inactive peer or the UAV itself gets radius -inf (never in the way)."""
         st = env.state
@@ -234,7 +233,7 @@ class Steering:
         self.in_detour |= enter
         return use_fallback
 
-    def choose(self, env: SearchEnv, desired: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+    def choose(self, env: TeamWorld, desired: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
         """Actions (E,U) int64 (or (E,U,3) float for continuous) realising ``desired`` (E,U,3) safely.
 
         ``fallback`` (E,U,3), optional: a move taken instead of a blocked ``desired`` move without

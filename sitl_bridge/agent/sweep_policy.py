@@ -6,13 +6,20 @@ starts (``swarm32``) still needs a searcher that flies through the agent's decis
 can be measured. :class:`LaneSweepPolicy` is that searcher: UAV i follows its own strip of
 the lawnmower's plan (:func:`policy.baselines.sweep_plan.plan_sweep`, the same lanes the
 ``lawnmower`` baseline flies in ``swarmsearch eval``), leg by leg with the baseline's
-:func:`~policy.baselines.steering.leg_displacement`, looping at the end of the sweep. It reads
-only its own position, decoded from the observation's ``own_pos`` slice
-(:mod:`sim.observation`: ``position / size * 2 - 1``), so it is an ordinary
-:class:`~sitl_bridge.agent.decision.Policy`. What it does not do: the baseline's obstacle
-detour (:class:`~policy.baselines.steering.Steering`, which reads the simulator's state); the
-agent's safety layer does the avoiding, and a waypoint the reflex keeps it from counts as
-reached once the UAV has passed level with it (``stall_steps`` decisions without progress).
+:func:`~policy.baselines.steering.leg_displacement`, looping at the end of the sweep, and
+around obstacles with the baseline's detour (:class:`~policy.baselines.steering.Steering`: a
+move is safe when one step ahead it keeps ``avoid_distance + margin`` from every known
+obstacle's surface). It reads only its observation (:mod:`sim.observation`): its position
+(``own_pos``: ``position / size * 2 - 1``), its last move (``own_vel``) and the tracked
+obstacles (``obstacles``: the K nearest, relative position and velocity, surface distance,
+from which the radius follows; one clipped at the radar range is too far to matter), which it
+hands the steering as a one-UAV world (:class:`OwnView`), so it is an ordinary
+:class:`~sitl_bridge.agent.decision.Policy`. The baseline steers around peers too; here the
+agent's safety layer keeps the separation. The detour matters more here than in the
+simulator: a multicopter at cruise speed needs a few metres to stop (about 2.7 m from 4 m/s at
+3 m/s^2), more than the reflex's ``avoid_distance`` (eq. 14, which the safety layer keeps, as
+the world does). A waypoint it cannot reach counts as reached once the UAV has passed level
+with it (``stall_steps`` decisions without progress).
 
 Losing a peer. As the baseline (:meth:`policy.baselines.lawnmower.Lawnmower._replan_after_losses`)
 the lanes are planned again over the surviving UAVs when the team loses one: the agent's runner
@@ -25,16 +32,19 @@ UAV flies its new strip from where it is. Which peers are lost the runner learns
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from policy.baselines.steering import leg_displacement
+from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import can_fly, plan_sweep
-from sim.actions import action_set_for, nearest_discrete_action
-from sim.observation import observation_layout
+from sim.actions import ActionSet, action_set_for
+from sim.observation import K_OBSTACLES, observation_layout
 from sim.scenario import Scenario
+from sim.state import WorldState, allocate_state
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +59,31 @@ class TeamAwarePolicy(Protocol):
     (any value for non-members)."""
 
     def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None: ...
+
+
+@dataclass
+class OwnView:
+    """One world with one UAV, as :class:`~policy.baselines.steering.Steering` reads a batch of
+    worlds (:class:`policy.baselines.base.TeamWorld`): ``state`` holds this UAV's position and
+    last move ((1, 1, 3) world units, units/step) and the obstacles it tracks ((1, O, 3)
+    positions and velocities per step, (1, O) radii); the rest of the state is unused."""
+
+    scenario: Scenario
+    action_set: ActionSet
+    state: WorldState
+    n_envs: int = 1
+    n_uav: int = 1
+
+
+def tracked_obstacles(obs: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The obstacles of an observation's ``obstacles`` slice, relative to the own position:
+    (rel positions (O, 3) world units, velocities (O, 3) units/step, radii (O,)), the present
+    ones whose surface distance is inside the radar range (its feature not clipped)."""
+    radar, speed = scenario.uav.radar_range, scenario.uav.speed
+    feats = np.asarray(obs, float)[observation_layout(scenario).slice("obstacles")].reshape(K_OBSTACLES, 8)
+    keep = (feats[:, 7] > 0.5) & (np.abs(feats[:, 6]) < 1.0 - 1e-6)
+    rel, vel, surface = feats[keep, 0:3] * radar, feats[keep, 3:6] * speed, feats[keep, 6] * radar
+    return rel, vel, np.linalg.norm(rel, axis=1) - surface
 
 
 class LaneSweepPolicy:
@@ -67,8 +102,11 @@ class LaneSweepPolicy:
         self.stall_steps = stall_steps
         self._best_remaining = np.inf
         self._stalled = 0
-        self._own = observation_layout(scenario).slice("own_pos")
+        layout = observation_layout(scenario)
+        self._own, self._own_vel = layout.slice("own_pos"), layout.slice("own_vel")
         self._size = np.asarray(scenario.space.size, float)
+        self._view = OwnView(scenario, self.action_set, allocate_state(scenario, 1))
+        self.steering = Steering(self._view)
 
     def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None:
         """Plan this UAV's lanes again over the team ``members`` (:class:`TeamAwarePolicy`),
@@ -83,6 +121,7 @@ class LaneSweepPolicy:
         self.index = 0
         self.origin = positions[self.uav].copy()
         self._best_remaining, self._stalled = np.inf, 0
+        self.steering.clear(np.ones((1, 1), bool))
         log.info("uav %d: lanes planned again over %d UAVs %s: strip x %.1f..%.1f", self.uav, int(members.sum()),
                  np.flatnonzero(members).tolist(), float(self.waypoints[:, 0].min()),
                  float(self.waypoints[:, 0].max()))
@@ -95,6 +134,17 @@ class LaneSweepPolicy:
         self.origin = self.waypoints[self.index].copy()
         self.index = self.wrap_to if self.index + 1 >= len(self.waypoints) else self.index + 1
         self._best_remaining, self._stalled = np.inf, 0
+        self.steering.clear(np.ones((1, 1), bool))  # a new leg: the old detour no longer applies
+
+    def _own_view(self, obs: np.ndarray, pos: np.ndarray) -> OwnView:
+        """This UAV and the obstacles it tracks, as the steering reads them (:class:`OwnView`)."""
+        rel, vel, radius = tracked_obstacles(obs, self.scenario)
+        last_move = np.asarray(obs, float)[self._own_vel] * self.scenario.uav.speed
+        self._view.state = dataclasses.replace(
+            self._view.state, uav_pos=pos.reshape(1, 1, 3), uav_vel=last_move.reshape(1, 1, 3),
+            uav_active=np.ones((1, 1), bool), obstacle_pos=(pos + rel)[None], obstacle_vel=vel[None],
+            obstacle_radius=radius[None])
+        return self._view
 
     def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,
             agent_index: int | None = None) -> np.ndarray:
@@ -114,10 +164,10 @@ class LaneSweepPolicy:
         remaining = float(leg.remaining[0, 0])
         self._stalled = 0 if remaining < self._best_remaining - 1e-6 else self._stalled + 1
         self._best_remaining = min(self._best_remaining, remaining)
-        desired = leg.desired[0, 0]
+        choice = self.steering.choose(self._own_view(obs, pos[0, 0]), leg.desired, leg.forward)
         if self.action_set.is_discrete:
-            return np.asarray(nearest_discrete_action(self.action_set, desired[None])[0], np.int64)
-        return desired.astype(np.float32)
+            return np.asarray(choice[0, 0], np.int64)
+        return np.asarray(choice[0, 0], np.float32)
 
 
 def is_sweep_policy(name: str | None) -> bool:
