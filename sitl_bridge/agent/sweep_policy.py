@@ -18,8 +18,21 @@ hands the steering as a one-UAV world (:class:`OwnView`), so it is an ordinary
 agent's safety layer keeps the separation. The detour matters more here than in the
 simulator: a multicopter at cruise speed needs a few metres to stop (about 2.7 m from 4 m/s at
 3 m/s^2), more than the reflex's ``avoid_distance`` (eq. 14, which the safety layer keeps, as
-the world does). A waypoint it cannot reach counts as reached once the UAV has passed level
-with it (``stall_steps`` decisions without progress).
+the world does); the steering's margin grows by half the braking distance at cruise speed
+(:meth:`LaneSweepPolicy.braking_distance`; the whole of it leaves no room to side-step a large
+obstacle). A waypoint it cannot reach counts as reached once the UAV has passed level with it
+(``stall_steps`` decisions without progress), and one it has not come closer to in
+``GIVE_UP_STALLS`` times ``stall_steps`` decisions (a detour that keeps leading back into the
+obstacle's shadow) is given up: the plan goes on with the next leg.
+
+Following a lane with a real vehicle's lag. The baseline follows its legs from the UAV's
+position, which in the simulator moves exactly one step per decision. A multicopter keeps
+moving after a command changes (a velocity lag, acceleration limits, a vertical speed cap):
+followed from where it is, a cross-track correction overshoots the lane by more than the
+baseline's half-step tolerance and the UAV swings across it for good (measured on the server's
+dynamics: a tenth of the cruise speed along the lane). So the legs are followed from where the
+vehicle would come to rest if it braked now (:meth:`LaneSweepPolicy.resting_point`, from the
+observation's ``own_vel``); the steering still checks moves from where it is.
 
 Losing a peer. As the baseline (:meth:`policy.baselines.lawnmower.Lawnmower._replan_after_losses`)
 the lanes are planned again over the surviving UAVs when the team loses one: the agent's runner
@@ -42,12 +55,18 @@ import numpy as np
 from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import can_fly, plan_sweep
 from sim.actions import ActionSet, action_set_for
+from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import K_OBSTACLES, observation_layout
 from sim.scenario import Scenario
 from sim.state import WorldState, allocate_state
+from sim.vehicle import MulticopterLimits, stopping_point_ned_m
 
 log = logging.getLogger(__name__)
 
+#: The baseline steering's own clearance margin, world units, beside avoid_distance.
+STEERING_MARGIN = 0.1
+#: Stalls (of ``stall_steps`` decisions each) after which an unreachable waypoint is given up.
+GIVE_UP_STALLS = 4
 #: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file.
 SWEEP_POLICY_NAMES = ("lawnmower",)
 
@@ -106,7 +125,8 @@ class LaneSweepPolicy:
         self._own, self._own_vel = layout.slice("own_pos"), layout.slice("own_vel")
         self._size = np.asarray(scenario.space.size, float)
         self._view = OwnView(scenario, self.action_set, allocate_state(scenario, 1))
-        self.steering = Steering(self._view)
+        self._limits = MulticopterLimits()  # PX4's defaults, what the simulated autopilot flies
+        self.steering = Steering(self._view, margin=STEERING_MARGIN + 0.5 * self.braking_distance())
 
     def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None:
         """Plan this UAV's lanes again over the team ``members`` (:class:`TeamAwarePolicy`),
@@ -125,6 +145,21 @@ class LaneSweepPolicy:
         log.info("uav %d: lanes planned again over %d UAVs %s: strip x %.1f..%.1f", self.uav, int(members.sum()),
                  np.flatnonzero(members).tolist(), float(self.waypoints[:, 0].min()),
                  float(self.waypoints[:, 0].max()))
+
+    def braking_distance(self) -> float:
+        """World units a vehicle at cruise speed needs to stop at the horizontal acceleration
+        limit (``v^2 / 2a``): what the steering's clearance grows by (module docstring)."""
+        accel_m_s2 = float(np.asarray(self._limits.accel_xy_m_s2))
+        return self.scenario.speed_m_s ** 2 / (2.0 * accel_m_s2) / self.scenario.space.meters_per_unit
+
+    def resting_point(self, pos_world: np.ndarray, move_world: np.ndarray) -> np.ndarray:
+        """Where the vehicle at ``pos_world`` (3,) moving ``move_world`` (3,) world units per step
+        comes to rest if it brakes now (:func:`sim.vehicle.stopping_point_ned_m` at PX4's default
+        acceleration limits), world units: the lanes are followed from there (module docstring)."""
+        mpu, step_s = self.scenario.space.meters_per_unit, self.scenario.space.step_s
+        rest = stopping_point_ned_m(world_to_ned_m(pos_world, mpu)[None],
+                                    world_to_ned_m(move_world, mpu)[None] / step_s, self._limits)[0]
+        return ned_m_to_world(rest, mpu)
 
     def position(self, obs: np.ndarray) -> np.ndarray:
         """Own position (3,) world units from the observation's ``own_pos`` slice."""
@@ -151,13 +186,15 @@ class LaneSweepPolicy:
         """The action (an index of the scenario's action set, or a (3,) velocity) toward the
         current waypoint; ``greedy``, ``rng`` and ``agent_index`` are ignored (deterministic,
         and the UAV was fixed at construction)."""
-        pos = self.position(obs)[None, None]
+        here = self.position(obs)
+        pos = self.resting_point(here, np.asarray(obs, float)[self._own_vel] * self.scenario.uav.speed)[None, None]
         speed = self.scenario.uav.speed
         for _ in range(3):  # skip legs already flown (they can be short)
             goal = self.waypoints[self.index][None, None]
             leg = leg_displacement(pos, self.origin[None, None], goal, speed, self.action_set.is_discrete,
                                    self.can_south)
             stuck = self._stalled >= self.stall_steps and bool(leg.passed[0, 0])
+            stuck |= self._stalled >= GIVE_UP_STALLS * self.stall_steps
             if not (leg.arrived[0, 0] or stuck):
                 break
             self._advance()

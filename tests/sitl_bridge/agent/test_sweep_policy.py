@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from sim.actions import action_set_for
-from sim.geo import world_to_ned_m
+from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import observation_layout
 from sim.scenario import load_scenario
+from sim.vehicle import MulticopterBatch, MulticopterLimits
 from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker
 from sitl_bridge.agent.safety import ObstacleEstimate
 from sitl_bridge.agent.sweep_policy import LaneSweepPolicy, is_sweep_policy, tracked_obstacles
@@ -69,21 +70,52 @@ def test_tracked_obstacles_are_read_back_from_the_observation() -> None:
     assert tracked_obstacles(far, scenario)[0].shape == (0, 3)
 
 
-def test_the_lanes_go_around_an_obstacle_in_the_way_with_the_baselines_detour() -> None:
-    """UAV 0 of ``large`` flies its first lane north; an obstacle sits on it: the UAV keeps the
-    steering's clearance (avoid_distance + margin, one step ahead) and still reaches the far end."""
+def _fly_on_the_vehicle_model(scenario, uav: int, steps: int, obstacles: list) -> tuple[LaneSweepPolicy, np.ndarray]:
+    """UAV ``uav``'s lawnmower through the agent's decision path (safety layer included) on the
+    server's vehicle model (velocity lag, acceleration limits, vertical speed cap), ``steps``
+    decisions of 0.5 s at 100 Hz; returns the policy and the track (steps, 3) world units."""
+    mpu = scenario.space.meters_per_unit
+    policy = LaneSweepPolicy(scenario, uav)
+    maker = DecisionMaker(scenario, policy, uav)
+    vehicle = MulticopterBatch(world_to_ned_m(np.asarray(scenario.uav.starts[uav], float), mpu)[None])
+    vehicle.on_ground[:] = False
+    limits, visits = MulticopterLimits(), np.zeros(scenario.space.grid_shape, np.int64)
+    track = []
+    for k in range(steps):
+        decision = maker.decide(DecisionInputs(vehicle.pos_ned_m[0].copy(), vehicle.vel_ned_m_s[0].copy(), obstacles,
+                                               [], visits, 0, k))
+        for _ in range(50):
+            vehicle.step(decision.safe_vel_ned_m_s[None], np.zeros(1), np.full(1, np.nan), np.ones(1, bool),
+                         limits=limits, dt_s=0.01)
+            track.append(ned_m_to_world(vehicle.pos_ned_m[0], mpu))
+    return policy, np.asarray(track)[49::50]
+
+
+@pytest.mark.parametrize("offset_x", [0.0, -0.4, 0.8])
+def test_the_lanes_go_around_an_obstacle_in_the_way_with_the_baselines_detour(offset_x: float) -> None:
+    """UAV 0 of ``large`` flies its first lane north on the vehicle model; an obstacle sits on
+    or beside the lane: the UAV keeps clear of it (the reflex alone let it fly in) and does not
+    stay stuck behind it: it reaches the lane's far end or gives that waypoint up and flies on."""
     scenario = load_scenario("large")
-    actions = action_set_for(scenario.uav.action_set)
-    policy = LaneSweepPolicy(scenario, 0)
-    lane = policy.waypoints[np.argmax(policy.waypoints[:, 1])]  # the far end of its first lane
-    obstacle, radius = np.array([lane[0], 15.0, lane[2]]), 1.0
-    pos, move = np.asarray(scenario.uav.starts[0], float), np.zeros(3)
-    clearance, ys = [], []
-    for _ in range(400):
-        act = policy.act(_observation(scenario, pos, move, obstacle, radius))
-        move = actions.displacement(np.asarray(act)[None], scenario.uav.speed)[0]
-        pos = pos + move
-        clearance.append(float(np.linalg.norm(pos - obstacle)) - radius)
-        ys.append(pos[1])
-    assert min(clearance) > scenario.uav.avoid_distance, min(clearance)
-    assert max(ys) > lane[1] - 1.0  # past the obstacle, to the lane's far end
+    mpu = scenario.space.meters_per_unit
+    lane = LaneSweepPolicy(scenario, 0).waypoints[3]  # the far end of its first north-south lane
+    obstacle, radius = np.array([lane[0] + offset_x, 15.0, lane[2]]), 1.0
+    estimate = ObstacleEstimate(world_to_ned_m(obstacle, mpu), np.zeros(3), radius * mpu)
+    policy, track = _fly_on_the_vehicle_model(scenario, 0, 260, [estimate])
+    clearance = np.linalg.norm(track - obstacle, axis=1) - radius
+    assert clearance.min() > scenario.uav.avoid_distance / 2, clearance.min()  # 1 m of air at the closest
+    assert track[:, 1].max() > lane[1] - 1.0 or policy.index > 3, (track[:, 1].max(), policy.index)
+
+
+@pytest.mark.parametrize("uav", [1, 4])
+def test_the_lanes_are_held_on_the_servers_multicopter_dynamics(uav: int) -> None:
+    """On the server's vehicle model the lawnmower keeps most of its cruise speed and its lane: no
+    swinging across it (a cross-track correction overshooting the half-step tolerance, which cost
+    nine tenths of the speed when the legs were followed from the position, not the resting point)."""
+    scenario = load_scenario("attrition")
+    policy, track = _fly_on_the_vehicle_model(scenario, uav, 400, [])
+    path = np.linalg.norm(np.diff(track, axis=0), axis=1).sum()
+    assert path > 0.85 * 400 * scenario.uav.speed, path
+    lane_x, lane_z = policy.waypoints[3, 0], policy.waypoints[3, 2]  # the first north-south lane
+    on_lane = track[(track[:, 1] > 5.0) & (track[:, 1] < 35.0) & (np.abs(track[:, 2] - lane_z) < 0.5)]
+    assert len(on_lane) > 50 and np.abs(on_lane[:, 0] - lane_x).max() < 0.3
