@@ -301,7 +301,7 @@ class AgentRunner:
 
     # ----------------------------------------------------------------- one step
     def _tick(self) -> bool:
-        """One decision step; True when the mission is complete."""
+        """One decision step; True when the run ends here (the mission complete or the vehicle failed)."""
         t0 = time.perf_counter()
         now = self.clock.now()
         if self._vehicle_failed_now():
