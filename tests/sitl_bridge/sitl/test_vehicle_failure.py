@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -33,6 +34,7 @@ from sitl_bridge.swarm.argv import sitl_argv
 from sitl_bridge.swarm.processes import python_module_argv
 from tests.harness.ports import free_udp_port
 from tests.harness.sitl_harness import MavClient, running_sitl
+from tests.harness.waiting import wait_until
 
 REPO = Path(__file__).resolve().parents[3]
 SMALL = REPO / "tests" / "scenarios" / "attrition-small.toml"
@@ -95,17 +97,30 @@ def test_the_sitl_command_fails_the_planned_vehicle_at_its_step_and_records_it(t
     stats_path = tmp_path / "stats.json"
     cmd = python_module_argv(sitl_argv(scenario=str(SMALL), speed=20.0, rate_hz=rate_hz, seed=seed,
                                        base_port=free_udp_port(), bind_host="127.0.0.1", bind_base_port=0,
-                                       gcs_bind_base_port=0, duration=6.0, stats_json=stats_path), verbose=1)
-    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120, check=False)
-    assert out.returncode == 0, out.stderr[-2000:]
+                                       gcs_bind_base_port=0, duration=300.0, stats_json=stats_path), verbose=1)
+    log_path = tmp_path / "sitl.log"
+    # The server runs until it has failed the vehicle (its log says so), however slowly this
+    # machine lets it run, then stops on SIGTERM and writes its statistics.
+    with log_path.open("w") as log_file:
+        server = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=log_file, text=True)
+        try:
+            wait_until(lambda: "failed as planned" in log_path.read_text() or server.poll() is not None,
+                       timeout_s=240.0, what="the server's planned-failure log line")
+            server.send_signal(signal.SIGTERM)
+            assert server.wait(timeout=60) == 0, log_path.read_text()[-2000:]
+        finally:
+            if server.poll() is None:
+                server.kill()
+                server.wait()
+    stderr = log_path.read_text()
     stats = json.loads(stats_path.read_text())
     due_s = int(steps[uav]) * scenario.space.step_s
-    assert stats["sim_time_s"] > due_s + 1.0, f"the server ran only {stats['sim_time_s']:.1f} s: inconclusive"
+    assert stats["sim_time_s"] >= due_s, f"the server ran only {stats['sim_time_s']:.1f} s"
     (record,) = stats["uav_failures"]
     assert (record["uav"], record["step"]) == (uav, int(steps[uav]))
     assert due_s - 1e-6 <= record["time_s"] <= due_s + 1.0 / rate_hz + 1e-6
     assert stats["crashes"] == 0
-    assert "failed as planned" in out.stderr
+    assert "failed as planned" in stderr
 
 
 # ----------------------------------------------------------------------------- over MAVLink
