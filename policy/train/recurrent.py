@@ -4,7 +4,8 @@ Observations arrive as ``(B, U, D)`` (one decision) or ``(T, B, U, D)`` (a rollo
 the recurrent state is ``(B, U, H)`` with ``H = spec.memory_dim``. Per UAV and step:
 
 1. peers: the ``spec.peer_slots`` slots of ``spec.peer_features`` values at ``spec.peer_offset``
-   go through one shared linear + tanh layer (``peer_embed`` wide); the slots whose present flag
+   go through one shared linear + tanh layer (``peer_embed`` wide; tanh here and in the encoder is
+   :func:`policy.train.activation.tanh`); the slots whose present flag
    (the slot's last value) is > 0.5 are pooled by their mean and their max, so the pooled
    ``2 * peer_embed`` values do not depend on the order of the slots (or their number: an empty
    slot adds nothing; with no peer both pools are 0);
@@ -30,6 +31,7 @@ import torch
 from torch import nn
 
 from policy.runtime.spec import NetworkSpec
+from policy.train.activation import activation_fn, tanh
 
 __all__ = ["PEER_EMBED", "RecurrentPolicyNet", "export_recurrent_arrays", "import_recurrent_arrays",
            "recurrent_spec"]
@@ -68,7 +70,7 @@ class RecurrentPolicyNet(nn.Module):
         if not spec.recurrent:
             raise ValueError("RecurrentPolicyNet needs a spec with memory='gru'")
         self.spec = spec
-        self.activation = torch.tanh if spec.activation == "tanh" else torch.relu
+        self.activation = activation_fn(spec.activation)
         self.peer = nn.Linear(spec.peer_features, spec.peer_embed)
         sizes = [spec.own_dim + 2 * spec.peer_embed, *spec.hidden]
         self.encoder = nn.ModuleList(nn.Linear(a, b) for a, b in itertools.pairwise(sizes))
@@ -93,7 +95,7 @@ class RecurrentPolicyNet(nn.Module):
             raise ValueError(f"policy expects {spec.obs_dim} observation values, got shape {tuple(obs.shape)}")
         lo, hi = spec.peer_offset, spec.peer_offset + spec.peer_width
         slots = obs[..., lo:hi].reshape(*obs.shape[:-1], spec.peer_slots, spec.peer_features)
-        pooled = pool_peers(torch.tanh(self.peer(slots)), slots[..., -1] > 0.5)
+        pooled = pool_peers(tanh(self.peer(slots)), slots[..., -1] > 0.5)
         x = torch.cat([obs[..., :lo], obs[..., hi:], pooled], dim=-1)
         for layer in self.encoder:
             x = self.activation(layer(x))
