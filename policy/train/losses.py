@@ -3,18 +3,26 @@
 Shapes: every argument is a tensor of one value per sample (any matching shape). ``mask``
 (same shape, bool or 0/1) drops samples that carry no decision, for example a UAV that
 crashed earlier in the episode.
+
+``count`` (optional): the number of samples to divide by instead of the kept samples' own
+count. A minibatch evaluated in chunks passes each chunk its whole minibatch's count, so the
+chunks' losses sum to the minibatch's mean and their gradients to its gradient.
 """
 
 from __future__ import annotations
 
 import torch
 
+Count = torch.Tensor | float | None
 
-def _masked_mean(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+
+def _masked_mean(x: torch.Tensor, mask: torch.Tensor | None, count: Count = None) -> torch.Tensor:
     if mask is None:
-        return x.mean()
-    mask = mask.to(x.dtype)
-    return (x * mask).sum() / mask.sum().clamp_min(1.0)
+        return x.mean() if count is None else x.sum() / count
+    total = torch.where(mask.bool(), x, torch.zeros((), dtype=x.dtype, device=x.device)).sum()
+    if count is None:
+        count = mask.sum().to(x.dtype).clamp_min(1.0)
+    return total / count
 
 
 def paper_loss(returns_J: torch.Tensor, trajectory_log_prob: torch.Tensor,
@@ -35,19 +43,20 @@ def paper_loss(returns_J: torch.Tensor, trajectory_log_prob: torch.Tensor,
 
 
 def ppo_clip_loss(log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
-                  clip: float, mask: torch.Tensor | None = None) -> torch.Tensor:
+                  clip: float, mask: torch.Tensor | None = None, count: Count = None) -> torch.Tensor:
     """PPO's clipped surrogate, negated: -mean(min(rho A, clip(rho, 1-c, 1+c) A))."""
     ratio = torch.exp(log_prob - old_log_prob.detach())
     adv = advantages.detach()
     surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv)
-    return _masked_mean(-surrogate, mask)
+    return _masked_mean(-surrogate, mask, count)
 
 
-def value_loss(values: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+def value_loss(values: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor | None = None,
+               count: Count = None) -> torch.Tensor:
     """0.5 * mean((V - target)^2)."""
-    return _masked_mean(0.5 * (values - targets.detach()) ** 2, mask)
+    return _masked_mean(0.5 * (values - targets.detach()) ** 2, mask, count)
 
 
-def entropy_bonus(entropy: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+def entropy_bonus(entropy: torch.Tensor, mask: torch.Tensor | None = None, count: Count = None) -> torch.Tensor:
     """Mean policy entropy (to be *subtracted* from the loss with a coefficient)."""
-    return _masked_mean(entropy, mask)
+    return _masked_mean(entropy, mask, count)
