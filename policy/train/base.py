@@ -10,7 +10,8 @@ A trainer owns its batched environment and exposes:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from typing import Any, TypeVar
 
@@ -18,6 +19,7 @@ import numpy as np
 import torch
 
 from policy.runtime.spec import NetworkSpec
+from policy.train.phases import PhaseTimes
 from sim.env import SearchEnv
 
 
@@ -75,6 +77,22 @@ def to_tensor(array: np.ndarray, device: torch.device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(array)).to(device)
 
 
+@contextmanager
+def torch_threads(count: int) -> Iterator[None]:
+    """Run the block with ``count`` torch CPU threads, then restore the process's count: acting
+    on one batched step is too small to share out, the update's large products are not
+    (the count ``swarmsearch train --threads`` sets applies to the update)."""
+    before = torch.get_num_threads()
+    if before == count:
+        yield
+        return
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def sample_discrete(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Inverse-CDF sampling of one index per row of probs (..., n) with a numpy Generator."""
     u = rng.random(probs.shape[:-1] + (1,))
@@ -107,6 +125,8 @@ class BatchedTrainer:
                                                          ablate_avoidance=config.ablate_avoidance)
         self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
                                 hidden=tuple(config.hidden), per_agent=per_agent, agent_index=agent_index)
+        #: seconds per phase, when the caller injects a clock (policy.train.phases)
+        self.phases = PhaseTimes()
 
 
 def config_to_dict(config: Any) -> dict:

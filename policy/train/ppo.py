@@ -46,15 +46,19 @@ from policy.train.base import (
     sample_discrete,
     seeded_build,
     to_tensor,
+    torch_threads,
 )
 from policy.train.episode_stats import concat_episodes
 from policy.train.losses import entropy_bonus, ppo_clip_loss, value_loss
-from policy.train.network import PolicyNet, ValueNet, export_arrays
+from policy.train.network import ActingNet, PolicyNet, ValueNet, export_arrays
 from policy.train.recurrent import RecurrentPolicyNet, export_recurrent_arrays
 from policy.train.returns import gae
 from policy.train.sequence import MEMORIES, env_minibatches, recurrent_spec_for, reset_where
 from sim.env import SearchEnv
 from sim.scenario import Scenario
+
+#: samples (rows x UAVs) per forward/backward pass of the memoryless update on the CPU
+UPDATE_CHUNK_SAMPLES = 4096
 
 
 @dataclass(frozen=True)
@@ -149,6 +153,10 @@ class PPOTrainer(BatchedTrainer):
         # the recurrent state each UAV acts from next, and whether its episode starts there
         self.memory = np.zeros((self.env.n_envs, self.env.n_uav, self.spec.state_dim), np.float32)
         self.starts = np.ones((self.env.n_envs, self.env.n_uav), bool)
+        #: samples per forward/backward pass of the memoryless update (:meth:`_chunks`): small
+        #: enough that a chunk's activations stay in the CPU's caches (the products run about twice
+        #: as fast at 4096 x 113 as at 32768 x 113); on a GPU, whole minibatches
+        self.update_chunk_samples: int | None = UPDATE_CHUNK_SAMPLES if self.device.type == "cpu" else None
 
     # ------------------------------------------------------------------ bookkeeping
     def identity(self) -> dict:
@@ -208,23 +216,26 @@ class PPOTrainer(BatchedTrainer):
             out[..., self._raw_cols] = np.clip(obs[..., self._raw_cols].astype(np.float64), -clip, clip)
         return out
 
-    def _act(self, obs_t: torch.Tensor) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """-> actions, log-probabilities (E, U), values (E, U), all numpy. A recurrent policy acts
-        from ``self.memory`` and leaves its next state there."""
-        with torch.no_grad():
+    def _act(self, obs_t: torch.Tensor, acting: ActingNet | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """-> actions, log-probabilities (E, U) float32, values (E, U) float32, all numpy. A
+        recurrent policy acts from ``self.memory`` and leaves its next state there. In inference
+        mode (no autograd bookkeeping); ``acting``: the policy and critic fused for this rollout."""
+        with torch.inference_mode():
             if isinstance(self.policy, RecurrentPolicyNet):  # self.recurrent
                 out, memory = self.policy.step(obs_t, to_tensor(self.memory, self.device))
                 self.memory = memory.cpu().numpy()
+                values_t = self.critic(obs_t)
+            elif acting is not None:
+                out, values_t = acting(obs_t)
             else:
-                out = self.policy(obs_t)
-            values = self.critic(obs_t).cpu().numpy()
+                out, values_t = self.policy(obs_t), self.critic(obs_t)
+            values = values_t.cpu().numpy()
             if self.discrete:
-                log_probs = torch.log_softmax(out, dim=-1).cpu().numpy().astype(np.float64)
-                actions = sample_discrete(np.exp(log_probs), self.rng)
+                log_probs = torch.log_softmax(out, dim=-1).cpu().numpy()
+                actions = sample_discrete(np.exp(log_probs.astype(np.float64)), self.rng)
                 logp = np.take_along_axis(log_probs, actions[..., None], axis=-1)[..., 0]
                 return actions, logp, values
-            dist = (self.policy.distribution_of(out) if isinstance(self.policy, RecurrentPolicyNet)
-                    else self.policy.distribution(obs_t))
+            dist = self.policy.distribution_of(out)
             noise = self.rng.standard_normal(out.shape).astype(np.float32)
             normal = cast(torch.distributions.Independent, dist).base_dist  # continuous: Independent(Normal)
             actions_t = out + cast(torch.distributions.Normal, normal).scale * torch.as_tensor(noise, device=out.device)
@@ -240,22 +251,34 @@ class PPOTrainer(BatchedTrainer):
         return reward / float(self.ret_rms.std[0])
 
     def _rollout(self) -> tuple[dict[str, np.ndarray], list[dict]]:
+        """``n_steps`` in every env with the current networks: the buffer (T, E, U, ...) float32
+        (bool masks, int64 discrete actions) with GAE's advantages and returns, and the
+        ``info["episode"]`` dicts of the episodes it finished. Acts on one torch thread."""
+        with self.phases.phase("rollout"), torch_threads(1):
+            return self._collect()
+
+    def _collect(self) -> tuple[dict[str, np.ndarray], list[dict]]:
         cfg, E, U = self.config, self.env.n_envs, self.env.n_uav
         T = cfg.n_steps
         buf = {
             "obs": np.zeros((T, E, U, self.spec.obs_dim), np.float32),
             "actions": np.zeros((T, E, U) if self.discrete else (T, E, U, 3),
                                 np.int64 if self.discrete else np.float32),
-            "logp": np.zeros((T, E, U)), "values": np.zeros((T, E, U)), "rewards": np.zeros((T, E, U)),
+            "logp": np.zeros((T, E, U), np.float32), "values": np.zeros((T, E, U), np.float32),
+            "rewards": np.zeros((T, E, U), np.float32),
             "dones": np.zeros((T, E, U), bool), "mask": np.zeros((T, E, U), bool),
             "memory": np.zeros((T, E, U, self.spec.state_dim), np.float32), "starts": np.zeros((T, E, U), bool),
         }
         episodes = []
+        acting = None
+        if isinstance(self.policy, PolicyNet) and ActingNet.fits(self.policy, self.critic):
+            acting = ActingNet(self.policy, self.critic)
         for t in range(T):
             buf["memory"][t], buf["starts"][t] = self.memory, self.starts
             obs_n = self._normalized(self.obs, update=True)
-            actions, logp, values = self._act(to_tensor(obs_n, self.device))
-            self.obs, reward, terminated, truncated, info = self.env.step(actions)
+            actions, logp, values = self._act(to_tensor(obs_n, self.device), acting)
+            with self.phases.phase("env"):
+                self.obs, reward, terminated, truncated, info = self.env.step(actions)
             active = info["active"]
             uav_done = (terminated | truncated)[:, None] | ~self.env.state.uav_active
             buf["obs"][t], buf["actions"][t], buf["logp"][t], buf["values"][t] = obs_n, actions, logp, values
@@ -266,10 +289,10 @@ class PPOTrainer(BatchedTrainer):
             self.memory = reset_where(self.memory, self.starts)
             if "episode" in info:
                 episodes.append(info["episode"])
-        with torch.no_grad():
+        with torch.inference_mode():
             last = self.critic(to_tensor(self._normalized(self.obs, update=False), self.device)).cpu().numpy()
-        buf["advantages"], buf["returns"] = gae(buf["rewards"], buf["values"], buf["dones"], last,
-                                                self.gamma, cfg.lam)
+        advantages, returns = gae(buf["rewards"], buf["values"], buf["dones"], last, self.gamma, cfg.lam)
+        buf["advantages"], buf["returns"] = advantages.astype(np.float32), returns.astype(np.float32)
         return buf, episodes
 
     # ------------------------------------------------------------------ update
@@ -282,22 +305,46 @@ class PPOTrainer(BatchedTrainer):
         final_ent = cfg.ent_coef if cfg.ent_coef_final is None else cfg.ent_coef_final
         return cfg.lr * (1.0 - 0.95 * frac), cfg.ent_coef + (final_ent - cfg.ent_coef) * frac
 
-    def _minibatch_loss(self, mb: dict[str, torch.Tensor], ent_coef: float) -> tuple[torch.Tensor, dict[str, float]]:
+    def _minibatch_backward(self, tensors: dict[str, torch.Tensor], idx: torch.Tensor,
+                            ent_coef: float) -> dict[str, float]:
+        """Accumulate the gradient of one minibatch's loss (the rows, or for a recurrent policy
+        the envs, ``idx`` of the rollout ``tensors``) into the parameters' ``.grad``; return its
+        losses. The advantages are normalised over the whole minibatch, then its samples go
+        through the networks in chunks (:meth:`_chunks`), each chunk's loss divided by the whole
+        minibatch's sample count: the chunks' gradients sum to the minibatch's."""
         cfg = self.config
-        mask = mb["mask"]
-        adv = mb["advantages"]
-        sel = adv[mask]
-        adv = (adv - sel.mean()) / (sel.std() + 1e-8) if sel.numel() > 1 else adv
-        dist, values = self._distribution_and_values(mb)
-        log_prob = dist.log_prob(mb["actions"])
-        pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, mask)
-        vl = value_loss(values, mb["returns"], mask)
-        ent = entropy_bonus(dist.entropy(), mask)
-        loss = pg + cfg.vf_coef * vl - ent_coef * ent
-        with torch.no_grad():
-            kl = ((mb["logp"] - log_prob)[mask]).mean().item() if mask.any() else 0.0
-        return loss, {"policy_loss": pg.item(), "value_loss": vl.item(), "entropy": ent.item(),
-                      "approx_kl": kl, "loss": loss.item()}
+        axis = 1 if self.recurrent else 0
+        mask = tensors["mask"].index_select(axis, idx)
+        sel = tensors["advantages"].index_select(axis, idx)[mask]
+        adv_mean, adv_std = (sel.mean(), sel.std() + 1e-8) if sel.numel() > 1 else (0.0, 1.0)
+        count = mask.sum().to(torch.float32).clamp_min(1.0)
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "loss": 0.0, "approx_kl": 0.0}
+        for part in self._chunks(idx):
+            mb = {k: v.index_select(axis, part) for k, v in tensors.items()}
+            chunk_mask = mb["mask"]
+            adv = (mb["advantages"] - adv_mean) / adv_std
+            dist, values = self._distribution_and_values(mb)
+            log_prob = dist.log_prob(mb["actions"])
+            pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
+            vl = value_loss(values, mb["returns"], chunk_mask, count)
+            ent = entropy_bonus(dist.entropy(), chunk_mask, count)
+            loss = pg + cfg.vf_coef * vl - ent_coef * ent
+            loss.backward()
+            with torch.no_grad():
+                kl = torch.where(chunk_mask, mb["logp"] - log_prob, log_prob.new_zeros(())).sum() / count
+            for key, value in (("policy_loss", pg), ("value_loss", vl), ("entropy", ent), ("loss", loss),
+                               ("approx_kl", kl)):
+                sums[key] += value.item()
+        return sums
+
+    def _chunks(self, idx: torch.Tensor) -> list[torch.Tensor]:
+        """A minibatch's index set cut into the parts evaluated together: pieces of about
+        ``update_chunk_samples`` samples (rows x UAVs) for the memoryless update, or the whole set
+        (a recurrent minibatch of whole sequences, or ``update_chunk_samples`` None)."""
+        if self.recurrent or self.update_chunk_samples is None:
+            return [idx]
+        rows = max(1, self.update_chunk_samples // self.env.n_uav)
+        return list(idx.split(rows))
 
     def _distribution_and_values(self, mb: dict[str, torch.Tensor]) -> tuple[torch.distributions.Distribution,
                                                                              torch.Tensor]:
@@ -311,8 +358,9 @@ class PPOTrainer(BatchedTrainer):
         return self.policy.distribution_of(out), values
 
     def _rollout_tensors(self, buf: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-        """The rollout as tensors: rows of the flattened (T*E) axis, or for a recurrent policy
-        kept as sequences (T, E, ...) with their stored states and episode starts."""
+        """The rollout as tensors (float32, on the device; no copy on the CPU): rows of the
+        flattened (T*E) axis, or for a recurrent policy kept as sequences (T, E, ...) with their
+        stored states and episode starts."""
         keys = ("obs", "actions", "logp", "advantages", "returns", "mask")
         if self.recurrent:
             tensors = {k: to_tensor(buf[k], self.device) for k in (*keys, "memory", "starts")}
@@ -332,6 +380,11 @@ class PPOTrainer(BatchedTrainer):
         return [order[start:start + size] for start in range(0, n_rows - size + 1, size)]
 
     def _update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
+        """``epochs`` passes of minibatch PPO over the rollout ``buf``; the mean losses."""
+        with self.phases.phase("update"):
+            return self._learn(buf)
+
+    def _learn(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
         cfg = self.config
         logs: dict[str, list[float]] = {}
         lr, ent_coef = self._schedule()
@@ -339,14 +392,12 @@ class PPOTrainer(BatchedTrainer):
             group["lr"] = lr
         axis = 1 if self.recurrent else 0
         tensors = self._rollout_tensors(buf)
+        params = [*self.policy.parameters(), *self.critic.parameters()]
         for _ in range(cfg.epochs):
             for idx in self._epoch_batches(tensors["obs"].shape[axis]):
-                mb = {k: v.index_select(axis, idx.to(self.device)) for k, v in tensors.items()}
-                loss, info = self._minibatch_loss(mb, ent_coef)
                 self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_([*self.policy.parameters(), *self.critic.parameters()],
-                                               cfg.max_grad_norm)
+                info = self._minibatch_backward(tensors, idx.to(self.device), ent_coef)
+                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                 self.optimizer.step()
                 for k, v in info.items():
                     logs.setdefault(k, []).append(v)
