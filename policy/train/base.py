@@ -55,28 +55,6 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
-ModuleT = TypeVar("ModuleT", bound=torch.nn.Module)
-
-
-def seeded_build(seed: int, build: Callable[[], ModuleT]) -> ModuleT:
-    """Build a module with torch's initialisers seeded by ``seed``, leaving the global RNG as it was."""
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(seed)
-        return build()
-
-
-def numpy_state(rng: np.random.Generator) -> dict:
-    return dict(rng.bit_generator.state)  # numpy builds a new dict on each read; its stub says Mapping
-
-
-def restore_numpy_state(rng: np.random.Generator, state: dict) -> None:
-    rng.bit_generator.state = state
-
-
-def to_tensor(array: np.ndarray, device: torch.device) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(array)).to(device)
-
-
 @contextmanager
 def torch_threads(count: int) -> Iterator[None]:
     """Run the block with ``count`` torch CPU threads, then restore the process's count: acting
@@ -91,6 +69,29 @@ def torch_threads(count: int) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+ModuleT = TypeVar("ModuleT", bound=torch.nn.Module)
+
+
+def seeded_build(seed: int, build: Callable[[], ModuleT]) -> ModuleT:
+    """Build a module with torch's initialisers seeded by ``seed``, leaving the global RNG as it was;
+    on one torch thread, so the initial weights do not depend on ``--threads``."""
+    with torch.random.fork_rng(devices=[]), torch_threads(1):
+        torch.manual_seed(seed)
+        return build()
+
+
+def numpy_state(rng: np.random.Generator) -> dict:
+    return dict(rng.bit_generator.state)  # numpy builds a new dict on each read; its stub says Mapping
+
+
+def restore_numpy_state(rng: np.random.Generator, state: dict) -> None:
+    rng.bit_generator.state = state
+
+
+def to_tensor(array: np.ndarray, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(np.ascontiguousarray(array)).to(device)
 
 
 def sample_discrete(probs: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -29,6 +29,8 @@ memoryless (``central_critic`` gives it every UAV's observation).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import cast
 
@@ -157,6 +159,9 @@ class PPOTrainer(BatchedTrainer):
         #: enough that a chunk's activations stay in the CPU's caches (the products run about twice
         #: as fast at 4096 x 113 as at 32768 x 113); on a GPU, whole minibatches
         self.update_chunk_samples: int | None = UPDATE_CHUNK_SAMPLES if self.device.type == "cpu" else None
+        #: threads of the memoryless update on the CPU, each evaluating whole chunks (torch's
+        #: thread count when the trainer is built: ``swarmsearch train --threads``); acting uses one
+        self.update_threads = torch.get_num_threads() if self.device.type == "cpu" else 1
 
     # ------------------------------------------------------------------ bookkeeping
     def identity(self) -> dict:
@@ -306,36 +311,60 @@ class PPOTrainer(BatchedTrainer):
         return cfg.lr * (1.0 - 0.95 * frac), cfg.ent_coef + (final_ent - cfg.ent_coef) * frac
 
     def _minibatch_backward(self, tensors: dict[str, torch.Tensor], idx: torch.Tensor,
-                            ent_coef: float) -> dict[str, float]:
-        """Accumulate the gradient of one minibatch's loss (the rows, or for a recurrent policy
-        the envs, ``idx`` of the rollout ``tensors``) into the parameters' ``.grad``; return its
-        losses. The advantages are normalised over the whole minibatch, then its samples go
-        through the networks in chunks (:meth:`_chunks`), each chunk's loss divided by the whole
-        minibatch's sample count: the chunks' gradients sum to the minibatch's."""
-        cfg = self.config
+                            ent_coef: float, pool: ThreadPoolExecutor | None = None) -> dict[str, float]:
+        """Set the parameters' ``.grad`` to the gradient of one minibatch's loss (the rows, or for
+        a recurrent policy the envs, ``idx`` of the rollout ``tensors``); return its losses.
+
+        The advantages are normalised over the whole minibatch, then its samples go through the
+        networks in chunks (:meth:`_chunks`), each chunk's loss divided by the whole minibatch's
+        sample count, so the chunks' gradients sum to the minibatch's. ``pool``: threads that
+        evaluate chunks at once. The chunks' gradients are summed in chunk order whatever the
+        threads, so the result does not depend on their number or timing.
+        """
         axis = 1 if self.recurrent else 0
         mask = tensors["mask"].index_select(axis, idx)
         sel = tensors["advantages"].index_select(axis, idx)[mask]
         adv_mean, adv_std = (sel.mean(), sel.std() + 1e-8) if sel.numel() > 1 else (0.0, 1.0)
         count = mask.sum().to(torch.float32).clamp_min(1.0)
-        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "loss": 0.0, "approx_kl": 0.0}
-        for part in self._chunks(idx):
-            mb = {k: v.index_select(axis, part) for k, v in tensors.items()}
-            chunk_mask = mb["mask"]
-            adv = (mb["advantages"] - adv_mean) / adv_std
-            dist, values = self._distribution_and_values(mb)
-            log_prob = dist.log_prob(mb["actions"])
-            pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
-            vl = value_loss(values, mb["returns"], chunk_mask, count)
-            ent = entropy_bonus(dist.entropy(), chunk_mask, count)
-            loss = pg + cfg.vf_coef * vl - ent_coef * ent
-            loss.backward()
-            with torch.no_grad():
-                kl = torch.where(chunk_mask, mb["logp"] - log_prob, log_prob.new_zeros(())).sum() / count
-            for key, value in (("policy_loss", pg), ("value_loss", vl), ("entropy", ent), ("loss", loss),
-                               ("approx_kl", kl)):
-                sums[key] += value.item()
-        return sums
+        params = [*self.policy.parameters(), *self.critic.parameters()]
+
+        def chunk(part: torch.Tensor) -> tuple[tuple[torch.Tensor | None, ...], dict[str, float]]:
+            return self._chunk_gradient(tensors, part, params, (adv_mean, adv_std, count), ent_coef)
+
+        parts = self._chunks(idx)
+        results = list(pool.map(chunk, parts)) if pool is not None and len(parts) > 1 else [chunk(p) for p in parts]
+        for i, param in enumerate(params):
+            total: torch.Tensor | None = None
+            for grads, _ in results:
+                grad = grads[i]
+                if grad is not None:
+                    total = grad if total is None else total + grad
+            param.grad = total
+        return {key: sum(losses[key] for _, losses in results) for key in results[0][1]}
+
+    def _chunk_gradient(self, tensors: dict[str, torch.Tensor], part: torch.Tensor, params: list[torch.nn.Parameter],
+                        norm: tuple[torch.Tensor | float, torch.Tensor | float, torch.Tensor],
+                        ent_coef: float) -> tuple[tuple[torch.Tensor | None, ...], dict[str, float]]:
+        """One chunk's share of its minibatch's loss: the gradient of each of ``params`` (None
+        where it plays no part) and the loss terms. ``norm``: the minibatch's advantage mean and
+        standard deviation, and its sample count."""
+        cfg = self.config
+        adv_mean, adv_std, count = norm
+        mb = {k: v.index_select(1 if self.recurrent else 0, part) for k, v in tensors.items()}
+        chunk_mask = mb["mask"]
+        adv = (mb["advantages"] - adv_mean) / adv_std
+        dist, values = self._distribution_and_values(mb)
+        log_prob = dist.log_prob(mb["actions"])
+        pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
+        vl = value_loss(values, mb["returns"], chunk_mask, count)
+        ent = entropy_bonus(dist.entropy(), chunk_mask, count)
+        loss = pg + cfg.vf_coef * vl - ent_coef * ent
+        grads = torch.autograd.grad(loss, params, allow_unused=True)
+        with torch.no_grad():
+            kl = torch.where(chunk_mask, mb["logp"] - log_prob, log_prob.new_zeros(())).sum() / count
+        losses = {"policy_loss": pg.item(), "value_loss": vl.item(), "entropy": ent.item(), "loss": loss.item(),
+                  "approx_kl": kl.item()}
+        return grads, losses
 
     def _chunks(self, idx: torch.Tensor) -> list[torch.Tensor]:
         """A minibatch's index set cut into the parts evaluated together: pieces of about
@@ -393,14 +422,20 @@ class PPOTrainer(BatchedTrainer):
         axis = 1 if self.recurrent else 0
         tensors = self._rollout_tensors(buf)
         params = [*self.policy.parameters(), *self.critic.parameters()]
-        for _ in range(cfg.epochs):
-            for idx in self._epoch_batches(tensors["obs"].shape[axis]):
-                self.optimizer.zero_grad(set_to_none=True)
-                info = self._minibatch_backward(tensors, idx.to(self.device), ent_coef)
-                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-                self.optimizer.step()
-                for k, v in info.items():
-                    logs.setdefault(k, []).append(v)
+        chunk_threads = self.update_threads if not self.recurrent and self.update_chunk_samples is not None else 1
+        with ExitStack() as stack:
+            pool = None
+            if chunk_threads > 1:  # the threads share out the chunks; torch's own threads would compete
+                stack.enter_context(torch_threads(1))
+                pool = stack.enter_context(ThreadPoolExecutor(chunk_threads, thread_name_prefix="ppo-update"))
+            for _ in range(cfg.epochs):
+                for idx in self._epoch_batches(tensors["obs"].shape[axis]):
+                    self.optimizer.zero_grad(set_to_none=True)
+                    info = self._minibatch_backward(tensors, idx.to(self.device), ent_coef, pool)
+                    torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+                    self.optimizer.step()
+                    for k, v in info.items():
+                        logs.setdefault(k, []).append(v)
         return {k: float(np.mean(v)) for k, v in logs.items()}
 
     def iterate(self) -> IterationResult:

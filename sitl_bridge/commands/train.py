@@ -61,8 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="run folder (created)")
     add("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     add("--device", help=f"auto (CUDA if present), cpu or cuda[:N] (default {TrainConfig.device})")
-    add("--threads", type=int, help=f"torch CPU threads (default {TrainConfig.threads}: the env "
-        "and the small networks interleave best on one thread)")
+    add("--threads", type=int, help=f"CPU threads of the PPO update (default {TrainConfig.threads}); "
+        "the env and acting always run on one. On a quiet machine, the number of cores; on a "
+        "busy one, 1. The weights do not depend on it (memoryless PPO)")
     budget = _adder(parser.add_argument_group("budget (first limit reached ends training)"))
     budget("--episodes", type=int, help=f"episode budget (paper default: {DEFAULT_EPISODES['paper']})")
     budget("--uav-steps", type=int, help=f"UAV-step budget (ppo default: {DEFAULT_UAV_STEPS['ppo']})")
