@@ -25,6 +25,7 @@ from policy.train.base import resolve_device
 from policy.train.config import TrainConfig
 from policy.train.loop import RunSetup, run_training
 from policy.train.paper_algorithm import PaperConfig, PaperTrainer
+from policy.train.phases import PhaseTimes
 from policy.train.ppo import PPOConfig, PPOTrainer
 from sim.scenario import load_scenario
 
@@ -76,15 +77,19 @@ def trainer_config(config: TrainConfig) -> PPOConfig | PaperConfig:
     return config_cls(**config.hyper_parameters())
 
 
-def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress | None = None) -> TrainResult:
+def train(config: TrainConfig, *, clock: Callable[[], float], progress: Progress | None = None,
+          phases: PhaseTimes | None = None) -> TrainResult:
     """Run the training ``config`` describes in ``config.out`` (resuming it with
-    ``config.resume``); ``progress`` gets each iteration's metrics.csv row (a dict)."""
+    ``config.resume``); ``progress`` gets each iteration's metrics.csv row (a dict); ``phases``
+    (with a clock) is given the seconds the trainer spends stepping the env, acting and updating."""
     torch.set_num_threads(config.threads)
     scenario = load_scenario(config.scenario)
     device = resolve_device(config.device)
     trainer_cls, _ = TRAINERS[config.algo]
     # TRAINERS pairs each trainer with its own config class, a pairing the union types cannot express
     trainer = trainer_cls(scenario, trainer_config(config), seed=config.seed, device=device)  # type: ignore[arg-type]
+    if phases is not None:
+        trainer.phases = phases
     command = config.command if config.command is not None else f"swarmsearch train {config.scenario} (API)"
     setup = RunSetup(run_dir=config.out, scenario=scenario, command=command, seed=config.seed, device=str(device),
                      eval_episodes=config.eval_episodes, checkpoint_every_s=config.checkpoint_every_s)

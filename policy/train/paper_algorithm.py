@@ -131,7 +131,8 @@ class PaperTrainer(BatchedTrainer):
         for t in range(T):
             actions = self._choose(obs, epsilon)
             buf["obs"][t], buf["actions"][t] = obs, actions
-            obs, reward, _, _, info = self.env.step(actions)
+            with self.phases.phase("env"):
+                obs, reward, _, _, info = self.env.step(actions)
             live = info["active"] & ~ended[:, None]
             buf["rewards"][t] = np.where(live, reward, 0.0)
             buf["mask"][t] = live
@@ -149,7 +150,13 @@ class PaperTrainer(BatchedTrainer):
     def iterate(self) -> IterationResult:
         """One epoch of Algorithm 1 over ``n_envs`` worlds (n_k = n_envs trajectories)."""
         epsilon = self.epsilon.value(self.episodes_done)
-        buf, episodes = self._fly_one_trajectory_each(epsilon)
+        with self.phases.phase("rollout"):
+            buf, episodes = self._fly_one_trajectory_each(epsilon)
+        with self.phases.phase("update"):
+            return self._learn(buf, episodes, epsilon)
+
+    def _learn(self, buf: dict[str, np.ndarray], episodes: dict, epsilon: float) -> IterationResult:
+        """Lines 12-15 on the flown trajectories: returns, the loss of eq. 20, one gradient step."""
         J = discounted_return(buf["rewards"], self.gamma, buf["mask"])                 # (E, U), eq. 6
         log_pi = torch.log_softmax(self.policy(to_tensor(buf["obs"].reshape(-1, *buf["obs"].shape[2:]),
                                                          self.device)), dim=-1)

@@ -87,9 +87,9 @@ def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeat
     counts = list(dict.fromkeys(n_envs_list))
     if 1 not in counts:
         counts = [1, *counts]
-    per_count = {E: _time_env(scenario, E, seconds, repeats, seed, backend) for E in counts}
+    per_count = {E: time_env(scenario, E, seconds, repeats, seed, backend) for E in counts}
     single = per_count[1]
-    numpy_single = single if single["backend"] == "numpy" else _time_env(scenario, 1, seconds, repeats, seed, "numpy")
+    numpy_single = single if single["backend"] == "numpy" else time_env(scenario, 1, seconds, repeats, seed, "numpy")
     return {
         "benchmark": "env",
         "scenario": scenario.name,
@@ -113,7 +113,9 @@ def bench_env(scenario_name: str, n_envs_list: list[int], seconds: float, repeat
     }
 
 
-def _time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: int, backend: str) -> dict[str, Any]:
+def time_env(scenario: Any, n_envs: int, seconds: float, repeats: int, seed: int, backend: str) -> dict[str, Any]:
+    """One number of worlds timed (the module docstring): ``step_us``, ``uav_steps_per_s``, their
+    ``cpu_`` twins, ``steps`` timed, the ``backend`` that ran and ``first_step_s``."""
     import numpy as np
 
     from sim.env import SearchEnv

@@ -13,6 +13,20 @@ Reported per algorithm: why it stopped, wall clock, episodes and UAV-steps, thro
 (UAV-steps per second of training), that milestone (wall clock, episodes, UAV-steps; null when
 never), and the greedy evaluation (success with its Wilson interval, collisions per episode,
 mean steps to find all).
+
+Where the training time went (:mod:`policy.train.phases`, wall clock): ``env_s`` stepping the
+env, ``act_s`` the rest of collecting experience (normalising observations, the networks'
+forward, sampling, rewards, buffers, advantages), ``update_s`` the learning step, ``other_s``
+the training loop's own bookkeeping (logs, checkpoints); the four sum to ``wall_s``.
+``load_1min`` is the machine's 1-minute load average before and after the run (other
+processes share the cores: compare figures measured under the same load).
+
+``anchor``: the env alone on the same scenario, ``n_envs`` worlds and seed, stepped with random
+actions for ``--anchor-seconds`` (``swarmsearch bench env``'s measurement) just before the
+runs: what a trainer's UAV-steps/s would be if acting and learning cost nothing, measured under
+the same load (``uav_steps_per_s`` wall clock, ``cpu_uav_steps_per_s`` from this process's CPU
+time). ``--compare-defaults`` also trains PPO with the settings it had before issue 16
+(:data:`OLD_PPO_SETTINGS`) as ``ppo-old-settings``, right after ``ppo`` with the same budgets.
 """
 
 from __future__ import annotations
@@ -24,7 +38,9 @@ import os
 import platform
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+from policy.train.phases import PhaseTimes
 
 if TYPE_CHECKING:
     from policy.train.api import TrainResult
@@ -35,9 +51,13 @@ DESCRIPTION = """Train each algorithm from scratch on a scenario with the same s
 then evaluate its policy greedily; print the figures (JSON with --json). Run folders are kept
 under --out for `swarmsearch plot`.
 
+Each run reports its UAV-steps/s split into env, acting and update time, beside the env
+alone (the anchor) measured just before under the same load.
+
 examples:
   OMP_NUM_THREADS=1 swarmsearch bench train --scenario paper --json
-  swarmsearch bench train --scenario paper --algo ppo --max-seconds 120 --eval-episodes 200"""
+  swarmsearch bench train --scenario paper --algo ppo --max-seconds 120 --eval-episodes 200
+  swarmsearch bench train --scenario large --algo ppo --uav-steps 300000 --eval-episodes 0 --compare-defaults"""
 
 log = logging.getLogger(__name__)
 
@@ -59,36 +79,78 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None,
                         help="folder for the run folders (default runs/bench-train-<scenario>-<time>, "
                         "a new one each run)")
+    parser.add_argument("--anchor-seconds", type=float, default=3.0,
+                        help="seconds the env alone is timed for the anchor figure (default 3; 0 skips it)")
+    parser.add_argument("--compare-defaults", action="store_true",
+                        help="also train PPO with its settings from before issue 16 (ppo-old-settings) "
+                        "right after ppo, with the same budgets")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _train_config(args: argparse.Namespace, algo: str, run_dir: Path) -> TrainConfig:
+#: PPO's settings before issue 16 that differ from today's, as ``TrainConfig`` fields
+OLD_PPO_SETTINGS: dict[str, Any] = {}
+
+
+def _train_config(args: argparse.Namespace, algo: str, run_dir: Path, **settings: Any) -> TrainConfig:
     """The training of one measured run: PPO also stops at the 99 % milestone, and has no
-    UAV-step limit of its own unless ``--uav-steps`` gives one."""
+    UAV-step limit of its own unless ``--uav-steps`` gives one; ``settings`` are more fields."""
     from policy.train.config import TrainConfig
 
     ppo_steps = args.uav_steps if args.uav_steps is not None else 10**12
     return TrainConfig(scenario=args.scenario, out=run_dir, algo=algo, seed=args.seed, max_seconds=args.max_seconds,
                        episodes=args.episodes, uav_steps=ppo_steps if algo == "ppo" else args.uav_steps,
-                       stop_at_success=0.99 if algo == "ppo" else None, eval_episodes=args.eval_episodes)
+                       stop_at_success=0.99 if algo == "ppo" else None, eval_episodes=args.eval_episodes,
+                       **settings)
 
 
-def _figures(result: TrainResult) -> dict:
+def _figures(result: TrainResult, phases: PhaseTimes, load_1min: list[float]) -> dict:
     training, evaluation = result.training, result.evaluation
     keys = ("success_rate", "success_ci95", "collisions_per_episode", "mean_steps_to_find_all", "episodes")
+    split = {k: round(v, 3) for k, v in phases.split().items()}
+    measured = sum(split.values())
     return {
         "stopped_because": result.stopped_because,
         "wall_s": training["wall_s"], "episodes": training["episodes"], "uav_steps": training["uav_steps"],
         "uav_steps_per_s": training["uav_steps_per_s"],
+        **split, "other_s": round(max(0.0, training["wall_s"] - measured), 3),
+        "load_1min": load_1min,
         "reached_0.99_in_training": training["reached_0.99_in_training"],
         "greedy_evaluation": {k: evaluation.get(k) for k in keys},
         "run_dir": str(result.run_dir),
     }
 
 
-def run(args: argparse.Namespace) -> int:
+def _anchor(args: argparse.Namespace) -> dict | None:
+    """The env alone (random actions) with PPO's worlds, timed as ``swarmsearch bench env`` does."""
+    if args.anchor_seconds <= 0:
+        return None
+    from policy.train.ppo import PPOConfig
+    from sim.scenario import load_scenario
+    from sitl_bridge.tools.bench.env_bench import time_env
+
+    n_envs = PPOConfig().n_envs
+    timed = time_env(load_scenario(args.scenario), n_envs, args.anchor_seconds, 3, args.seed, "auto")
+    return {"kind": "env alone, random actions", "n_envs": n_envs, "backend": timed["backend"],
+            "uav_steps_per_s": round(timed["uav_steps_per_s"]),
+            "cpu_uav_steps_per_s": round(timed["cpu_uav_steps_per_s"]), "load_1min": _load()}
+
+
+def _load() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def _measured_run(args: argparse.Namespace, name: str, algo: str, run_dir: Path, **settings: Any) -> dict:
+    """Train one run with its phases timed; ``settings``: more ``TrainConfig`` fields."""
     from policy.train.api import train
 
+    log.info("training %s on %s for at most %.0f s", name, args.scenario, args.max_seconds)
+    phases = PhaseTimes(time.perf_counter)
+    before = _load()
+    result = train(_train_config(args, algo, run_dir, **settings), clock=time.perf_counter, phases=phases)
+    return _figures(result, phases, [before, _load()])
+
+
+def run(args: argparse.Namespace) -> int:
     algos = args.algo or list(ALGOS)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.out) if args.out else Path("runs") / f"bench-train-{Path(args.scenario).stem}-{stamp}"
@@ -96,11 +158,12 @@ def run(args: argparse.Namespace) -> int:
                     "uav_steps": args.uav_steps, "episodes": args.episodes,
                     "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                 "python": platform.python_version()},
-                    "algos": {}}
+                    "anchor": _anchor(args), "algos": {}}
     for algo in algos:
-        log.info("training %s on %s for at most %.0f s", algo, args.scenario, args.max_seconds)
-        result = train(_train_config(args, algo, out / algo), clock=time.perf_counter)
-        report["algos"][algo] = _figures(result)
+        report["algos"][algo] = _measured_run(args, algo, algo, out / algo)
+        if algo == "ppo" and args.compare_defaults:
+            report["algos"]["ppo-old-settings"] = _measured_run(
+                args, "ppo-old-settings", "ppo", out / "ppo-old-settings", **OLD_PPO_SETTINGS)
     if args.json:
         print(json.dumps(report, indent=2))  # noqa: T201
     else:
@@ -110,16 +173,25 @@ def run(args: argparse.Namespace) -> int:
 
 def _table(report: dict) -> str:
     lines = [f"scenario {report['scenario']}, seed {report['seed']}, budget {_budget_text(report)}",
-             f"{'algo':6} {'stopped':22} {'wall s':>7} {'episodes':>9} {'UAV-steps':>11} {'steps/s':>8} "
-             f"{'0.99 at s':>12} {'eval success':>12} {'coll/ep':>8}"]
+             f"{'algo':16} {'stopped':22} {'wall s':>7} {'episodes':>9} {'UAV-steps':>11} {'steps/s':>8} "
+             f"{'env s':>7} {'act s':>7} {'update s':>8} {'other s':>7} {'load':>10} "
+             f"{'0.99 at s':>10} {'eval success':>12} {'coll/ep':>8}"]
     for algo, fig in report["algos"].items():
         reached = fig["reached_0.99_in_training"]
         reached_s = f"{reached['elapsed_s']:.1f}" if reached else "never"
         ev = fig["greedy_evaluation"]
-        lines.append(f"{algo:6} {fig['stopped_because']:22} {fig['wall_s']:7.1f} {fig['episodes']:9d} "
+        success = f"{ev['success_rate'] * 100:11.1f}%" if ev.get("success_rate") is not None else f"{'-':>12}"
+        collisions = f"{ev['collisions_per_episode']:8.3f}" if ev.get("collisions_per_episode") is not None \
+            else f"{'-':>8}"
+        load = "/".join(f"{x:.1f}" for x in fig["load_1min"])
+        lines.append(f"{algo:16} {fig['stopped_because']:22} {fig['wall_s']:7.1f} {fig['episodes']:9d} "
                      f"{fig['uav_steps']:11d} {fig['uav_steps_per_s']:8d} "
-                     f"{reached_s:>12} "
-                     f"{ev['success_rate'] * 100:11.1f}% {ev['collisions_per_episode']:8.3f}")
+                     f"{fig['env_s']:7.2f} {fig['act_s']:7.2f} {fig['update_s']:8.2f} {fig['other_s']:7.2f} "
+                     f"{load:>10} {reached_s:>10} {success} {collisions}")
+    anchor = report.get("anchor")
+    if anchor:
+        lines.append(f"anchor: the env alone ({anchor['n_envs']} worlds, {anchor['backend']}, random actions) "
+                     f"{anchor['uav_steps_per_s']} UAV-steps/s, load {anchor['load_1min']:.1f}")
     return "\n".join(lines)
 
 

@@ -1,5 +1,6 @@
 """``swarmsearch bench train --json``: what it reports is what the runs did, under a budget in
-UAV-steps (one iteration each), so the outcome does not depend on the machine's speed."""
+UAV-steps (one iteration each), so the outcome does not depend on the machine's speed; the time
+split (env, acting, update) adds up to the run's wall clock."""
 
 from __future__ import annotations
 
@@ -11,17 +12,19 @@ import pytest
 from policy.rollout import evaluate_policy_file
 from policy.train.loop import RunSetup
 from policy.train.metrics_log import read_csv
+from policy.train.ppo import PPOConfig
 from sim.scenario import load_scenario
 from sitl_bridge.cli import main
 
 PAPER = load_scenario("paper")
 PPO_ITERATION_UAV_STEPS = 64 * 64 * PAPER.n_uav  # PPOConfig's n_envs x n_steps x the scenario's UAVs
 PAPER_N_ENVS = 16  # PaperConfig's n_envs: one episode per world per iteration
+SPLIT_KEYS = ("env_s", "act_s", "update_s")
 
 
 def test_bench_train_reports_each_algorithm_with_its_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["bench", "train", "--scenario", "paper", "--algo", "ppo", "--algo", "paper", "--uav-steps", "1",
-               "--eval-episodes", "8", "--out", str(tmp_path), "--json"])
+               "--eval-episodes", "8", "--anchor-seconds", "0.2", "--out", str(tmp_path), "--json"])
     assert rc == 0
     report = json.loads(capsys.readouterr().out)
     assert report["scenario"] == "paper" and sorted(report["algos"]) == ["paper", "ppo"]
@@ -36,11 +39,20 @@ def test_bench_train_reports_each_algorithm_with_its_run(tmp_path: Path, capsys:
         assert [int(r["iteration"]) for r in rows] == [1]
         assert fig["episodes"] == int(rows[0]["episodes"]) and fig["uav_steps"] == int(rows[0]["uav_steps"])
         assert fig["wall_s"] > 0 and fig["uav_steps_per_s"] > 0
+        # the time split: env, acting and update each measured, their sum most of the training's wall clock
+        split = [fig[k] for k in SPLIT_KEYS]
+        assert min(split) > 0 and fig["other_s"] >= 0
+        assert sum(split) + fig["other_s"] == pytest.approx(fig["wall_s"], abs=0.02)
+        assert sum(split) >= 0.5 * fig["wall_s"]
+        assert len(fig["load_1min"]) == 2
         # the greedy evaluation reported is the artifact's own, on the train command's seeded episodes
         again = evaluate_policy_file(run_dir / "policy.npz", PAPER, 8, RunSetup.eval_seed)
         assert fig["greedy_evaluation"] == {k: again[k] for k in fig["greedy_evaluation"]}
         assert fig["greedy_evaluation"]["episodes"] == 8
     assert report["algos"]["ppo"]["uav_steps"] == PPO_ITERATION_UAV_STEPS
+    # the anchor: the env alone with PPO's worlds, stepped under the same load
+    anchor = report["anchor"]
+    assert anchor["n_envs"] == PPOConfig().n_envs and anchor["uav_steps_per_s"] > 0
     paper = report["algos"]["paper"]
     assert paper["episodes"] == PAPER_N_ENVS
     assert paper["uav_steps"] % (PAPER_N_ENVS * PAPER.n_uav) == 0
