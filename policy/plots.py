@@ -2,6 +2,8 @@
 
 * Figure 5a/5b: average return and targets found per 100 episodes (``blocks.csv``);
 * Figure 6: the training loss per iteration (``metrics.csv``);
+* several runs' training success against UAV-steps on one pair of axes (``metrics.csv``), to
+  compare learning per UAV-step (for example two trainers' settings on the same seed);
 * Figure 7: 3D trajectories of the UAVs, obstacles (spheres where they are at that step)
   and targets (hollow until found) at chosen time steps of one episode;
 * Figure 8: the same for a policy trained with ``--ablate-avoidance`` (no r3/r4 rewards, no
@@ -57,6 +59,39 @@ def plot_learning_curves(blocks: list[dict], metrics: list[dict], out_dir: Path,
         paths.append(plot_curve(column(metrics, "episodes"), column(metrics, "loss"), out_dir / "fig6_loss.png",
                                 f"Training loss ({label})", "episodes", "loss"))
     return paths
+
+
+def success_by_uav_steps(metrics: list[dict], window: int = 5, min_episodes: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """(UAV-steps, training success) per iteration of a run's metrics.csv rows, the success
+    averaged over the episodes of the last ``window`` iterations (each iteration weighted by the
+    episodes it finished; NaN while they finished fewer than ``min_episodes``)."""
+    steps = column(metrics, "uav_steps")
+    episodes = np.diff(np.concatenate([[0.0], column(metrics, "episodes")]))
+    success = np.nan_to_num(column(metrics, "success_rate")) * episodes
+    kernel = np.ones(window)
+    found = np.convolve(success, kernel)[:len(success)]
+    finished = np.convolve(episodes, kernel)[:len(episodes)]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return steps, np.where(finished >= max(1, min_episodes), found / finished, np.nan)
+
+
+def plot_success_comparison(runs: Sequence[tuple[str, list[dict]]], path: Path, title: str,
+                            window: int = 5) -> Path:
+    """Training success against UAV-steps of several runs (label, metrics.csv rows), overlaid
+    (:func:`success_by_uav_steps`)."""
+    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    for label, metrics in runs:
+        x, y = success_by_uav_steps(metrics, window)
+        ok = np.isfinite(y)
+        ax.plot(x[ok] / 1e6, y[ok], lw=1.4, label=label)
+    ax.set(title=title, xlabel="UAV-steps (millions)", ylabel=f"training success (last {window} iterations)",
+           ylim=(-0.02, 1.02))
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def _sphere(ax, centre: np.ndarray, radius: float, colour: str) -> None:

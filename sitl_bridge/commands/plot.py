@@ -16,10 +16,13 @@ DESCRIPTION = """Draw PNG figures like the paper's from a run folder written by 
   fig7_trajectories.png  3D paths, obstacles and targets at chosen steps of one episode
   fig8_ablation.png   a policy trained with --ablate-avoidance flown without the reflex,
                       crashes marked (from --ablation DIR, or RUN_DIR itself if it is one)
+  compare_success.png with --compare: training success against UAV-steps of RUN_DIR and
+                      each compared run on one pair of axes            (metrics.csv)
 
 examples:
   swarmsearch plot runs/paper
-  swarmsearch plot runs/paper --ablation runs/paper-ablation --steps 0,20,40,60"""
+  swarmsearch plot runs/paper --ablation runs/paper-ablation --steps 0,20,40,60
+  swarmsearch plot runs/new --compare runs/old --out plots/"""
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ablation", help="run folder of a --ablate-avoidance run for Figure 8")
     parser.add_argument("--steps", help="time steps for the Figure 7 panels, e.g. 0,20,40 (default: 5 even steps)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episode drawn in Figures 7 and 8")
+    parser.add_argument("--compare", action="append", default=[], metavar="RUN_DIR",
+                        help="another run folder whose training success against UAV-steps is drawn over "
+                        "RUN_DIR's in compare_success.png (repeat for more)")
     parser.add_argument("--out", help="folder for the PNGs (default RUN_DIR/plots)")
 
 
@@ -67,16 +73,30 @@ def _trajectory(run_dir: Path, seed: int, want_collision: bool):
     return first, scenario, seed
 
 
+def _comparison(run_dir: Path, others: list[Path], out: Path, scenario_name: str) -> Path:
+    from policy.plots import plot_success_comparison
+    from policy.train.metrics_log import read_csv
+
+    runs = [(folder.name, read_csv(folder / "metrics.csv")) for folder in [run_dir, *others]]
+    return plot_success_comparison(runs, out / "compare_success.png",
+                                   f"Training success per UAV-step ({scenario_name})")
+
+
 def run(args: argparse.Namespace) -> int:
     from policy.plots import default_steps, plot_learning_curves, plot_trajectories
     from policy.train.metrics_log import read_csv
 
     run_dir = Path(args.run_dir)
+    for folder in args.compare:
+        if not (Path(folder) / "metrics.csv").is_file():
+            raise ValueError(f"--compare {folder}: not a training run folder (no metrics.csv)")
     out = Path(args.out) if args.out else run_dir / "plots"
     out.mkdir(parents=True, exist_ok=True)
     record, scenario = _run_info(run_dir)
     label = f"{scenario.name}, --algo {record['algo']}"
     written = plot_learning_curves(read_csv(run_dir / "blocks.csv"), read_csv(run_dir / "metrics.csv"), out, label)
+    if args.compare:
+        written.append(_comparison(run_dir, [Path(d) for d in args.compare], out, scenario.name))
     if (run_dir / "policy.npz").is_file():
         traj, _, seed = _trajectory(run_dir, args.seed, want_collision=False)
         steps = [int(s) for s in args.steps.split(",")] if args.steps else default_steps(traj)
