@@ -21,21 +21,28 @@ the training loop's own bookkeeping (logs, checkpoints); the four sum to ``wall_
 ``load_1min`` is the machine's 1-minute load average before and after the run (other
 processes share the cores: compare figures measured under the same load).
 
-``anchor``: the env alone on the same scenario, ``n_envs`` worlds and seed, stepped with random
-actions for ``--anchor-seconds`` (``swarmsearch bench env``'s measurement) just before the
-runs: what a trainer's UAV-steps/s would be if acting and learning cost nothing, measured under
-the same load (``uav_steps_per_s`` wall clock, ``cpu_uav_steps_per_s`` from this process's CPU
-time). ``--compare-defaults`` also trains PPO with the settings it had before issue 16
-(:data:`OLD_PPO_SETTINGS`) as ``ppo-old-settings``, right after ``ppo`` with the same budgets.
+``anchor``, measured just before the runs under the same load: by default the env alone on
+the same scenario, ``n_envs`` worlds and seed, stepped with random actions for
+``--anchor-seconds`` (``swarmsearch bench env``'s measurement): what a trainer's UAV-steps/s
+would be if acting and learning cost nothing (``uav_steps_per_s`` wall clock,
+``cpu_uav_steps_per_s`` from this process's CPU time). With ``--against REV``, the PPO trainer
+of git revision REV instead (for example ``aebfe55``, the trainer before issue 16): that
+revision's own ``swarmsearch train`` with this run's scenario, seed and budgets (no
+evaluation), run from a ``git archive`` of it in a fresh process after its numba kernels are
+compiled, so the old and the new trainer are measured back to back on the same machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import logging
 import os
 import platform
+import subprocess
+import sys
+import tarfile
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -57,7 +64,7 @@ alone (the anchor) measured just before under the same load.
 examples:
   OMP_NUM_THREADS=1 swarmsearch bench train --scenario paper --json
   swarmsearch bench train --scenario paper --algo ppo --max-seconds 120 --eval-episodes 200
-  swarmsearch bench train --scenario large --algo ppo --uav-steps 300000 --eval-episodes 0 --compare-defaults"""
+  swarmsearch bench train --scenario large --algo ppo --uav-steps 300000 --eval-episodes 0 --against aebfe55"""
 
 log = logging.getLogger(__name__)
 
@@ -79,16 +86,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None,
                         help="folder for the run folders (default runs/bench-train-<scenario>-<time>, "
                         "a new one each run)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="CPU threads of the PPO update (swarmsearch train --threads; default 1)")
     parser.add_argument("--anchor-seconds", type=float, default=3.0,
                         help="seconds the env alone is timed for the anchor figure (default 3; 0 skips it)")
-    parser.add_argument("--compare-defaults", action="store_true",
-                        help="also train PPO with its settings from before issue 16 (ppo-old-settings) "
-                        "right after ppo, with the same budgets")
+    parser.add_argument("--against", metavar="REV",
+                        help="anchor: the PPO trainer of this git revision (e.g. aebfe55, before issue 16), "
+                        "trained with the same seed and budgets just before, instead of the env alone")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-
-
-#: PPO's settings before issue 16 that differ from today's, as ``TrainConfig`` fields
-OLD_PPO_SETTINGS: dict[str, Any] = {}
 
 
 def _train_config(args: argparse.Namespace, algo: str, run_dir: Path, **settings: Any) -> TrainConfig:
@@ -100,7 +105,7 @@ def _train_config(args: argparse.Namespace, algo: str, run_dir: Path, **settings
     return TrainConfig(scenario=args.scenario, out=run_dir, algo=algo, seed=args.seed, max_seconds=args.max_seconds,
                        episodes=args.episodes, uav_steps=ppo_steps if algo == "ppo" else args.uav_steps,
                        stop_at_success=0.99 if algo == "ppo" else None, eval_episodes=args.eval_episodes,
-                       **settings)
+                       threads=args.threads, **settings)
 
 
 def _figures(result: TrainResult, phases: PhaseTimes, load_1min: list[float]) -> dict:
@@ -135,6 +140,55 @@ def _anchor(args: argparse.Namespace) -> dict | None:
             "cpu_uav_steps_per_s": round(timed["cpu_uav_steps_per_s"]), "load_1min": _load()}
 
 
+def _revision_tree(rev: str, out: Path) -> Path:
+    """The source tree of git revision ``rev`` of this checkout, extracted under ``out`` (once)."""
+    repo = Path(__file__).resolve().parents[3]
+    commit = subprocess.run(["git", "-C", str(repo), "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"],
+                            capture_output=True, text=True, check=False)
+    if commit.returncode != 0:
+        raise ValueError(f"--against {rev}: not a revision of the git checkout at {repo}")
+    src = out / f"against-{commit.stdout.strip()[:12]}" / "src"
+    if not (src / "sitl_bridge").is_dir():
+        archive = subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit.stdout.strip()],
+                                 capture_output=True, check=True)
+        src.mkdir(parents=True, exist_ok=True)
+        with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
+            tar.extractall(src, filter="data")
+    return src
+
+
+_WARM_UP = """import sys, numpy as np
+from sim.env import SearchEnv
+from sim.scenario import load_scenario
+env = SearchEnv(load_scenario(sys.argv[1]), n_envs=2, seed=0)
+env.reset()
+discrete = env.action_set.n is not None
+env.step(np.zeros((2, env.n_uav) if discrete else (2, env.n_uav, 3), np.int64 if discrete else np.float64))
+"""
+
+
+def _against(args: argparse.Namespace, out: Path) -> dict:
+    """The PPO trainer of revision ``--against`` with this run's scenario, seed and budgets."""
+    src = _revision_tree(args.against, out)
+    scenario = str(Path(args.scenario).resolve()) if Path(args.scenario).is_file() else args.scenario
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    subprocess.run([sys.executable, "-c", _WARM_UP, scenario], cwd=src, env=env, check=True)  # numba compiles
+    run_dir = out / "ppo-against"
+    budget = ["--max-seconds", str(args.max_seconds), "--stop-at-success", "0.99",
+              "--uav-steps", str(args.uav_steps if args.uav_steps is not None else 10**12)]
+    budget += ["--episodes", str(args.episodes)] if args.episodes is not None else []
+    log.info("training the PPO trainer of %s on %s for at most %.0f s", args.against, args.scenario, args.max_seconds)
+    before = _load()
+    subprocess.run([sys.executable, "-m", "sitl_bridge", "train", "--scenario", scenario, "--seed", str(args.seed),
+                    "--out", str(run_dir.resolve()), *budget, "--threads", str(args.threads),
+                    "--eval-episodes", "0", "--no-progress"],
+                   cwd=src, env=env, check=True)
+    training = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["training"]
+    return {"kind": f"the PPO trainer of {args.against}", "revision": args.against,
+            **{k: training[k] for k in ("stopped_because", "wall_s", "episodes", "uav_steps", "uav_steps_per_s")},
+            "load_1min": [before, _load()], "run_dir": str(run_dir)}
+
+
 def _load() -> float:
     return round(os.getloadavg()[0], 2)
 
@@ -155,15 +209,12 @@ def run(args: argparse.Namespace) -> int:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(args.out) if args.out else Path("runs") / f"bench-train-{Path(args.scenario).stem}-{stamp}"
     report: dict = {"scenario": args.scenario, "seed": args.seed, "max_seconds": args.max_seconds,
-                    "uav_steps": args.uav_steps, "episodes": args.episodes,
+                    "uav_steps": args.uav_steps, "episodes": args.episodes, "threads": args.threads,
                     "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                 "python": platform.python_version()},
-                    "anchor": _anchor(args), "algos": {}}
+                    "anchor": _against(args, out) if args.against else _anchor(args), "algos": {}}
     for algo in algos:
         report["algos"][algo] = _measured_run(args, algo, algo, out / algo)
-        if algo == "ppo" and args.compare_defaults:
-            report["algos"]["ppo-old-settings"] = _measured_run(
-                args, "ppo-old-settings", "ppo", out / "ppo-old-settings", **OLD_PPO_SETTINGS)
     if args.json:
         print(json.dumps(report, indent=2))  # noqa: T201
     else:
@@ -189,7 +240,11 @@ def _table(report: dict) -> str:
                      f"{fig['env_s']:7.2f} {fig['act_s']:7.2f} {fig['update_s']:8.2f} {fig['other_s']:7.2f} "
                      f"{load:>10} {reached_s:>10} {success} {collisions}")
     anchor = report.get("anchor")
-    if anchor:
+    if anchor and "revision" in anchor:
+        load = "/".join(f"{x:.1f}" for x in anchor["load_1min"])
+        lines.append(f"anchor: {anchor['kind']}: {anchor['uav_steps']} UAV-steps in {anchor['wall_s']:.1f} s, "
+                     f"{anchor['uav_steps_per_s']} UAV-steps/s, load {load}")
+    elif anchor:
         lines.append(f"anchor: the env alone ({anchor['n_envs']} worlds, {anchor['backend']}, random actions) "
                      f"{anchor['uav_steps_per_s']} UAV-steps/s, load {anchor['load_1min']:.1f}")
     return "\n".join(lines)

@@ -57,3 +57,27 @@ def test_bench_train_reports_each_algorithm_with_its_run(tmp_path: Path, capsys:
     assert paper["episodes"] == PAPER_N_ENVS
     assert paper["uav_steps"] % (PAPER_N_ENVS * PAPER.n_uav) == 0
     assert paper["uav_steps"] <= PAPER.episode.max_steps * PAPER_N_ENVS * PAPER.n_uav
+
+
+def test_against_a_revision_that_is_not_one_is_refused_before_any_training(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["bench", "train", "--scenario", "paper", "--algo", "ppo", "--uav-steps", "1", "--eval-episodes", "0",
+               "--against", "no-such-revision-xyz", "--out", str(tmp_path), "--json"])
+    assert rc == 2
+    assert "--against no-such-revision-xyz: not a revision" in capsys.readouterr().err
+    assert not (tmp_path / "ppo").exists()
+
+
+@pytest.mark.slow
+def test_against_head_trains_that_revision_back_to_back_as_the_anchor(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["bench", "train", "--scenario", "paper", "--algo", "ppo", "--uav-steps", "1", "--eval-episodes", "0",
+               "--against", "HEAD", "--out", str(tmp_path), "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    anchor, ppo = report["anchor"], report["algos"]["ppo"]
+    assert anchor["revision"] == "HEAD" and anchor["stopped_because"] == "uav-step budget"
+    # the same trainer, seed and budget: one iteration of the same size, the same episodes
+    assert anchor["uav_steps"] == ppo["uav_steps"] == PPO_ITERATION_UAV_STEPS
+    assert anchor["episodes"] == ppo["episodes"]
+    assert anchor["uav_steps_per_s"] > 0 and read_csv(Path(anchor["run_dir"]) / "metrics.csv")
