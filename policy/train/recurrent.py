@@ -117,8 +117,10 @@ class RecurrentPolicyNet(nn.Module):
         keep = (~starts).to(features.dtype).unsqueeze(-1)
         state, outputs = state0, []
         flat = (-1, self.spec.memory_dim)
-        for t in range(features.shape[0]):
-            state = self.gru(features[t].reshape(-1, features.shape[-1]), (state * keep[t]).reshape(flat))
+        # unbind, not features[t]: one backward node for the T steps, where T indexings would each
+        # fill a zero gradient of the whole (T, B, U, H) chunk (a third of the update's time)
+        for step_features, step_keep in zip(features.unbind(0), keep.unbind(0), strict=True):
+            state = self.gru(step_features.reshape(-1, features.shape[-1]), (state * step_keep).reshape(flat))
             state = state.reshape(*features.shape[1:-1], self.spec.memory_dim)
             outputs.append(state)
         return self.head(torch.stack(outputs))
