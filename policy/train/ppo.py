@@ -25,6 +25,16 @@ state (truncated back-propagation through time over ``n_steps``), in minibatches
 not normalised (their statistics differ per slot, which would break the peer encoder's
 permutation invariance): the artifact stores mean 0 and std 1 for them. The critic stays
 memoryless (``central_critic`` gives it every UAV's observation).
+
+Where the time goes (issue 16; ``swarmsearch bench train`` splits it into env, acting and
+update): the update's products and elementwise passes, then the env, then acting. Acting runs
+in inference mode on one torch thread, the policy and a local critic fused into one network
+(:class:`policy.train.network.ActingNet`); buffers are float32. The memoryless update evaluates
+each minibatch in chunks of :data:`UPDATE_CHUNK_SAMPLES` samples whose gradients are summed
+(the same gradient; a chunk's activations stay in the CPU's caches), shared out among
+``update_threads`` threads (``--threads``; in chunk order, so the weights do not depend on the
+count). The learning per UAV-step is the pre-issue-16 trainer's (same losses, same order of
+random draws; ``swarmsearch plot --compare`` overlays the curves).
 """
 
 from __future__ import annotations

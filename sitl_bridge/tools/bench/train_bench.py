@@ -167,22 +167,30 @@ env.step(np.zeros((2, env.n_uav) if discrete else (2, env.n_uav, 3), np.int64 if
 """
 
 
+def _run_quietly(command: list[str], cwd: Path, env: dict[str, str]) -> None:
+    """Run ``command`` with its output kept out of this command's (its JSON goes to stdout);
+    a failure raises with the end of what it wrote."""
+    done = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+        raise RuntimeError(f"the revision's command failed (exit {done.returncode}): " + " | ".join(tail))
+
+
 def _against(args: argparse.Namespace, out: Path) -> dict:
     """The PPO trainer of revision ``--against`` with this run's scenario, seed and budgets."""
     src = _revision_tree(args.against, out)
     scenario = str(Path(args.scenario).resolve()) if Path(args.scenario).is_file() else args.scenario
     env = {**os.environ, "PYTHONPATH": str(src)}
-    subprocess.run([sys.executable, "-c", _WARM_UP, scenario], cwd=src, env=env, check=True)  # numba compiles
+    _run_quietly([sys.executable, "-c", _WARM_UP, scenario], src, env)  # numba compiles its kernels
     run_dir = out / "ppo-against"
     budget = ["--max-seconds", str(args.max_seconds), "--stop-at-success", "0.99",
               "--uav-steps", str(args.uav_steps if args.uav_steps is not None else 10**12)]
     budget += ["--episodes", str(args.episodes)] if args.episodes is not None else []
     log.info("training the PPO trainer of %s on %s for at most %.0f s", args.against, args.scenario, args.max_seconds)
     before = _load()
-    subprocess.run([sys.executable, "-m", "sitl_bridge", "train", "--scenario", scenario, "--seed", str(args.seed),
-                    "--out", str(run_dir.resolve()), *budget, "--threads", str(args.threads),
-                    "--eval-episodes", "0", "--no-progress"],
-                   cwd=src, env=env, check=True)
+    _run_quietly([sys.executable, "-m", "sitl_bridge", "train", "--scenario", scenario, "--seed", str(args.seed),
+                  "--out", str(run_dir.resolve()), *budget, "--threads", str(args.threads),
+                  "--eval-episodes", "0", "--no-progress"], src, env)
     training = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))["training"]
     return {"kind": f"the PPO trainer of {args.against}", "revision": args.against,
             **{k: training[k] for k in ("stopped_because", "wall_s", "episodes", "uav_steps", "uav_steps_per_s")},
