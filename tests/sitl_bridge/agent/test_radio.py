@@ -141,9 +141,11 @@ def test_the_runner_applies_range_and_delay_to_team_messages_over_real_zenoh(com
         def step(want: set[int]) -> bool:
             """Both peers send; one decision step's intake (the runner's _ingest_bus)."""
             k = next(seq)
+            arrived = own.stats()["accepted"]["team"]
             for peer in (far, near):
                 peer.publish_team(_msg(peer.uav, k, where[peer.uav], stamp_s=time.time()))
-            time.sleep(0.05)
+            wait_until(lambda: own.stats()["accepted"]["team"] >= arrived + 2, 30.0,
+                       f"both peers' team messages of round {k} on the bus")
             accepted = runner.intake.counts["accepted"]
             runner._ingest_bus(time.time(), telemetry)
             now_step = runner.summary.steps

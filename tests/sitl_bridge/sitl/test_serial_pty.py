@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 import os
+import select
 import time
 
 import pytest
@@ -115,9 +116,19 @@ def test_px4_thins_its_own_streams_to_a_57600_line_as_mavlink_main_does():
             wait_until(lambda: read_some() >= 0 and counts.get("HEARTBEAT", 0) >= 1, 20.0, "a first heartbeat")
             counts.clear()
             got, dropped0, t0 = 0, serial.bytes_dropped, time.monotonic()
-            while time.monotonic() - t0 < 5.0:
-                got += read_some()
-                time.sleep(0.01)
+
+            def window_done() -> bool:
+                # At least 5 s of the line, and long enough for the streams the assertions
+                # count (a slow machine runs the server slower: the window grows, the rate
+                # bound below still holds); select() waits for bytes instead of sleeping.
+                nonlocal got
+                if select.select([fd], [], [], 0.1)[0]:
+                    got += read_some()
+                return (time.monotonic() - t0 >= 5.0 and counts.get("HEARTBEAT", 0) >= 3
+                        and min(counts.get("GLOBAL_POSITION_INT", 0), counts.get("LOCAL_POSITION_NED", 0)) >= 25)
+
+            wait_until(window_done, 60.0, lambda: f"5 s of the line with 3 heartbeats and 25 positions ({counts})",
+                       interval_s=0.0)
             wall = time.monotonic() - t0
         finally:
             os.close(fd)
