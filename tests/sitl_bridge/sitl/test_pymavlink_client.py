@@ -15,15 +15,6 @@ ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 OK = mavlink.MAV_RESULT_ACCEPTED
 
 
-@pytest.fixture
-def client():
-    c = MavClient()
-    try:
-        yield c
-    finally:
-        c.close()
-
-
 def test_wait_heartbeat_sees_a_px4_quadrotor(client):
     with running_sitl([client.port]):
         hb = client.conn.wait_heartbeat(timeout=10)

@@ -21,15 +21,6 @@ REJECTED, UNSUPPORTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RES
 PX4_AUTO, PX4_TAKEOFF_SUB, PX4_OFFBOARD_MAIN = 4, 2, 6
 
 
-@pytest.fixture
-def client():
-    c = MavClient()
-    try:
-        yield c
-    finally:
-        c.close()
-
-
 def _mode(client: MavClient) -> int:
     return client.wait_type("HEARTBEAT", lambda m: m.get_srcSystem() == 1).custom_mode
 

@@ -13,7 +13,6 @@ import json
 import math
 import signal
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -124,15 +123,6 @@ def test_the_sitl_command_fails_the_planned_vehicle_at_its_step_and_records_it(t
 
 
 # ----------------------------------------------------------------------------- over MAVLink
-
-@pytest.fixture
-def client() -> Iterator[MavClient]:
-    c = MavClient()
-    try:
-        yield c
-    finally:
-        c.close()
-
 
 def _take_off(c: MavClient, autopilot: str, alt_m: float) -> None:
     c.wait_type("HEARTBEAT", lambda m: m.system_status == mavlink.MAV_STATE_STANDBY, timeout_s=20)
