@@ -29,11 +29,12 @@ import json
 import logging
 import sys
 import tempfile
-import threading
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sitl_bridge.swarm.proc_sampler import ProcessSampler
 
 HELP = "agent figures: decision latency, memory, setpoint stream, tracking, sim-to-SITL gap"
 DESCRIPTION = """Measure the deployed agent: one real agent process against the simulated autopilot
@@ -85,39 +86,43 @@ def setpoint_stream(tlog_path: Path, sysid: int) -> dict[str, float]:
             "setpoints": int(times.size), "stream_s": span}
 
 
-class AgentMemorySampler:
+def _agent_pids() -> dict[str, int]:
+    """This process's ``swarmsearch agent`` descendants, by pid."""
+    import psutil
+
+    out: dict[str, int] = {}
+    for child in psutil.Process().children(recursive=True):
+        try:
+            argv = child.cmdline()
+        except psutil.Error:  # ended between the listing and the read
+            continue
+        if "agent" in argv and "--uav" in argv:
+            out[str(child.pid)] = child.pid
+    return out
+
+
+class AgentMemorySampler(ProcessSampler):
     """Peak RSS, USS and PSS (MB) of this process's child agent processes (``swarmsearch agent``),
-    sampled once every ``period_s`` by a background thread while the context is open."""
+    sampled once every ``period_s`` on :class:`ProcessSampler`'s thread while the context is open."""
 
     def __init__(self, period_s: float = 1.0) -> None:
-        self.period_s = period_s
+        super().__init__(_agent_pids, period_s)
         self.peak_mb = {"rss": 0.0, "uss": 0.0, "pss": 0.0}
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="agent-memory", daemon=True)
 
     def __enter__(self) -> AgentMemorySampler:
-        self._thread.start()
+        super().__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join(timeout=10.0)
-
-    def _loop(self) -> None:
+    def sample_once(self) -> None:
         import psutil
 
-        me = psutil.Process()
-        while not self._stop.wait(self.period_s):
-            for child in me.children(recursive=True):
-                try:
-                    argv = child.cmdline()
-                    if "agent" not in argv or "--uav" not in argv:
-                        continue
-                    info = child.memory_full_info()
-                except psutil.Error:  # ended between the listing and the read
-                    continue
-                for key in self.peak_mb:
-                    self.peak_mb[key] = max(self.peak_mb[key], getattr(info, key) / 2**20)
+        for pid in self._pids().values():
+            try:
+                info = psutil.Process(pid).memory_full_info()
+            except psutil.Error:  # ended between the listing and the read
+                continue
+            for key in self.peak_mb:
+                self.peak_mb[key] = max(self.peak_mb[key], getattr(info, key) / 2**20)
 
 
 def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
