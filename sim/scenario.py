@@ -621,11 +621,37 @@ def scenario_text(name_or_path: str | Path) -> tuple[str, str]:
     return resource.read_text(encoding="utf-8"), f"sim/scenarios/{name}.toml"
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and validate a scenario by shipped name or path. Raises ScenarioError."""
+def team_row_starts(scenario_data: Mapping[str, Any], n_uav: int, source: str) -> list[list[float]]:
+    """``n_uav`` start positions (world units) in the scenario's starting row: the y and z of its
+    first start, x spread evenly over the space, ``x_i = (i + 1/2) * size_x / n_uav``.
+
+    For ``large`` and its dynamic worlds (8 starts at x = 2.5, 7.5, ..., 37.5) this is the shipped
+    row itself at 8, so a team of any size starts the way the scenario's own team does.
+    """
+    if n_uav < 1:
+        raise ScenarioError(f"{source}: a team needs at least 1 UAV, got {n_uav}")
+    try:
+        size_x = float(scenario_data["space"]["size"][0])
+        _, y, z = (float(v) for v in scenario_data["uav"]["starts"][0])
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        raise ScenarioError(f"{source}: space.size and uav.starts[0] are needed to lay out a team "
+                            f"of {n_uav} ({exc})") from exc
+    return [[(i + 0.5) * size_x / n_uav, y, z] for i in range(n_uav)]
+
+
+def load_scenario(name_or_path: str | Path, *, n_uav: int | None = None) -> Scenario:
+    """Load and validate a scenario by shipped name or path. Raises ScenarioError.
+
+    ``n_uav``: fly it with a team of that size instead of its own (:func:`team_row_starts`); the
+    scenario is named ``<name>-<n>uav`` and validated again as a whole, so every rule that depends
+    on the team (attrition counts, separation of the starts) is checked for the new size.
+    """
     text, source = scenario_text(name_or_path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from exc
+    if n_uav is not None and isinstance(data.get("uav"), dict):
+        data["uav"]["starts"] = team_row_starts(data, n_uav, source)
+        data["name"] = f"{data.get('name', 'scenario')}-{n_uav}uav"
     return parse_scenario(data, source)

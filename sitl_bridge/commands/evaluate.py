@@ -36,6 +36,7 @@ examples:
   swarmsearch eval --scenario paper --policy theirs.onnx --episodes 100 \\
       --policy-meta layout_version=3,obs_dim=105,action_set=paper5,n_actions=5   # a model without our metadata
   swarmsearch eval --scenario large --policy bayes-search --episodes 1000 --ray --ray-workers 2
+  swarmsearch eval --scenario large --uavs 32 --policy lawnmower --policy runs/large-gru/policy.npz
 
 --ray (the [ray] extra) runs the batches of --n-envs worlds on Ray workers, one batch at a time
 each, and joins them in batch order: the same episodes and the very same figures as without it."""
@@ -70,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the episodes (default 0)")
     parser.add_argument("--n-envs", type=int, default=64, help="worlds stepped together (default 64); "
                         "part of the episode identity with --seed")
+    parser.add_argument("--uavs", type=int, metavar="N",
+                        help="fly a team of N instead of the scenario's own: N starts spread evenly "
+                        "along its starting row (its first start's y and z); a policy built for "
+                        "one team size is refused, a team-size-independent one (--memory gru) flies")
     parser.add_argument("--mode", choices=("greedy", "sampled"), default="greedy",
                         help="trained policies: most probable action or seeded sampling (default greedy)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -155,7 +160,9 @@ def run(args: argparse.Namespace) -> int:
     onnx_names = [name for name in names if policy_kind(name) == "onnx"]
     if meta and not onnx_names:
         raise ValueError(f"--policy-meta applies to .onnx models only, and no --policy is one ({names})")
-    scenario = load_scenario(args.scenario)
+    if args.uavs is not None and args.uavs < 1:
+        raise ValueError(f"--uavs must be >= 1, got {args.uavs}")
+    scenario = load_scenario(args.scenario, n_uav=args.uavs)
     factories = [(name, resolve_controller(name, scenario, args.seed, args.mode,
                                            meta if name in onnx_names else None)) for name in names]
     with contextlib.ExitStack() as stack:

@@ -105,3 +105,21 @@ def test_derived_units() -> None:
     s = load_scenario("paper")
     assert s.space.grid_shape == (14, 14, 3)
     assert math.isclose(s.speed_m_s, 0.2 * 10.0 / 0.5)
+
+
+def test_team_size_override_keeps_the_row_and_revalidates() -> None:
+    """``load_scenario(..., n_uav=N)``: N starts on the scenario's own row (large's 8 are the shipped
+    row exactly), a new name and digest, and the team-dependent attrition rule checked again."""
+    large = load_scenario("large")
+    same = load_scenario("large", n_uav=8)
+    assert same.uav.starts == large.uav.starts
+    assert same.name == "large-8uav"
+    wide = load_scenario("large", n_uav=32)
+    assert wide.uav.count == 32
+    xs = [s[0] for s in wide.uav.starts]
+    assert xs == sorted(xs) and min(xs) > 0 and max(xs) < wide.space.size[0]
+    assert {(s[1], s[2]) for s in wide.uav.starts} == {large.uav.starts[0][1:]}
+    assert wide.sha256 != large.sha256
+    assert load_scenario("attrition", n_uav=16).attrition is not None
+    with pytest.raises(ScenarioError, match="at least 1 UAV"):
+        load_scenario("large", n_uav=0)
