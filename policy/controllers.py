@@ -26,6 +26,17 @@ def _shipped_policy_names() -> list[str]:
     return shipped_policy_names()
 
 
+def _check_known_npz(name_or_path: str) -> None:
+    """Raise ValueError naming every kind of policy when ``name_or_path`` is neither a ``.npz``
+    file nor a shipped policy name."""
+    shipped = _shipped_policy_names()
+    path = Path(name_or_path)
+    if not (path.suffix == ".npz" or path.exists() or name_or_path in shipped):
+        raise ValueError(f"unknown policy '{name_or_path}': baselines are {list(BASELINE_NAMES)}, shipped "
+                         f"policies are {shipped}, or give a .npz policy file, an .onnx model or "
+                         "python:package.module:factory")
+
+
 def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
                        mode: str = "greedy", contract_fields: Mapping[str, str] | None = None
                        ) -> Callable[[], Controller]:
@@ -52,11 +63,21 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
 
         deployable = load_deployable_policy(name_or_path, scenario, contract_fields)
         return lambda: DeployableController(deployable, greedy=mode == "greedy", seed=seed)
-    path = Path(name_or_path)
-    shipped = _shipped_policy_names()
-    if not (path.suffix == ".npz" or path.exists() or name_or_path in shipped):
-        raise ValueError(f"unknown policy '{name_or_path}': baselines are {list(BASELINE_NAMES)}, shipped "
-                         f"policies are {shipped}, or give a .npz policy file, an .onnx model or "
-                         "python:package.module:factory")
+    _check_known_npz(name_or_path)
     loaded = RuntimeController.from_file(name_or_path, scenario, greedy=mode == "greedy", seed=seed)
     return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)
+
+
+def recommended_mode_for(name_or_path: str, scenario: Scenario,
+                         contract_fields: Mapping[str, str] | None = None) -> str:
+    """The mode ``name_or_path`` should be evaluated and deployed in: the ``recommended_mode`` its
+    artifact or model records (the trainer's own greedy-vs-sampled evaluation), ``greedy`` for a
+    baseline. Loads and checks the policy against ``scenario``; raises ValueError as
+    :func:`resolve_controller` does."""
+    if name_or_path in BASELINE_NAMES:
+        return "greedy"
+    from policy.runtime.loading import load_deployable_policy, policy_kind
+
+    if policy_kind(name_or_path) == "npz" and not contract_fields:
+        _check_known_npz(name_or_path)
+    return load_deployable_policy(name_or_path, scenario, contract_fields).contract.recommended_mode

@@ -26,6 +26,7 @@ BENCHMARKS: dict[str, str] = {
     "train": "sitl_bridge.tools.bench.train_bench",
     "ray-train": "sitl_bridge.tools.bench.ray_train_bench",
     "swarm": "sitl_bridge.tools.bench.swarm_bench",
+    "search": "sitl_bridge.tools.bench.search_bench",
 }
 
 
