@@ -23,9 +23,10 @@ runs. Episodes are paired: with the same --seed and --n-envs every policy meets 
 
 JSON shape: with one policy, the summary keys at top level (success_rate, success_ci95 [low, high],
 mean_steps_to_find_all, p95_steps_to_find_all, collisions_per_episode, coverage, ...) plus scenario,
-policy, seed, n_envs, mode. With several policies, also "policies": {name: summary, ...}; the
-top-level summary keys are those of the first policy. Steps statistics are over successful
-episodes (null when none succeeded); p95 is numpy's linear-interpolated 95th percentile.
+policy, seed, n_envs, mode. With several policies, also "policies": {name: summary, ...} and
+"modes": {name: mode, ...}; the top-level summary keys are those of the first policy. Steps
+statistics are over successful episodes (null when none succeeded); p95 is numpy's
+linear-interpolated 95th percentile.
 
 examples:
   swarmsearch eval --scenario paper-random --policy lawnmower --episodes 1000 --seed 0
@@ -45,6 +46,7 @@ log = logging.getLogger(__name__)
 
 #: (header, summary key, format) of the table columns after the policy name.
 TABLE_COLUMNS = (
+    ("mode", "mode", "{}"),
     ("episodes", "episodes", "{:d}"),
     ("success", "success_rate", "{:.1%}"),
     ("ci95 low", "success_ci95_low", "{:.1%}"),
@@ -75,8 +77,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fly a team of N instead of the scenario's own: N starts spread evenly "
                         "along its starting row (its first start's y and z); a policy built for "
                         "one team size is refused, a team-size-independent one (--memory gru) flies")
-    parser.add_argument("--mode", choices=("greedy", "sampled"), default="greedy",
-                        help="trained policies: most probable action or seeded sampling (default greedy)")
+    parser.add_argument("--mode", choices=("recommended", "greedy", "sampled"), default="recommended",
+                        help="trained policies: most probable action, seeded sampling, or (the default) "
+                        "the mode each policy's artifact recommends from its own evaluation (greedy for "
+                        "an artifact that records none and for the baselines)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--csv", metavar="FILE", help="also write one row per episode per policy to FILE")
     from sitl_bridge.commands.ray_options import add_ray_arguments
@@ -141,7 +145,7 @@ class Progress:
 
 def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
-    from policy.controllers import resolve_controller
+    from policy.controllers import recommended_mode_for, resolve_controller
     from policy.evaluate import write_episodes_csv
     from policy.runtime.loading import policy_kind
     from sim.scenario import load_scenario
@@ -163,7 +167,9 @@ def run(args: argparse.Namespace) -> int:
     if args.uavs is not None and args.uavs < 1:
         raise ValueError(f"--uavs must be >= 1, got {args.uavs}")
     scenario = load_scenario(args.scenario, n_uav=args.uavs)
-    factories = [(name, resolve_controller(name, scenario, args.seed, args.mode,
+    modes = {name: args.mode if args.mode != "recommended"
+             else recommended_mode_for(name, scenario, meta if name in onnx_names else None) for name in names}
+    factories = [(name, resolve_controller(name, scenario, args.seed, modes[name],
                                            meta if name in onnx_names else None)) for name in names]
     with contextlib.ExitStack() as stack:
         evaluate = _local_evaluation() if args.ray is None else _ray_evaluation(stack, args)
@@ -176,10 +182,12 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         first = results[0]
         out: dict[str, Any] = {"scenario": scenario.name, "policy": first.policy, "seed": args.seed,
-                               "n_envs": n_envs, "mode": args.mode, **first.summary}
+                               "n_envs": n_envs, "mode": modes[first.policy], **first.summary}
         if len(results) > 1:
             out["policies"] = {r.policy: r.summary for r in results}
+            out["modes"] = modes
         print(json.dumps(out, indent=2))  # noqa: T201
     else:
-        print(render_table(scenario.name, args.seed, n_envs, [(r.policy, r.summary) for r in results]))  # noqa: T201
+        print(render_table(scenario.name, args.seed, n_envs,  # noqa: T201
+                           [(r.policy, {**r.summary, "mode": modes[r.policy]}) for r in results]))
     return 0

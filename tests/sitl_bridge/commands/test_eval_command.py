@@ -43,7 +43,8 @@ def test_several_policies_side_by_side_and_the_table_agrees_with_json(capsys) ->
     rows = {cells_of(line)[0]: cells_of(line)[1:] for line in lines[3:]}
     assert set(rows) == {"lawnmower", "random"}
     for name, cells in rows.items():
-        expected = [format_cell(out["policies"][name], key, fmt) for _, key, fmt in TABLE_COLUMNS]
+        summary = {**out["policies"][name], "mode": out["modes"][name]}
+        expected = [format_cell(summary, key, fmt) for _, key, fmt in TABLE_COLUMNS]
         assert cells == expected
 
 
@@ -77,7 +78,7 @@ def test_unknown_scenario_is_an_error(capsys) -> None:
     assert "nowhere" in capsys.readouterr().err
 
 
-def _tiny_policy(path, scenario_name: str = "paper"):
+def _tiny_policy(path, scenario_name: str = "paper", recommended_mode: str = "greedy"):
     """A small random-weight discrete policy file for the paper scenario (paper5, 4 UAVs)."""
     import numpy as np
 
@@ -95,7 +96,7 @@ def _tiny_policy(path, scenario_name: str = "paper"):
     return save_artifact(path, spec=spec, weights=weights, obs_mean=np.zeros(dim), obs_std=np.ones(dim),
                          obs_clip=5.0, layout_version=OBS_LAYOUT_VERSION, obs_names=None,
                          action_set=action_set_for("paper5"), scenario_name=scenario.name,
-                         scenario_sha256=scenario.sha256, training={})
+                         scenario_sha256=scenario.sha256, training={}, recommended_mode=recommended_mode)
 
 
 def test_a_trained_policy_file_runs_beside_a_baseline(tmp_path, capsys) -> None:
@@ -113,3 +114,16 @@ def test_a_trained_policy_file_runs_beside_a_baseline(tmp_path, capsys) -> None:
     # the scenario check: paper-random flies axis6+hover, the file acts with paper5
     assert main(["eval", "--scenario", "paper-random", "--policy", path, "--episodes", "1"]) == 2
     assert "action set 'paper5'" in capsys.readouterr().err
+
+
+def test_by_default_a_policy_flies_the_mode_its_artifact_recommends(tmp_path, capsys) -> None:
+    path = str(_tiny_policy(tmp_path / "sampled.npz", recommended_mode="sampled"))
+    args = ["eval", "--scenario", "paper", "--episodes", "4", "--n-envs", "4", "--json", "--policy", path,
+            "--policy", "lawnmower"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mode"] == "sampled" and out["modes"] == {path: "sampled", "lawnmower": "greedy"}
+    assert main([*args, "--mode", "sampled"]) == 0
+    assert json.loads(capsys.readouterr().out)["policies"] == out["policies"]
+    assert main([*args, "--mode", "greedy"]) == 0
+    assert json.loads(capsys.readouterr().out)["modes"][path] == "greedy"
