@@ -27,7 +27,11 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
-            "central_critic", "team_reward", "memory")
+            "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps")
+#: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
+IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
+#: ``--imitate-uav-steps`` when only ``--imitate`` is given
+DEFAULT_IMITATE_UAV_STEPS = 5_000_000
 #: ``--memory`` values: none (the memoryless MLP) or gru (the recurrent actor, policy.train.recurrent)
 MEMORY_CHOICES = ("none", "gru")
 PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
@@ -82,9 +86,10 @@ _RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
     "eval_episodes": (_non_negative, ">= 0"),
     "checkpoint_every_s": (_non_negative, ">= 0"),
     "ray_workers": (_positive, ">= 1"),
+    "imitate_uav_steps": (_positive, ">= 1"),
 }
 _INTEGERS = ("seed", "threads", "episodes", "uav_steps", "n_envs", "n_steps", "epochs", "minibatches",
-             "anneal_uav_steps", "stop_window", "eval_episodes", "ray_workers")
+             "anneal_uav_steps", "stop_window", "eval_episodes", "ray_workers", "imitate_uav_steps")
 #: ``--device`` values (``cuda:N`` picks one of several GPUs)
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
 #: ``--ray`` without an address: start a Ray instance on this machine
@@ -103,7 +108,10 @@ class TrainConfig:
     ``command`` is what run.json records as the command (None: ``swarmsearch train SCENARIO
     (API)``). ``checkpoint_every_s`` is seconds of wall clock between checkpoints.
     ``memory`` (PPO): None or ``"none"`` for the memoryless MLP, ``"gru"`` for the recurrent,
-    team-size-independent actor. ``device``: where the learner runs (``auto``: CUDA when torch
+    team-size-independent actor. ``imitate`` (PPO): a scripted baseline whose actions the policy
+    learns first (behaviour cloning, its critic fitted to the expert's returns), for
+    ``imitate_uav_steps`` UAV-steps (:data:`DEFAULT_IMITATE_UAV_STEPS` when only ``imitate`` is
+    given), before PPO improves on it. ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
     otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
     named by the address (:data:`RAY_LOCAL`: a Ray instance on this machine, ``auto`` or
@@ -138,6 +146,8 @@ class TrainConfig:
     central_critic: bool = False
     team_reward: float | None = None
     memory: str | None = None
+    imitate: str | None = None
+    imitate_uav_steps: int | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -175,7 +185,10 @@ class TrainConfig:
         field names (``PPOConfig`` or ``PaperConfig``)."""
         names: tuple[str, ...] = ("n_envs", "lr", "hidden", "gamma", "ablate_avoidance")
         names += PPO_ONLY if self.algo == "ppo" else PAPER_ONLY
-        return {name: getattr(self, name) for name in names if getattr(self, name) is not None}
+        given = {name: getattr(self, name) for name in names if getattr(self, name) is not None}
+        if self.imitate is not None and self.imitate_uav_steps is None:
+            given["imitate_uav_steps"] = DEFAULT_IMITATE_UAV_STEPS
+        return given
 
 
 def _validate(config: TrainConfig) -> None:
@@ -206,6 +219,12 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError("--ray-workers needs --ray")
     if config.ray is not None and config.algo != "ppo":
         raise ValueError(f"--ray trains --algo ppo only, not --algo {config.algo}")
+    if config.imitate is not None and config.imitate not in IMITATE_CHOICES:
+        raise ValueError(f"--imitate must be one of {', '.join(IMITATE_CHOICES)}, got {config.imitate!r}")
+    if config.imitate_uav_steps is not None and config.imitate is None:
+        raise ValueError("--imitate-uav-steps needs --imitate (the expert to imitate)")
+    if config.imitate is not None and config.ray is not None:
+        raise ValueError("--imitate runs in this process: it cannot be combined with --ray")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:
         raise ValueError(f"--memory must be one of {', '.join(MEMORY_CHOICES)}, got {config.memory!r}")
     other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY

@@ -1,4 +1,4 @@
-"""Losses: the paper's eq. 20, PPO's clipped surrogate, the value loss and the entropy bonus.
+"""Losses: the paper's eq. 20, PPO's clipped surrogate, imitation, the value loss and the entropy bonus.
 
 Shapes: every argument is a tensor of one value per sample (any matching shape). ``mask``
 (same shape, bool or 0/1) drops samples that carry no decision, for example a UAV that
@@ -49,6 +49,12 @@ def ppo_clip_loss(log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages
     adv = advantages.detach()
     surrogate = torch.minimum(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv)
     return _masked_mean(-surrogate, mask, count)
+
+
+def imitation_loss(log_prob: torch.Tensor, mask: torch.Tensor | None = None, count: Count = None) -> torch.Tensor:
+    """Behaviour cloning: -mean(log pi(a_expert | s)), the cross-entropy to the expert's actions
+    (``log_prob`` of the actions the expert took)."""
+    return _masked_mean(-log_prob, mask, count)
 
 
 def value_loss(values: torch.Tensor, targets: torch.Tensor, mask: torch.Tensor | None = None,

@@ -35,10 +35,19 @@ each minibatch in chunks of :data:`UPDATE_CHUNK_SAMPLES` samples whose gradients
 ``update_threads`` threads (``--threads``; in chunk order, so the weights do not depend on the
 count). The learning per UAV-step is the pre-issue-16 trainer's (same losses, same order of
 random draws; ``swarmsearch plot --compare`` overlays the curves).
+
+Imitation first (``imitate``, ``swarmsearch train --imitate lawnmower``): for its first
+``imitate_uav_steps`` UAV-steps a scripted baseline flies the rollouts, the actor's loss is the
+cross-entropy to the expert's actions and the critic learns the expert's returns, both in the
+same update loop; then PPO goes on from that policy. From scratch, PPO needs tens of millions of
+UAV-steps before a team sweeps the space at all (``large``: 140 M for 90 %); started from a
+sweep it spends its budget improving one (behaviour cloning as a warm start, as in the
+deep-RL literature's "demonstrations then RL" recipes).
 """
 
 from __future__ import annotations
 
+import logging
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -47,6 +56,7 @@ from typing import cast
 import numpy as np
 import torch
 
+from policy.baselines import get_baseline
 from policy.runtime.normalization import RunningMeanStd
 from policy.train.base import (
     BatchedTrainer,
@@ -61,13 +71,15 @@ from policy.train.base import (
     torch_threads,
 )
 from policy.train.episode_stats import concat_episodes
-from policy.train.losses import entropy_bonus, ppo_clip_loss, value_loss
+from policy.train.losses import entropy_bonus, imitation_loss, ppo_clip_loss, value_loss
 from policy.train.network import ActingNet, PolicyNet, ValueNet, export_arrays
 from policy.train.recurrent import RecurrentPolicyNet, export_recurrent_arrays
 from policy.train.returns import gae
 from policy.train.sequence import MEMORIES, env_minibatches, recurrent_spec_for, reset_where
 from sim.env import SearchEnv
 from sim.scenario import Scenario
+
+log = logging.getLogger(__name__)
 
 #: samples (rows x UAVs) per forward/backward pass of the memoryless update on the CPU
 UPDATE_CHUNK_SAMPLES = 4096
@@ -89,6 +101,12 @@ class PPOConfig:
 
     memory: ``"none"`` (the MLP with a one-hot agent index) or ``"gru"`` (the recurrent actor,
     no agent index, any team size; module docstring).
+
+    imitate: the name of a scripted baseline (:mod:`policy.baselines`) that flies the rollouts of
+    the first ``imitate_uav_steps`` UAV-steps: the actor learns its actions (behaviour cloning,
+    :func:`policy.train.losses.imitation_loss`, the entropy bonus kept) and the critic its
+    returns, so PPO starts from the expert's level with a critic that already knows what its
+    states are worth; None (the default) starts from random weights.
     """
 
     n_envs: int = 64
@@ -111,12 +129,17 @@ class PPOConfig:
     scale_rewards: bool = True
     ablate_avoidance: bool = False
     memory: str = "none"
+    imitate: str | None = None
+    imitate_uav_steps: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.team_reward <= 1.0:
             raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
         if self.memory not in MEMORIES:
             raise ValueError(f"memory must be one of {MEMORIES}, got {self.memory!r}")
+        if self.imitate_uav_steps < 0 or (self.imitate is None) != (self.imitate_uav_steps == 0):
+            raise ValueError("imitate names the expert and imitate_uav_steps (> 0) how long it flies: give both "
+                             f"or neither, got {self.imitate!r} and {self.imitate_uav_steps}")
 
     def to_dict(self) -> dict:
         return config_to_dict(self)
@@ -165,6 +188,10 @@ class PPOTrainer(BatchedTrainer):
         # the recurrent state each UAV acts from next, and whether its episode starts there
         self.memory = np.zeros((self.env.n_envs, self.env.n_uav, self.spec.state_dim), np.float32)
         self.starts = np.ones((self.env.n_envs, self.env.n_uav), bool)
+        #: the scripted expert that flies the rollouts while :attr:`imitating` (``config.imitate``)
+        self.expert = get_baseline(config.imitate, scenario, seed) if config.imitate is not None else None
+        if self.expert is not None:
+            self.expert.reset(self.env)
         #: samples per forward/backward pass of the memoryless update (:meth:`_chunks`): small
         #: enough that a chunk's activations stay in the CPU's caches (the products run about twice
         #: as fast at 4096 x 113 as at 32768 x 113); on a GPU, whole minibatches
@@ -180,6 +207,8 @@ class PPOTrainer(BatchedTrainer):
             del config["team_reward"]
         if config["memory"] == "none":  # likewise memoryless runs and checkpoints from before memory existed
             del config["memory"]
+        if config["imitate"] is None:  # and runs without an expert, from before imitation existed
+            del config["imitate"], config["imitate_uav_steps"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:
@@ -207,6 +236,12 @@ class PPOTrainer(BatchedTrainer):
         if self.recurrent:
             self.memory, self.starts = state["memory"].numpy().copy(), state["starts"].numpy().copy()
         self.env = env
+        if self.expert is not None and self.imitating:
+            # the baselines keep their plans in memory, not in the checkpoint: they plan again from
+            # here, so a run resumed while imitating differs from an unbroken one until PPO takes over
+            log.warning("resumed while imitating %s: the expert plans again from the restored worlds",
+                        self.config.imitate)
+            self.expert.reset(env)
 
     def export(self) -> ExportedPolicy:
         if self.config.normalize_obs:
@@ -218,6 +253,12 @@ class PPOTrainer(BatchedTrainer):
             mean[self._raw_cols], std[self._raw_cols] = 0.0, 1.0
             return ExportedPolicy(self.spec, export_recurrent_arrays(self.policy), mean, std, clip)
         return ExportedPolicy(self.spec, export_arrays(self.policy), mean, std, clip)
+
+    @property
+    def imitating(self) -> bool:
+        """Whether the coming iteration imitates the expert (``config.imitate``) rather than
+        running PPO: the first ``config.imitate_uav_steps`` UAV-steps."""
+        return self.expert is not None and self.uav_steps < self.config.imitate_uav_steps
 
     # ------------------------------------------------------------------ rollout
     def _normalized(self, obs: np.ndarray, update: bool) -> np.ndarray:
@@ -285,6 +326,7 @@ class PPOTrainer(BatchedTrainer):
             "memory": np.zeros((T, E, U, self.spec.state_dim), np.float32), "starts": np.zeros((T, E, U), bool),
         }
         episodes = []
+        expert = self.expert if self.imitating else None
         acting = None
         if isinstance(self.policy, PolicyNet) and ActingNet.fits(self.policy, self.critic):
             acting = ActingNet(self.policy, self.critic)
@@ -292,6 +334,8 @@ class PPOTrainer(BatchedTrainer):
             buf["memory"][t], buf["starts"][t] = self.memory, self.starts
             obs_n = self._normalized(self.obs, update=True)
             actions, logp, values = self._act(to_tensor(obs_n, self.device), acting)
+            if expert is not None:  # the expert flies; the policy's own state still follows (GRU)
+                actions = np.asarray(expert.act(self.env, self.obs))
             with self.phases.phase("env"):
                 self.obs, reward, terminated, truncated, info = self.env.step(actions)
             active = info["active"]
@@ -365,7 +409,10 @@ class PPOTrainer(BatchedTrainer):
         adv = (mb["advantages"] - adv_mean) / adv_std
         dist, values = self._distribution_and_values(mb)
         log_prob = dist.log_prob(mb["actions"])
-        pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
+        if self.imitating:  # the actions are the expert's: learn them
+            pg = imitation_loss(log_prob, chunk_mask, count)
+        else:
+            pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
         vl = value_loss(values, mb["returns"], chunk_mask, count)
         ent = entropy_bonus(dist.entropy(), chunk_mask, count)
         loss = pg + cfg.vf_coef * vl - ent_coef * ent
@@ -449,11 +496,15 @@ class PPOTrainer(BatchedTrainer):
         return {k: float(np.mean(v)) for k, v in logs.items()}
 
     def iterate(self) -> IterationResult:
-        """One rollout of ``n_steps`` in every env, then ``epochs`` passes of minibatch PPO."""
+        """One rollout of ``n_steps`` in every env, then ``epochs`` passes of minibatch PPO (of
+        imitation while :attr:`imitating`)."""
+        was_imitating = self.imitating
         buf, episodes = self._rollout()
         losses = self._update(buf)
         uav_steps = self.config.n_steps * self.env.n_envs * self.env.n_uav
         self.uav_steps += uav_steps
+        if was_imitating and not self.imitating:
+            log.info("imitation of %s ends at %d UAV-steps: PPO from here", self.config.imitate, self.uav_steps)
         return IterationResult(episodes=concat_episodes(episodes), uav_steps=uav_steps, losses=losses)
 
     # ------------------------------------------------------------------ the seam Ray workers share

@@ -36,6 +36,7 @@ examples:
   swarmsearch train --scenario paper --out runs/paper --resume
   swarmsearch train --scenario paper --ablate-avoidance --out runs/paper-ablation
   swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru
+  swarmsearch train --scenario evasive --imitate lawnmower --imitate-uav-steps 4000000 --out runs/evasive
   swarmsearch train --scenario large --ray --ray-workers 2 --out runs/large-ray
   swarmsearch train --scenario large --ray 10.0.0.1:6379 --ray-workers 32 --n-envs 512 --out runs/large-cluster
 
@@ -62,7 +63,15 @@ def _hidden(text: str) -> tuple[int, ...]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of :class:`policy.train.config.TrainConfig`, each under its field name (``dest``);
     an option not given is left out of the namespace, so the defaults live in TrainConfig only."""
-    from policy.train.config import ALGOS, DEFAULT_EPISODES, DEFAULT_UAV_STEPS, MEMORY_CHOICES, TrainConfig
+    from policy.train.config import (
+        ALGOS,
+        DEFAULT_EPISODES,
+        DEFAULT_IMITATE_UAV_STEPS,
+        DEFAULT_UAV_STEPS,
+        IMITATE_CHOICES,
+        MEMORY_CHOICES,
+        TrainConfig,
+    )
 
     add = _adder(parser)
     parser.add_argument("--scenario", required=True, help="shipped scenario name or path to a .toml file")
@@ -100,6 +109,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
           help="ppo: share (0-1) of each UAV's training reward that is its team's mean reward (0)")
     hyper("--memory", choices=MEMORY_CHOICES, help="ppo: none (the MLP with an agent index, default) or gru "
           "(a recurrent actor over a permutation-invariant peer encoder, no agent index: flies any team size)")
+    hyper("--imitate", choices=IMITATE_CHOICES, metavar="BASELINE",
+          help="ppo: start by imitating this scripted baseline (" + ", ".join(IMITATE_CHOICES) + "): it flies "
+          "the first --imitate-uav-steps, the actor learns its actions and the critic its returns, then PPO "
+          "improves on it")
+    hyper("--imitate-uav-steps", type=int, metavar="UAV_STEPS",
+          help=f"ppo: UAV-steps of imitation before PPO (default {DEFAULT_IMITATE_UAV_STEPS:,} with --imitate)")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
