@@ -2,10 +2,14 @@
 
 Gating: a detection may update a track only when the squared Mahalanobis distance of its
 innovation, d^2 = y' S^-1 y, lies inside the chi-square quantile of the gate probability
-(3 degrees of freedom for a 3D position: 11.34 at 99%).
+(3 degrees of freedom for a 3D position: 11.34 at 99%), computed as scipy.stats.chi2.ppf
+computes it (``2 * gammaincinv(dof / 2, p)``, ``chi2_gen._ppf`` in
+scipy/stats/_continuous_distns.py) with scipy.special, so that the agent does not load
+scipy.stats (:mod:`.lean_imports`).
 
 Association: global nearest neighbour (GNN), solved exactly with
-:func:`scipy.optimize.linear_sum_assignment` (scipy is a dependency of filterpy): among the
+:func:`scipy.optimize.linear_sum_assignment` (scipy is a dependency of filterpy; imported through
+:mod:`.lean_imports`): among the
 assignments that pair as many gated (track, detection) couples as possible, the one with the
 least total d^2. ``method="nearest"`` is the greedy alternative (smallest d^2 first).
 """
@@ -15,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.stats import chi2
+
+from sitl_bridge.tracking.lean_imports import gammaincinv, linear_sum_assignment
 
 ASSOCIATION_METHODS = ("gnn", "nearest")
 
@@ -25,7 +29,7 @@ def gate_threshold(gate_prob: float, dof: int = 3) -> float:
     """The d^2 gate: chi-square quantile ``gate_prob`` with ``dof`` degrees of freedom."""
     if not 0.0 < gate_prob < 1.0:
         raise ValueError(f"gate_prob must lie in (0, 1), got {gate_prob!r}")
-    return float(chi2.ppf(gate_prob, dof))
+    return float(2.0 * gammaincinv(dof / 2.0, gate_prob))
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from filterpy.kalman import IMMEstimator, KalmanFilter
 
+from sitl_bridge.tracking.lean_imports import IMMEstimator, KalmanFilter
 from sitl_bridge.tracking.models import (
     DIM_X,
     DIM_Z,

@@ -31,7 +31,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.linalg import expm
+
+from sitl_bridge.tracking.lean_imports import expm
 
 DIM_X = 6
 DIM_Z = 3

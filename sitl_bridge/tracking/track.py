@@ -12,10 +12,10 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import IMMEstimator, KalmanFilter
 
 from sitl_bridge.tracking.config import TrackerConfig
 from sitl_bridge.tracking.filters import CVFilter, IMMFilter, TrackFilter
+from sitl_bridge.tracking.lean_imports import IMMEstimator, KalmanFilter
 from sitl_bridge.tracking.models import DIM_X, measurement_model
 
 TENTATIVE = "tentative"

@@ -9,8 +9,11 @@ serve every agent on the machine); USS only what this process alone holds. The s
 =============  ====================================================================
 interpreter    Python, this module, psutil
 numpy          numpy
-tracker        the obstacle tracker: filterpy's Kalman filters and the scipy parts they
-               import (scipy.stats, scipy.optimize, scipy.linalg)
+tracker        the obstacle tracker: filterpy's Kalman filters and the scipy parts it
+               calls (scipy.linalg, scipy.special, scipy.optimize's assignment), without what
+               filterpy and scipy import that it never calls
+               (:mod:`sitl_bridge.tracking.lean_imports`: filterpy.stats and scipy.stats,
+               the rest of scipy.optimize, numpy.testing, numpy.f2py)
 agent code     the agent command and its runner (sitl_bridge, sim)
 policy         the policy loaded and checked against the scenario, one decision made
                (onnxruntime and its session for an ``.onnx``; nothing more for an ``.npz``)
@@ -54,8 +57,8 @@ def measure(policy: str | None, backend: str, scenario_name: str = "paper") -> d
     import numpy as np
 
     _stage_memory(stages, "numpy")
-    import sitl_bridge.tracking.filters  # filterpy -> scipy.stats, scipy.linalg
-    import sitl_bridge.tracking.tracker  # scipy.optimize (the assignment)
+    import sitl_bridge.tracking.filters  # filterpy, scipy.linalg (lean_imports)
+    import sitl_bridge.tracking.tracker  # scipy.optimize's assignment, scipy.special
 
     _stage_memory(stages, "tracker")
     import sitl_bridge.agent.runner

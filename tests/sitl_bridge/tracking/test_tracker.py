@@ -93,6 +93,9 @@ def test_initiation_uses_a_measured_velocity_only_with_its_sigma():
 
 def test_gate_threshold_is_the_chi_square_quantile():
     assert gate_threshold(0.99, 3) == pytest.approx(11.3449, abs=1e-3)
+    for prob in (0.5, 0.9, 0.95, 0.99, 0.999, 0.9999):  # scipy.special's form, as scipy.stats computes it
+        for dof in (1, 2, 3, 6):
+            assert gate_threshold(prob, dof) == chi2.ppf(prob, dof)
     with pytest.raises(ValueError, match="gate_prob"):
         gate_threshold(1.0)
 
