@@ -7,7 +7,8 @@ Three parts, each a real run (no mocks):
    ``--seconds`` of search. UAV 0 alone cannot find the whole team's targets, so it searches
    until the limit. From the agent's summary record: decision latency (radar and team input to
    setpoint out) p50/p99, peak resident memory (``rss_mb``, the agent's own ``ru_maxrss``),
-   whether torch was imported. The bench also samples the agent process from outside once a
+   whether torch was imported, and ``search_cpu_fraction`` (the agent's CPU time over wall time
+   while it searched, 1.0 = one core). The bench also samples the agent process from outside once a
    second (psutil): its peak RSS, USS (pages no other process maps) and PSS (shared pages
    divided among the processes mapping them), so a swarm's memory on one machine can be
    added up. From the vehicle's tlog: the rate of SET_POSITION_TARGET_LOCAL_NED arriving at
@@ -140,6 +141,7 @@ def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             "rss_mb": summary["rss_peak_mb"], "sampled_peak_rss_mb": round(sampler.peak_mb["rss"], 1),
             "sampled_peak_uss_mb": round(sampler.peak_mb["uss"], 1),
             "sampled_peak_pss_mb": round(sampler.peak_mb["pss"], 1), "torch_imported": summary["torch_imported"],
+            "search_cpu_fraction": summary.get("search_cpu_fraction"),
             "decisions": summary["steps"], "watchdog_stops": summary.get("watchdog_stops", 0),
             "policy_refusals": summary.get("policy_refusals", 0),
             "decision_budget_ms": load_scenario(args.scenario).space.step_s * 1e3,  # speed 1
