@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from sitl_bridge.bus.visit_map import VisitMap, decode_bits
 from sitl_bridge.bus.wire import Fields, MessageError, MessageLimits
 
 if TYPE_CHECKING:
@@ -201,4 +202,42 @@ class VisitCells:
         return "[[ix, iy, iz, count], ...] (at most max_cells)"
 
 
-Kind = Number | Integer | Boolean | Choice | Constant | Vector3 | Identifier | Items | VisitCells
+@dataclass(frozen=True)
+class ExploredMap:
+    """A whole explored map, ``{"shape": [gx, gy, gz], "bits": "<base64>"}``
+    (:mod:`sitl_bridge.bus.visit_map`), decoded to a :class:`VisitMap`. The shape is 3
+    integers >= 1 of at most ``limits.max_map_cells`` cells, equal to ``limits.grid_shape``
+    when given; ``bits`` must be exactly the grid's strict base64."""
+
+    def read(self, f: Fields, name: str, limits: MessageLimits) -> VisitMap:
+        obj = Fields(f.raw(name), f.name(name))
+        shape_path = obj.name("shape")
+        shape = obj.raw("shape")
+        if (not isinstance(shape, list) or len(shape) != 3
+                or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in shape)):
+            raise MessageError("invalid", shape_path, f"must be [gx, gy, gz] integers >= 1, got {repr(shape)[:60]}")
+        grid = (shape[0], shape[1], shape[2])
+        if limits.grid_shape is not None and grid != tuple(limits.grid_shape):
+            raise MessageError("invalid", shape_path, f"{shape} is not this swarm's visit grid "
+                                                      f"{list(limits.grid_shape)}")
+        if grid[0] * grid[1] * grid[2] > limits.max_map_cells:
+            raise MessageError("invalid", shape_path, f"{shape} has more cells than the limit of "
+                                                      f"{limits.max_map_cells}")
+        bits = obj.raw("bits")
+        if not isinstance(bits, str):
+            raise MessageError("invalid", obj.name("bits"), f"must be a base64 string, got {type(bits).__name__}")
+        try:
+            raw = decode_bits(bits, grid)
+        except ValueError as exc:
+            raise MessageError("invalid", obj.name("bits"), str(exc)) from None
+        obj.done()
+        return VisitMap(grid, raw)
+
+    def write(self, value: Any) -> Any:
+        return value.to_wire()
+
+    def describe(self) -> str:
+        return '{"shape": [gx, gy, gz], "bits": base64 bitset} (at most max_map_cells cells)'
+
+
+Kind = Number | Integer | Boolean | Choice | Constant | Vector3 | Identifier | Items | VisitCells | ExploredMap

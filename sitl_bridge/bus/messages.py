@@ -11,13 +11,21 @@ reads and writes version 1 of:
                      "vel_ned_m_s": [0.0, 2.0, 0.0], "vel_sigma_m_s": 0.4, "radius_m": 5.0,
                      "sensor_id": 7}]}
 
-``swarmsearch.team/1`` on ``swarmsearch/<id>/uav/<i>/team``::
+``swarmsearch.team/2`` on ``swarmsearch/<id>/uav/<i>/team`` (one per decision step of the
+sender)::
 
-    {"schema": "swarmsearch.team/1", "uav": 2, "seq": 41, "stamp_s": 1717171717.5,
+    {"schema": "swarmsearch.team/2", "uav": 2, "seq": 41, "stamp_s": 1717171717.5,
      "frame": "local_ned", "pos_ned_m": [10.0, 80.0, -20.0], "vel_ned_m_s": [4.0, 0.0, 0.0],
      "status": "searching", "mission_complete": false,
-     "targets_found": [{"pos_ned_m": [130.0, 20.0, -15.0], "id": null}],
-     "explored": [[8, 13, 2, 1], [8, 14, 2, 2]]}
+     "targets_found": [{"pos_ned_m": [130.0, 20.0, -15.0], "id": "target-1"}],
+     "explored": [[8, 13, 2, 1], [8, 14, 2, 2]],
+     "explored_map": {"shape": [14, 14, 3], "bits": "AAAA...AAA="}}
+
+Version 2 added ``explored_map`` (optional, left out of most messages): the sender's whole
+team map as a bitset of the visit grid (:mod:`sitl_bridge.bus.visit_map`), sent when it
+hears a peer anew (a new peer, or one back after it was lost or went silent) and every
+``--map-digest-steps`` messages (:class:`sitl_bridge.agent.team.TeamKnowledge`). A version 1
+message is refused (``schema``), as any other version: every agent of a swarm runs one build.
 
 ``swarmsearch.world/1`` on ``swarmsearch/<id>/world`` (ground truth, for viewers and tests)::
 
@@ -33,6 +41,10 @@ are NED metres per second; sigmas are 1-sigma standard deviations per axis in me
 ``(p_y * mpu, p_x * mpu, -p_z * mpu)`` in NED metres. ``explored`` entries are
 ``[ix, iy, iz, count]``: indices in the scenario's visit grid (world axes x, y, z; cell edge
 ``space.cell_size``) and how many new visits the sender made there since its last message.
+``explored_map`` is ``{"shape": [gx, gy, gz], "bits": base64}``: ``shape`` the visit grid
+(``space.grid_shape``, checked against the receiver's), ``bits`` ceil(gx*gy*gz / 8) bytes, cell
+(ix, iy, iz) at bit k = (ix*gy + iy)*gz + iz, most significant bit of each byte first, 1 =
+explored (visited at least once; counts do not travel in it).
 
 Time: ``stamp_s`` is seconds on the swarm's shared time base, by default UNIX time
 (``time.time()``, kept in step across machines by NTP/PTP or a GPS clock) read when the data
@@ -41,7 +53,7 @@ real time publishes its simulated clock instead and gives the agents the same cl
 receiver checks freshness against its own ``now_s`` (see :class:`MessageLimits`).
 
 Optional fields (``vel_ned_m_s``, ``vel_sigma_m_s``, ``radius_m``, ``sensor_id``, target
-``id``) may be left out or null. Unknown fields, missing fields, wrong types, NaN or infinite
+``id``, ``explored_map``) may be left out or null. Unknown fields, missing fields, wrong types, NaN or infinite
 numbers and values out of range are refused: ``decode_*`` raise :class:`MessageError` naming
 the field, with a ``reason`` the bus counts drops by.
 
@@ -62,6 +74,7 @@ from sitl_bridge.bus.schema import (
     Boolean,
     Choice,
     Constant,
+    ExploredMap,
     Identifier,
     Integer,
     Items,
@@ -77,6 +90,7 @@ from sitl_bridge.bus.schema import (
     wire_struct,
 )
 from sitl_bridge.bus.topics import liveliness_key, radar_key, team_key, validate_swarm_id, world_key
+from sitl_bridge.bus.visit_map import VisitMap
 from sitl_bridge.bus.wire import DEFAULT_LIMITS, MessageError, MessageLimits
 
 FRAME = "local_ned"
@@ -141,12 +155,14 @@ class TargetReport(WireObject):
     id: SensorId = wire_field(Identifier(), optional=True, none_as_null=True)
 
 
-@wire_message("swarmsearch.team/1", topic="team")
+@wire_message("swarmsearch.team/2", topic="team")
 @dataclass(frozen=True)
 class TeamMessage(WireObject):
     """What UAV ``uav`` tells its team. seq increases by one per message from one process
     (it restarts at 0 when the process restarts). explored: (ix, iy, iz, count) new visits
-    in the scenario's visit grid since the sender's previous message."""
+    in the scenario's visit grid since the sender's previous message. explored_map: when
+    given, every cell the sender's team map holds explored (:class:`VisitMap`, its own and
+    what it heard), so a receiver repairs the deltas it missed."""
 
     uav: int = wire_field(_UAV)
     seq: int = wire_field(Integer(0, "max_seq"))
@@ -158,6 +174,8 @@ class TeamMessage(WireObject):
     mission_complete: bool = wire_field(Boolean(), default=False)
     targets_found: tuple[TargetReport, ...] = wire_field(Items(TargetReport), default=())
     explored: tuple[tuple[int, int, int, int], ...] = wire_field(VisitCells(), default=())
+    explored_map: VisitMap | None = wire_field(ExploredMap(), optional=True,
+                                               doc="the sender's whole team map (bitset), now and then")
 
 
 @wire_struct
@@ -220,7 +238,7 @@ def decode_radar(payload: bytes | str, *, now_s: float | None = None, key: str |
 
 def decode_team(payload: bytes | str, *, now_s: float | None = None, key: str | None = None,
                 limits: MessageLimits = DEFAULT_LIMITS) -> TeamMessage:
-    """Parse and validate a ``swarmsearch.team/1`` payload (see :func:`decode_radar` for
+    """Parse and validate a ``swarmsearch.team/2`` payload (see :func:`decode_radar` for
     ``now_s`` and ``key``; the key's UAV index must equal the ``uav`` field, else the
     MessageError's reason is ``spoofed``)."""
     return decode_message(TeamMessage, payload, now_s=now_s, key=key, limits=limits)
@@ -236,7 +254,7 @@ def decode_world(payload: bytes | str, *, now_s: float | None = None,
 __all__ = [
     "DEFAULT_LIMITS", "DETECTION_KINDS", "FRAME", "SCHEMA_RADAR", "SCHEMA_TEAM", "SCHEMA_WORLD", "TEAM_STATUSES",
     "Message", "MessageError", "MessageLimits", "ObstacleTruth", "RadarDetection", "RadarMessage", "SensorId",
-    "TargetReport", "TargetTruth", "TeamMessage", "Vec3", "VehicleTruth", "WorldMessage", "decode_message",
+    "TargetReport", "TargetTruth", "TeamMessage", "Vec3", "VehicleTruth", "VisitMap", "WorldMessage", "decode_message",
     "decode_radar", "decode_team", "decode_world", "encode", "liveliness_key", "radar_key", "team_key",
     "validate_swarm_id", "world_key",
 ]

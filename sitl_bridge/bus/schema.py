@@ -16,7 +16,8 @@ object (a list entry). From that one declaration:
   freshness against ``now_s``. Every refusal is a :class:`MessageError` naming the field as a
   dotted path (``detections[2].pos_ned_m[1]``) with one of the reasons the bus counts.
 
-The field kinds (:class:`Number`, :class:`Vector3`, :class:`Items`, ...) live in
+The field kinds (:class:`Number`, :class:`Vector3`, :class:`Items`, :class:`ExploredMap` (a
+whole explored map as a base64 bitset, :mod:`sitl_bridge.bus.visit_map`), ...) live in
 :mod:`sitl_bridge.bus.field_kinds` and are re-exported here. Ranges are numbers or the names
 of :class:`MessageLimits` attributes (``"max_abs_pos_m"``), so receivers tighten them per
 scenario without touching a declaration.
@@ -34,6 +35,7 @@ from sitl_bridge.bus.field_kinds import (
     Bound,
     Choice,
     Constant,
+    ExploredMap,
     Identifier,
     Integer,
     Items,
@@ -52,9 +54,10 @@ T = TypeVar("T")
 W = TypeVar("W", bound="WireObject")
 
 __all__ = [
-    "HEADER_FIELDS", "Boolean", "Bound", "Choice", "Constant", "Identifier", "Integer", "Items", "Kind", "Number",
-    "Vector3", "VisitCells", "WireField", "WireLayout", "WireObject", "WireSpec", "decode_message", "encode",
-    "field_table", "layout_of", "message_for_topic", "message_types", "wire_field", "wire_message", "wire_struct",
+    "HEADER_FIELDS", "Boolean", "Bound", "Choice", "Constant", "ExploredMap", "Identifier", "Integer", "Items", "Kind",
+    "Number", "Vector3", "VisitCells", "WireField", "WireLayout", "WireObject", "WireSpec", "decode_message",
+    "encode", "field_table", "layout_of", "message_for_topic", "message_types", "wire_field", "wire_message",
+    "wire_struct",
 ]
 
 

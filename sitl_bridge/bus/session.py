@@ -100,6 +100,7 @@ class _Counters:
         self.dropped = dict.fromkeys(BUS_DROP_REASONS, 0)
         self.accepted = dict.fromkeys(_agent_message_topics(), 0)
         self.published = 0
+        self.published_bytes = 0
 
     def drop(self, reason: str) -> None:
         with self._lock:
@@ -109,13 +110,15 @@ class _Counters:
         with self._lock:
             self.accepted[topic] += 1
 
-    def count_published(self) -> None:
+    def count_published(self, n_bytes: int) -> None:
         with self._lock:
             self.published += 1
+            self.published_bytes += n_bytes
 
     def snapshot(self) -> dict[str, Any]:
         with self._lock:
-            return {"dropped": dict(self.dropped), "accepted": dict(self.accepted), "published": self.published}
+            return {"dropped": dict(self.dropped), "accepted": dict(self.accepted), "published": self.published,
+                    "published_bytes": self.published_bytes}
 
 
 def _agent_subscription(row: Topic) -> str | None:
@@ -290,7 +293,7 @@ class SwarmBus:
             raise ValueError(f"this bus speaks for uav {self.uav}, the message claims uav {claimed}")
         payload = encode(msg, self.limits)
         publisher.put(payload)
-        self.counters.count_published()
+        self.counters.count_published(len(payload))
         return len(payload)
 
     def publish_team(self, msg: TeamMessage) -> int:
@@ -321,7 +324,7 @@ class SwarmBus:
             return set(self._alive)
 
     def stats(self) -> dict[str, Any]:
-        """Counters: dropped by reason, accepted by topic, published."""
+        """Counters: dropped by reason, accepted by topic, published (messages and payload bytes)."""
         return self.counters.snapshot()
 
     # ------------------------------------------------------------------ zenoh threads

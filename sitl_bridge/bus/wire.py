@@ -44,8 +44,10 @@ class MessageLimits:
     ``now_s`` is ``stale`` / ``future`` (only checked when a ``now_s`` is given).
     max_abs_pos_m: bound on each local NED coordinate. max_speed_m_s: bound on each velocity
     component. max_items: most detections / targets / vehicles / obstacles in one message.
-    max_cells: most explored-cell entries in one team message. max_uav: UAV indices must be
-    below this. grid_shape: if given, explored cells must lie inside it.
+    max_cells: most explored-cell entries in one team message. max_map_cells: most cells of a
+    whole explored map (``explored_map``; it must fit ``max_bytes`` too: 2**18 cells are
+    43,692 base64 characters). max_uav: UAV indices must be below this. grid_shape: if given,
+    explored cells must lie inside it and an explored map must have exactly this shape.
     """
 
     max_bytes: int = 65536
@@ -56,13 +58,14 @@ class MessageLimits:
     max_sigma_m: float = 1.0e4
     max_items: int = 512
     max_cells: int = 4096
+    max_map_cells: int = 2**18
     max_uav: int = 1024
     max_seq: int = 2**53
     max_id_len: int = 64
     grid_shape: tuple[int, int, int] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("max_bytes", "max_items", "max_cells", "max_uav", "max_seq", "max_id_len"):
+        for name in ("max_bytes", "max_items", "max_cells", "max_map_cells", "max_uav", "max_seq", "max_id_len"):
             if getattr(self, name) < 1:
                 raise ValueError(f"MessageLimits.{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("max_age_s", "max_future_s", "max_abs_pos_m", "max_speed_m_s", "max_sigma_m"):

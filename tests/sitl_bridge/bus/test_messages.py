@@ -111,7 +111,7 @@ def test_encode_refuses_what_receivers_would_refuse():
     (b"[1, 2, 3]", "decode", "payload"),
     (b'"a string"', "decode", "payload"),
     (b"[" * 5000 + b"]" * 5000, "decode", "payload"),
-    (b'{"schema": "swarmsearch.team/1", "schema": "swarmsearch.team/1"}', "decode", "payload"),
+    (b'{"schema": "swarmsearch.team/2", "schema": "swarmsearch.team/2"}', "decode", "payload"),
 ])
 def test_undecodable_payloads(payload, reason, field):
     err = refused(decode_team, payload)
@@ -122,7 +122,8 @@ def test_undecodable_payloads(payload, reason, field):
     (None, "must be a string"),
     (5, "must be a string"),
     ("swarmsearch.radar/1", "expected"),
-    ("swarmsearch.team/2", "version '2'"),
+    ("swarmsearch.team/1", "version '1'"),  # before explored_map: every agent of a swarm runs one build
+    ("swarmsearch.team/3", "version '3'"),
     ("swarmsearch.team", "version ''"),
 ])
 def test_wrong_schema_or_version(schema, detail):

@@ -210,7 +210,7 @@ def test_a_list_of_undeclared_entries_is_refused() -> None:
 def test_bad_message_declarations_are_refused_before_registering() -> None:
     before = message_types()
     with pytest.raises(ValueError, match="declared twice"):
-        @wire_message("swarmsearch.team/1", topic="team")
+        @wire_message("swarmsearch.team/2", topic="team")
         @dataclass(frozen=True)
         class TeamAgain(WireObject):
             uav: int = wire_field(Integer(0, 1))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -14,9 +15,10 @@ from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from sitl_bridge.bus.messages import MessageLimits, RadarDetection, RadarMessage, TeamMessage, encode
+from sitl_bridge.bus.messages import MessageLimits, RadarDetection, RadarMessage, TeamMessage, VisitMap, encode
 from sitl_bridge.bus.session import BusError, SwarmBus, SwarmFeed, zenoh_config
 from sitl_bridge.bus.topics import radar_key, team_key
 from tests.harness.ports import free_tcp_port
@@ -100,12 +102,13 @@ def test_liveliness_shows_peers_appear_and_leave():
 
 
 @pytest.mark.network
-def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass():
+def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass(caplog):
     import zenoh
 
+    caplog.set_level(logging.DEBUG, logger="sitl_bridge.bus.session")
     sid = swarm_id()
     port = free_tcp_port()
-    limits = MessageLimits(max_bytes=4096, max_age_s=2.0, max_future_s=0.5)
+    limits = MessageLimits(max_bytes=4096, max_age_s=2.0, max_future_s=0.5, grid_shape=(14, 14, 3))
     with SwarmBus(sid, 0, config=config(port), limits=limits) as bus, \
             zenoh.open(config(None, (port,))) as raw:
         key1, key2 = team_key(sid, 1), team_key(sid, 2)
@@ -120,12 +123,17 @@ def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass():
         wait_until(probe, what="the raw peer reaching the bus")
         base = bus.stats()
         now = time.time()
+        full_map = VisitMap.from_explored(np.ones((14, 14, 3))).to_wire()
+        truncated_map = {**full_map, "bits": full_map["bits"][:-8]}
         hostile = {
             "decode": [b"\xff\x00garbage", b"{not json", b"[1,2]"],
             "oversized": [b"{" + b" " * 5000 + b"}"],
             "schema": [json.dumps({**team(1).to_json(), "schema": "swarmsearch.team/9"}).encode()],
             "invalid": [json.dumps({**team(1).to_json(), "seq": -1}).encode(),
-                        encode(team(1)).replace(b'"searching"', b'"hacking"')],
+                        encode(team(1)).replace(b'"searching"', b'"hacking"'),
+                        # full maps: of another grid, truncated
+                        encode(team(1, explored_map=VisitMap.from_explored(np.ones((20, 20, 3))))),
+                        json.dumps({**team(1).to_json(), "explored_map": truncated_map}).encode()],
             "stale": [encode(team(1, seq=20_000, stamp_s=now - 30.0))],
             "future": [encode(team(1, seq=20_001, stamp_s=now + 30.0))],
             "spoofed": [encode(team(2, seq=20_002))],  # claims uav 2, sent on uav 1's key
@@ -144,6 +152,9 @@ def test_hostile_publications_are_dropped_and_counted_while_valid_ones_pass():
         assert stats["dropped"]["internal"] == 0
         assert {m.uav for m, _ in got} == {1, 2}
         assert all(m.seq < 20_000 or m.seq == 30_000 for m, _ in got)
+        logged = [r.getMessage() for r in caplog.records if "dropped invalid" in r.getMessage()]
+        assert any("explored_map.shape: [20, 20, 3] is not this swarm's visit grid" in m for m in logged), logged
+        assert any("explored_map.bits: holds" in m for m in logged), logged
 
 
 @pytest.mark.network
