@@ -37,6 +37,10 @@ COMM_MODELS = ("scenario", "off")
 #: The scripted baselines the agent flies by name (``--policy NAME``) through the decision path
 #: of a trained policy: :mod:`sitl_bridge.agent.sweep_policy` and :mod:`sitl_bridge.agent.baseline_policy`.
 AGENT_BASELINES = ("lawnmower", "bayes-search", "greedy-frontier")
+#: A full team map in every this many own team messages by default (``--map-digest-steps``,
+#: :class:`sitl_bridge.agent.team.TeamKnowledge`): 20 decision steps, 10 s of swarm time at the
+#: shipped scenarios' ``step_s`` of 0.5 s.
+DEFAULT_MAP_DIGEST_STEPS = 20
 #: Default largest distance, metres, between the vehicle and where the scenario expects it.
 DEFAULT_MAX_HOME_OFFSET_M = 15.0
 
@@ -64,7 +68,9 @@ class AgentOptions:
     give up after this long (``--max-mission-s``; None: the scenario's episode); comm_model:
     ``scenario`` (apply the scenario's ``[comm]`` radio to peers' team messages) or ``off``
     (``--comm-model``, :mod:`sitl_bridge.agent.radio`); comm_seed: the seed of its losses,
-    combined with the UAV index (``--comm-seed``).
+    combined with the UAV index (``--comm-seed``); map_digest_steps: a full team map in every
+    this many own team messages, 0 for only when a peer is heard anew (``--map-digest-steps``,
+    :class:`sitl_bridge.agent.team.TeamKnowledge`).
     """
 
     uav: int
@@ -81,6 +87,7 @@ class AgentOptions:
     relink_settle_wall_s: float = 1.0
     comm_model: str = "scenario"
     comm_seed: int = 0
+    map_digest_steps: int = DEFAULT_MAP_DIGEST_STEPS
 
     def __post_init__(self) -> None:
         if isinstance(self.uav, bool) or not isinstance(self.uav, int) or self.uav < 0:
@@ -91,6 +98,9 @@ class AgentOptions:
         _require_choice(self.comm_model, "--comm-model", COMM_MODELS)
         _require_positive(self.max_speed_m_s, "--max-speed")
         _require_positive(self.max_mission_s, "--max-mission-s")
+        if (isinstance(self.map_digest_steps, bool) or not isinstance(self.map_digest_steps, int)
+                or self.map_digest_steps < 0):
+            raise ValueError(f"--map-digest-steps must be an integer >= 0, got {self.map_digest_steps!r}")
 
 
 @dataclass(frozen=True)

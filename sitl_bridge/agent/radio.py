@@ -17,6 +17,11 @@ every message at once, so a deployed swarm would see more than the policy was tr
 - delay: a message taken off the bus in decision step k is handed on in step
   k + ``delay_steps`` (heard then, for the staleness of the peer).
 
+A team message that carries the sender's whole team map (``explored_map``, the
+resynchronisation of :class:`sitl_bridge.agent.team.TeamKnowledge`) is just another team
+message here: heard within range, lost by the same draw, as late as any other; a lost one is
+repaired by a later map, never re-sent past these rules.
+
 Perfect comms (no ``[comm]`` table) and ``--comm-model off`` (a real radio, which has its
 own range and losses) hand every message on in the step it arrived, as before this model.
 Not modelled here: zenoh liveliness (a peer's token going away is heard at any range, as the

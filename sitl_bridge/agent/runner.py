@@ -9,10 +9,13 @@ Lifecycle (:meth:`AgentRunner.run`):
 3. every decision step (the scenario's ``step_s`` of swarm time): read telemetry, feed the
    radar into the tracker (targets seen become found targets of the team), merge peers' team
    messages (through the scenario's limited radio unless ``--comm-model off``:
-   :mod:`sitl_bridge.agent.radio`) and liveliness, decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`, which
+   :mod:`sitl_bridge.agent.radio`; a message that carries a peer's full team map repairs the
+   visits this agent missed, :class:`~sitl_bridge.agent.team.TeamKnowledge`) and liveliness,
+   decide (:class:`~sitl_bridge.agent.decision.DecisionMaker`, which
    carries the policy's state and refuses a failed or late decision with a hold, logged as a
    ``policy`` event and counted in the summary's ``policy_refusals``), replace the streamed
-   velocity setpoint, publish the team message, log the decision;
+   velocity setpoint, publish the team message (one per step, with everything of the step:
+   state, found targets, new visits, and now and then the full team map), log the decision;
 4. when the team has found all targets: hold (or land / return to launch) and say so on the
    bus; on Ctrl-C or SIGTERM: stop the policy, hold, leave the bus cleanly.
 
@@ -65,6 +68,7 @@ from sitl_bridge.agent.sweep_policy import TeamAwarePolicy
 from sitl_bridge.agent.team import TeamKnowledge
 from sitl_bridge.agent.team_losses import FAILED_STATUS, TeamLosses
 from sitl_bridge.agent.thread_pools import blas_thread_counts
+from sitl_bridge.bus.messages import TeamMessage
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
 from sitl_bridge.links.sequences import ensure_airborne
@@ -98,6 +102,8 @@ class AgentSummary:
     bus_timing: dict[str, Any] = field(default_factory=dict)
     #: the comm model in force and what it did to peers' team messages (:meth:`TeamIntake.as_dict`)
     comm: dict[str, Any] = field(default_factory=dict)
+    #: the team map at the end and its full-map exchange (:meth:`AgentRunner.team_map_summary`)
+    team_map: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: ``search_cpu_fraction`` is the process's CPU time over wall time while it
@@ -113,7 +119,7 @@ class AgentSummary:
                 "torch_imported": "torch" in sys.modules,
                 "search_cpu_fraction": self.search_cpu_s / self.search_wall_s if self.search_wall_s > 0 else None,
                 "search_wall_s": self.search_wall_s, "blas_threads": blas_thread_counts(),
-                "bus_timing": self.bus_timing, "comm": self.comm}
+                "bus_timing": self.bus_timing, "comm": self.comm, "team_map": self.team_map}
 
 
 def _process_cpu_s() -> float:
@@ -149,7 +155,7 @@ class AgentRunner:
         self._mpu = scenario.space.meters_per_unit
         self.obstacles = TrackedObstacles(tracker, radar_range_m=scenario.uav.radar_range * self._mpu,
                                           default_radius_m=0.5 * self._mpu)
-        self.team = TeamKnowledge(scenario, options.uav)
+        self.team = TeamKnowledge(scenario, options.uav, map_digest_steps=options.map_digest_steps)
         self.intake = TeamIntake.for_scenario(scenario, options.comm_model, options.uav, options.comm_seed)
         self.losses = TeamLosses(scenario.n_uav, options.uav)
         self._team_policy = policy if isinstance(policy, TeamAwarePolicy) else None
@@ -293,7 +299,16 @@ class AgentRunner:
             self.summary.search_cpu_s = _process_cpu_s() - self._search_start[1]
         self.summary.bus_timing = self.bus_timing.as_dict()
         self.summary.comm = self.intake.as_dict()
+        self.summary.team_map = self.team_map_summary()
         self.events.write("summary", self.clock.now(), **self.summary.as_dict(), bus=self.bus.stats())
+
+    def team_map_summary(self) -> dict[str, Any]:
+        """JSON-ready: explored cells of the team map and the map itself (``map``: the wire
+        form of :class:`~sitl_bridge.bus.visit_map.VisitMap`), full maps sent by reason, maps
+        merged from peers and the cells they made explored here."""
+        return {"explored_cells": self.team.explored_cells, "maps_sent": dict(self.team.maps_sent),
+                "maps_merged": self.team.maps_merged, "map_cells_learned": self.team.map_cells_learned,
+                "map_digest_steps": self.team.map_digest_steps, "map": self.team.explored_map().to_wire()}
 
     def _complete_action(self) -> None:
         action = self.options.on_complete
@@ -339,7 +354,7 @@ class AgentRunner:
         self.events.write("decision", now, step=self.summary.steps, pos_ned_m=pos, action=decision.action,
                           vel_ned_m_s=decision.safe_vel_ned_m_s, policy_vel_ned_m_s=decision.policy_vel_ned_m_s,
                           safety=decision.safety_fired, tracks=len(inputs.obstacles), peers=len(inputs.peers),
-                          found=len(self.team.found_targets), latency_ms=latency_ms,
+                          found=len(self.team.found_targets), explored=self.team.explored_cells, latency_ms=latency_ms,
                           sent=bool(self._commanding and not complete))
         self.summary.steps += 1
         if complete:
@@ -439,7 +454,7 @@ class AgentRunner:
             self.intake.offer(msg, heard, np.nan_to_num(own_pos), self.summary.steps)
         for msg, heard in self.intake.deliver(self.summary.steps, now):  # what the radio carried
             self.losses.note_status(msg.uav, msg.status)  # a peer's failure is heard through the radio too
-            self.team.merge(msg, heard)
+            self._merge_team(now, msg, heard)
         for radar, heard in self.bus.poll_radar():
             self.clock.observe(radar.stamp_s, heard)
             report = self.obstacles.ingest(radar, sensor_pos_m=telemetry.position_ned_m)
@@ -453,6 +468,17 @@ class AgentRunner:
                                   confirmed=self.obstacles.confirmed())
         if self.losses.lost != lost_before:
             self._team_lost_peers(now, telemetry, sorted(self.losses.lost - lost_before))
+
+    def _merge_team(self, now: float, msg: TeamMessage, heard: float) -> None:
+        """Merge one delivered team message; log a refusal (other than a repeat) and a full map."""
+        result = self.team.merge(msg, heard)
+        if not result.accepted and result.reason not in ("duplicate", "out_of_order"):
+            log.warning("uav %d: team message %d of uav %d refused: %s", self.options.uav, msg.seq, msg.uav,
+                        result.reason)
+            self.events.write("team", now, refused=result.reason, peer=msg.uav, seq=msg.seq)
+        elif result.had_map:
+            self.events.write("map", now, peer=msg.uav, seq=msg.seq, new_cells=result.map_cells,
+                              explored=self.team.explored_cells)
 
     def _team_lost_peers(self, now: float, telemetry: VehicleTelemetry, newly_lost: list[int]) -> None:
         """Peers were lost: log it, and let a team-aware policy plan over the members left
@@ -478,6 +504,9 @@ class AgentRunner:
         msg = self.team.team_message(self._seq, self.clock.now(), np.nan_to_num(pos), np.nan_to_num(vel), status,
                                      mission_complete=self.summary.mission_complete)
         self._seq += 1
+        if msg.explored_map is not None:
+            self.events.write("map", msg.stamp_s, sent=self.team.last_map_reason, seq=msg.seq,
+                              explored=msg.explored_map.n_explored)
         try:
             self.bus.publish_team(msg)
         except Exception as exc:  # the bus must never take the agent down

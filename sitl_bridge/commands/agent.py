@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sitl_bridge.agent.config import AGENT_BASELINES, COMM_MODELS, ON_COMPLETE
+from sitl_bridge.agent.config import AGENT_BASELINES, COMM_MODELS, DEFAULT_MAP_DIGEST_STEPS, ON_COMPLETE
 
 if TYPE_CHECKING:
     from sitl_bridge.agent.config import AgentConfig
@@ -98,6 +98,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--comm-seed", type=int, default=0,
                         help="seed of the comm model's losses, combined with --uav and each message's sender "
                         "and sequence number, so a run repeats (default 0)")
+    parser.add_argument("--map-digest-steps", type=int, default=DEFAULT_MAP_DIGEST_STEPS, metavar="N",
+                        help="put the whole team map (a bitset of the visit grid) in every N-th own team message, "
+                        "so that peers repair visits they missed (lost messages, a partition); it is also sent "
+                        "once whenever a peer is heard anew (new, back after it was lost or silent, restarted). "
+                        f"0: only then (default {DEFAULT_MAP_DIGEST_STEPS}, one message per decision step)")
     parser.add_argument("--dry-run", action="store_true",
                         help="connect, track, decide and log setpoints; never arm, take off or send them")
     parser.add_argument("--log", default=None, help="JSON-lines event log file (default: none)")
@@ -135,7 +140,8 @@ def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
 
     flight = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete, dry_run=args.dry_run,
                           greedy=not args.sampled, sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
-                          max_mission_s=args.max_mission_s, comm_model=args.comm_model, comm_seed=args.comm_seed)
+                          max_mission_s=args.max_mission_s, comm_model=args.comm_model, comm_seed=args.comm_seed,
+                          map_digest_steps=args.map_digest_steps)
     try:
         url = parse_link_url(args.connect if args.connect is not None else default_url(args.uav))
     except LinkUrlError as exc:
