@@ -14,9 +14,12 @@ bad_field               a team message whose position is a string               
 stale                   a valid team message stamped 60 s in the past              stale
 future                  a valid team message stamped 60 s ahead                    future
 spoofed                 UAV k's key, a message claiming UAV (k + 1) mod n_uav     spoofed
+map_other_grid          a full map (``explored_map``) of a 3 x 3 x 3 grid           invalid
+map_garbled             a full map whose ``bits`` are not base64                    invalid
 not_a_member            UAV ``n_uav + 5``'s key and id (a UAV the team lacks)      invalid
 ======================  =========================================================  ==========
 
+(``map_other_grid`` is refused by a receiver that knows its scenario's grid, as agents do.)
 Every message that parses carries a fake target (:data:`FAKE_TARGET_NED_M`), so any that got
 through would show up as a wrong target in the team's knowledge. What validation cannot
 catch, by design, is a well-formed, fresh message on a member's own key that lies: that
@@ -36,7 +39,8 @@ from sitl_bridge.bus.topics import radar_key, team_key
 #: A target position (local NED m) where the paper scenario has none.
 FAKE_TARGET_NED_M = (70.0, 70.0, -15.0)
 TEAM_CLASSES = {"garbage": "decode", "oversized": "oversized", "wrong_schema": "schema", "bad_field": "invalid",
-                "stale": "stale", "future": "future", "spoofed": "spoofed"}
+                "stale": "stale", "future": "future", "spoofed": "spoofed", "map_other_grid": "invalid",
+                "map_garbled": "invalid"}
 RADAR_CLASSES = {"garbage": "decode", "stale": "stale", "future": "future"}
 NOT_A_MEMBER_REASON = "invalid"
 
@@ -80,6 +84,12 @@ def team_attack(swarm_id: str, uav: int, n_uav: int, now_s: float, rng: np.rando
     yield "stale", key, _bytes(_team(uav, now_s - 60.0, seq))
     yield "future", key, _bytes(_team(uav, now_s + 60.0, seq))
     yield "spoofed", key, _bytes(_team((uav + 1) % n_uav, now_s, seq))
+    other_grid = _team(uav, now_s, seq)
+    other_grid["explored_map"] = {"shape": [3, 3, 3], "bits": "////4A=="}  # valid, but no scenario's grid
+    yield "map_other_grid", key, _bytes(other_grid)
+    garbled = _team(uav, now_s, seq)
+    garbled["explored_map"] = {"shape": [14, 14, 3], "bits": "not base64!" * 9 + "A"}
+    yield "map_garbled", key, _bytes(garbled)
 
 
 def not_a_member(swarm_id: str, n_uav: int, now_s: float, seq: int = 10**6) -> tuple[str, str, bytes]:
