@@ -2,7 +2,8 @@
 process killed with SIGKILL loses at most the record it was writing.
 
 Every record has ``t_s`` (the agent's mission clock, seconds), ``kind`` (``decision``,
-``track``, ``link``, ``bus``, ``mission``, ``summary``) and kind-specific fields. NumPy
+``track``, ``link``, ``bus``, ``team``, ``map`` (a full team map sent or merged), ``mission``,
+``summary``, ...) and kind-specific fields. NumPy
 arrays and scalars are written as lists and numbers; NaN and infinities as null.
 """
 

@@ -23,10 +23,10 @@ def test_the_options_flow_into_typed_parts() -> None:
     config = _config("--uav", "2", "--connect", "serial:///dev/ttyUSB0:57600", "--backend", "pymavlink",
                      "--speed", "4", "--clock-epoch", "1700000000.5", "--sampled", "--sample-seed", "7",
                      "--tracker", "cv", "--geofence-m", "30", "--arm", "--zenoh-connect", "tcp/127.0.0.1:7447",
-                     "--no-multicast-scouting", "--log", "a.jsonl")
+                     "--no-multicast-scouting", "--log", "a.jsonl", "--map-digest-steps", "40")
     assert config.link.url == LinkUrl(scheme="serial", device="/dev/ttyUSB0", baud=57600)
     assert config.link.backend == "pymavlink" and config.system_id == 3
-    assert config.flight == AgentOptions(uav=2, greedy=False, sample_seed=7)
+    assert config.flight == AgentOptions(uav=2, greedy=False, sample_seed=7, map_digest_steps=40)
     assert config.hil == HilSettings(arm=True, geofence_m=30.0)
     assert config.clock == ClockSettings(speed=4.0, epoch_unix_s=1700000000.5)
     assert config.clock.tolerance_scale == 4.0
@@ -41,6 +41,7 @@ def test_the_default_url_is_the_px4_sitl_port_of_the_uav() -> None:
     config = _config("--uav", "3")
     assert config.link.url == LinkUrl(scheme="udpin", host="0.0.0.0", port=14543)
     assert config.tracker == "imm" and config.flight.greedy and config.hil.max_home_offset_m == 15.0
+    assert config.flight.map_digest_steps == 20
 
 
 @pytest.mark.parametrize(("argv", "flag"), [
@@ -53,6 +54,7 @@ def test_the_default_url_is_the_px4_sitl_port_of_the_uav() -> None:
     (["--uav", "0", "--geofence-m", "0"], "--geofence-m"),
     (["--uav", "0", "--max-home-offset-m", "inf"], "--max-home-offset-m"),
     (["--uav", "0", "--swarm-id", ""], "--swarm-id"),
+    (["--uav", "0", "--map-digest-steps", "-1"], "--map-digest-steps"),
 ])
 def test_bad_values_are_refused_naming_the_flag(argv: list[str], flag: str) -> None:
     with pytest.raises(ValueError, match=f"^{flag}"):
