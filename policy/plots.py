@@ -76,29 +76,42 @@ def success_by_uav_steps(metrics: list[dict], window: int = 5, min_episodes: int
     """(UAV-steps, training success) per iteration of a run's metrics.csv rows, the success
     averaged over the episodes of the last ``window`` iterations (each iteration weighted by the
     episodes it finished; NaN while they finished fewer than ``min_episodes``)."""
+    return episode_mean_by_uav_steps(metrics, "success_rate", window, min_episodes)
+
+
+def episode_mean_by_uav_steps(metrics: list[dict], key: str, window: int = 5,
+                              min_episodes: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """(UAV-steps, the per-episode mean of column ``key``) per iteration, as
+    :func:`success_by_uav_steps` averages the success (``key`` e.g. ``targets_found``)."""
     steps = column(metrics, "uav_steps")
     episodes = np.diff(np.concatenate([[0.0], column(metrics, "episodes")]))
-    success = np.nan_to_num(column(metrics, "success_rate")) * episodes
+    total = np.nan_to_num(column(metrics, key)) * episodes
     kernel = np.ones(window)
-    found = np.convolve(success, kernel)[:len(success)]
+    summed = np.convolve(total, kernel)[:len(total)]
     finished = np.convolve(episodes, kernel)[:len(episodes)]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return steps, np.where(finished >= max(1, min_episodes), found / finished, np.nan)
+        return steps, np.where(finished >= max(1, min_episodes), summed / finished, np.nan)
 
 
 def plot_success_comparison(runs: Sequence[tuple[str, list[dict]]], path: Path, title: str,
                             window: int = 5) -> Path:
-    """Training success against UAV-steps of several runs (label, metrics.csv rows), overlaid
-    (:func:`success_by_uav_steps`)."""
-    fig, ax = plt.subplots(figsize=(7.2, 4.4))
+    """Training success (left) and targets found per episode (right) against UAV-steps of
+    several runs (label, metrics.csv rows), overlaid (:func:`episode_mean_by_uav_steps`): where
+    no run succeeds yet, the targets found still show which learns faster."""
+    fig, axes = plt.subplots(1, 2, figsize=(12.0, 4.4))
     for label, metrics in runs:
-        x, y = success_by_uav_steps(metrics, window)
-        ok = np.isfinite(y)
-        ax.plot(x[ok] / 1e6, y[ok], lw=1.4, label=label)
-    ax.set(title=title, xlabel="UAV-steps (millions)", ylabel=f"training success (last {window} iterations)",
-           ylim=(-0.02, 1.02))
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+        for ax, key in zip(axes, ("success_rate", "targets_found"), strict=True):
+            x, y = episode_mean_by_uav_steps(metrics, key, window)
+            ok = np.isfinite(y)
+            ax.plot(x[ok] / 1e6, y[ok], lw=1.4, label=label)
+    axes[0].set(title=title, xlabel="UAV-steps (millions)", ylabel=f"training success (last {window} iterations)",
+                ylim=(-0.02, 1.02))
+    axes[1].set(title="Targets found per training episode", xlabel="UAV-steps (millions)",
+                ylabel=f"targets found (last {window} iterations)")
+    axes[1].set_ylim(bottom=0.0)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

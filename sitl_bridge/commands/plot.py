@@ -16,8 +16,9 @@ DESCRIPTION = """Draw PNG figures like the paper's from a run folder written by 
   fig7_trajectories.png  3D paths, obstacles and targets at chosen steps of one episode
   fig8_ablation.png   a policy trained with --ablate-avoidance flown without the reflex,
                       crashes marked (from --ablation DIR, or RUN_DIR itself if it is one)
-  compare_success.png with --compare: training success against UAV-steps of RUN_DIR and
-                      each compared run on one pair of axes            (metrics.csv)
+  compare_success.png with --compare: training success (left) and targets found per
+                      episode (right) against UAV-steps of RUN_DIR and each compared
+                      run, overlaid                                      (metrics.csv)
 
 examples:
   swarmsearch plot runs/paper

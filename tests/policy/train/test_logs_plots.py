@@ -69,16 +69,18 @@ def test_plots_write_png_files(tmp_path, tiny_scenario):
 
 
 def test_success_per_uav_step_weights_each_iteration_by_the_episodes_it_finished(tmp_path):
-    from policy.plots import plot_success_comparison, success_by_uav_steps
+    from policy.plots import episode_mean_by_uav_steps, plot_success_comparison, success_by_uav_steps
 
     # iterations finish 10, 30 and 0 episodes with success 1.0, 0.0 and (none): 10 / 40 over the last two
-    metrics = [{"uav_steps": "100", "episodes": "10", "success_rate": "1.0"},
-               {"uav_steps": "200", "episodes": "40", "success_rate": "0.0"},
-               {"uav_steps": "300", "episodes": "40", "success_rate": "nan"}]
+    metrics = [{"uav_steps": "100", "episodes": "10", "success_rate": "1.0", "targets_found": "3.0"},
+               {"uav_steps": "200", "episodes": "40", "success_rate": "0.0", "targets_found": "1.0"},
+               {"uav_steps": "300", "episodes": "40", "success_rate": "nan", "targets_found": "nan"}]
     steps, success = success_by_uav_steps(metrics, window=2, min_episodes=20)
     assert steps.tolist() == [100, 200, 300]
     assert np.isnan(success[0])  # 10 episodes: fewer than 20
     assert success[1] == pytest.approx(10 / 40) and success[2] == pytest.approx(0.0)
+    _, found = episode_mean_by_uav_steps(metrics, "targets_found", window=2, min_episodes=20)
+    assert found[1] == pytest.approx((10 * 3.0 + 30 * 1.0) / 40)
     path = plot_success_comparison([("a", metrics), ("b", metrics[:2])], tmp_path / "c.png", "compare", window=2)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
