@@ -27,7 +27,7 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
-            "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps")
+            "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
 IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
@@ -37,8 +37,8 @@ MEMORY_CHOICES = ("none", "gru")
 PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
 
 #: field name -> the command-line option, for error messages.
-OPTION_NAMES = {"anneal_uav_steps": "--anneal", "checkpoint_every_s": "--checkpoint-every",
-                "use_stopping_rule": "--no-stopping-rule"}
+OPTION_NAMES = {"anneal_uav_steps": "--anneal", "imitate_handover_uav_steps": "--imitate-handover",
+                "checkpoint_every_s": "--checkpoint-every", "use_stopping_rule": "--no-stopping-rule"}
 
 
 def option_name(field_name: str) -> str:
@@ -87,9 +87,11 @@ _RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
     "checkpoint_every_s": (_non_negative, ">= 0"),
     "ray_workers": (_positive, ">= 1"),
     "imitate_uav_steps": (_positive, ">= 1"),
+    "imitate_handover_uav_steps": (_positive, ">= 1"),
 }
 _INTEGERS = ("seed", "threads", "episodes", "uav_steps", "n_envs", "n_steps", "epochs", "minibatches",
-             "anneal_uav_steps", "stop_window", "eval_episodes", "ray_workers", "imitate_uav_steps")
+             "anneal_uav_steps", "stop_window", "eval_episodes", "ray_workers", "imitate_uav_steps",
+             "imitate_handover_uav_steps")
 #: ``--device`` values (``cuda:N`` picks one of several GPUs)
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
 #: ``--ray`` without an address: start a Ray instance on this machine
@@ -111,7 +113,9 @@ class TrainConfig:
     team-size-independent actor. ``imitate`` (PPO): a scripted baseline whose actions the policy
     learns first (behaviour cloning, its critic fitted to the expert's returns), for
     ``imitate_uav_steps`` UAV-steps (:data:`DEFAULT_IMITATE_UAV_STEPS` when only ``imitate`` is
-    given), before PPO improves on it. ``device``: where the learner runs (``auto``: CUDA when torch
+    given), before PPO improves on it; ``imitate_handover_uav_steps``: UAV-steps of a gradual
+    hand-over after it (the expert flies a shrinking first part of each episode; None: at once).
+    ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
     otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
     named by the address (:data:`RAY_LOCAL`: a Ray instance on this machine, ``auto`` or
@@ -148,6 +152,7 @@ class TrainConfig:
     memory: str | None = None
     imitate: str | None = None
     imitate_uav_steps: int | None = None
+    imitate_handover_uav_steps: int | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -223,6 +228,8 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError(f"--imitate must be one of {', '.join(IMITATE_CHOICES)}, got {config.imitate!r}")
     if config.imitate_uav_steps is not None and config.imitate is None:
         raise ValueError("--imitate-uav-steps needs --imitate (the expert to imitate)")
+    if config.imitate_handover_uav_steps is not None and config.imitate is None:
+        raise ValueError("--imitate-handover needs --imitate (the expert to hand over from)")
     if config.imitate is not None and config.ray is not None:
         raise ValueError("--imitate runs in this process: it cannot be combined with --ray")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:

@@ -39,7 +39,15 @@ random draws; ``swarmsearch plot --compare`` overlays the curves).
 Imitation first (``imitate``, ``swarmsearch train --imitate lawnmower``): for its first
 ``imitate_uav_steps`` UAV-steps a scripted baseline flies the rollouts, the actor's loss is the
 cross-entropy to the expert's actions and the critic learns the expert's returns, both in the
-same update loop; then PPO goes on from that policy. From scratch, PPO needs tens of millions of
+same update loop; then PPO goes on from that policy. Handed over at once, the cloned policy
+loses half of what it learned within a million UAV-steps (on ``evasive`` the targets found per
+training episode fall from the expert's 4.7 to 2.3, and PPO brings them back to 3.5 only): its
+own small errors lead it to states the expert never showed it. With ``imitate_handover_uav_steps``
+the hand-over is gradual instead, as Jump-Start RL does it (Uchendu et al., ICML 2023): the expert
+flies each episode's first ``h`` steps and the policy the rest, ``h`` falling linearly from the
+episode's time limit to 0 over that many UAV-steps; the policy's PPO loss covers the steps it
+flies, the imitation loss the expert's (the ``expert`` mask of the rollout), so it learns first to
+finish searches the expert began, then to run more and more of them. From scratch, PPO needs tens of millions of
 UAV-steps before a team sweeps the space at all (``large``: 140 M for 90 %); started from a
 sweep it spends its budget improving one (behaviour cloning as a warm start, as in the
 deep-RL literature's "demonstrations then RL" recipes).
@@ -131,12 +139,16 @@ class PPOConfig:
     memory: str = "none"
     imitate: str | None = None
     imitate_uav_steps: int = 0
+    imitate_handover_uav_steps: int = 0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.team_reward <= 1.0:
             raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
         if self.memory not in MEMORIES:
             raise ValueError(f"memory must be one of {MEMORIES}, got {self.memory!r}")
+        if self.imitate_handover_uav_steps < 0 or (self.imitate is None and self.imitate_handover_uav_steps):
+            raise ValueError("imitate_handover_uav_steps must be >= 0 and needs imitate, got "
+                             f"{self.imitate_handover_uav_steps} with imitate={self.imitate!r}")
         if self.imitate_uav_steps < 0 or (self.imitate is None) != (self.imitate_uav_steps == 0):
             raise ValueError("imitate names the expert and imitate_uav_steps (> 0) how long it flies: give both "
                              f"or neither, got {self.imitate!r} and {self.imitate_uav_steps}")
@@ -209,6 +221,8 @@ class PPOTrainer(BatchedTrainer):
             del config["memory"]
         if config["imitate"] is None:  # and runs without an expert, from before imitation existed
             del config["imitate"], config["imitate_uav_steps"]
+        if config["imitate_handover_uav_steps"] == 0:  # and runs handed over at once, from before the hand-over
+            del config["imitate_handover_uav_steps"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:
@@ -259,6 +273,22 @@ class PPOTrainer(BatchedTrainer):
         """Whether the coming iteration imitates the expert (``config.imitate``) rather than
         running PPO: the first ``config.imitate_uav_steps`` UAV-steps."""
         return self.expert is not None and self.uav_steps < self.config.imitate_uav_steps
+
+    @property
+    def handing_over(self) -> bool:
+        """Whether the coming iteration is in the gradual hand-over from the expert to the
+        policy (``config.imitate_handover_uav_steps``, the module docstring)."""
+        cfg = self.config
+        return (self.expert is not None and not self.imitating
+                and self.uav_steps < cfg.imitate_uav_steps + cfg.imitate_handover_uav_steps)
+
+    def _expert_steps(self) -> int:
+        """``h``: the expert flies the steps of each episode before this one (the module docstring)."""
+        if self.imitating:
+            return self.env.scenario.episode.max_steps + 1
+        cfg = self.config
+        left = 1.0 - (self.uav_steps - cfg.imitate_uav_steps) / cfg.imitate_handover_uav_steps
+        return int(np.ceil(self.env.scenario.episode.time_limit_steps * left))
 
     # ------------------------------------------------------------------ rollout
     def _normalized(self, obs: np.ndarray, update: bool) -> np.ndarray:
@@ -326,7 +356,10 @@ class PPOTrainer(BatchedTrainer):
             "memory": np.zeros((T, E, U, self.spec.state_dim), np.float32), "starts": np.zeros((T, E, U), bool),
         }
         episodes = []
-        expert = self.expert if self.imitating else None
+        expert = self.expert if self.imitating or self.handing_over else None
+        if expert is not None:
+            buf["expert"] = np.zeros((T, E, U), bool)
+            expert_steps = self._expert_steps()
         acting = None
         if isinstance(self.policy, PolicyNet) and ActingNet.fits(self.policy, self.critic):
             acting = ActingNet(self.policy, self.critic)
@@ -334,8 +367,11 @@ class PPOTrainer(BatchedTrainer):
             buf["memory"][t], buf["starts"][t] = self.memory, self.starts
             obs_n = self._normalized(self.obs, update=True)
             actions, logp, values = self._act(to_tensor(obs_n, self.device), acting)
-            if expert is not None:  # the expert flies; the policy's own state still follows (GRU)
-                actions = np.asarray(expert.act(self.env, self.obs))
+            if expert is not None:  # the expert flies its share; the policy's own state still follows (GRU)
+                labels = np.asarray(expert.act(self.env, self.obs))
+                flies = np.broadcast_to((self.env.state.step < expert_steps)[:, None], (E, U))
+                actions = np.where(flies if self.discrete else flies[..., None], labels, actions)
+                buf["expert"][t] = flies
             with self.phases.phase("env"):
                 self.obs, reward, terminated, truncated, info = self.env.step(actions)
             active = info["active"]
@@ -409,8 +445,10 @@ class PPOTrainer(BatchedTrainer):
         adv = (mb["advantages"] - adv_mean) / adv_std
         dist, values = self._distribution_and_values(mb)
         log_prob = dist.log_prob(mb["actions"])
-        if self.imitating:  # the actions are the expert's: learn them
-            pg = imitation_loss(log_prob, chunk_mask, count)
+        if "expert" in mb:  # the expert's actions are learnt, the policy's own improved by PPO
+            expert = mb["expert"]
+            pg = imitation_loss(log_prob, chunk_mask & expert, count) \
+                + ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask & ~expert, count)
         else:
             pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
         vl = value_loss(values, mb["returns"], chunk_mask, count)
@@ -447,7 +485,9 @@ class PPOTrainer(BatchedTrainer):
         """The rollout as tensors (float32, on the device; no copy on the CPU): rows of the
         flattened (T*E) axis, or for a recurrent policy kept as sequences (T, E, ...) with their
         stored states and episode starts."""
-        keys = ("obs", "actions", "logp", "advantages", "returns", "mask")
+        keys: tuple[str, ...] = ("obs", "actions", "logp", "advantages", "returns", "mask")
+        if "expert" in buf:  # imitation and hand-over: which decisions the expert flew
+            keys += ("expert",)
         if self.recurrent:
             tensors = {k: to_tensor(buf[k], self.device) for k in (*keys, "memory", "starts")}
         else:
@@ -498,13 +538,16 @@ class PPOTrainer(BatchedTrainer):
     def iterate(self) -> IterationResult:
         """One rollout of ``n_steps`` in every env, then ``epochs`` passes of minibatch PPO (of
         imitation while :attr:`imitating`)."""
-        was_imitating = self.imitating
+        was_imitating, was_handing_over = self.imitating, self.handing_over
         buf, episodes = self._rollout()
         losses = self._update(buf)
         uav_steps = self.config.n_steps * self.env.n_envs * self.env.n_uav
         self.uav_steps += uav_steps
         if was_imitating and not self.imitating:
-            log.info("imitation of %s ends at %d UAV-steps: PPO from here", self.config.imitate, self.uav_steps)
+            log.info("imitation of %s ends at %d UAV-steps: %s", self.config.imitate, self.uav_steps,
+                     "the hand-over starts" if self.handing_over else "PPO from here")
+        if was_handing_over and not self.handing_over:
+            log.info("hand-over from %s ends at %d UAV-steps: PPO from here", self.config.imitate, self.uav_steps)
         return IterationResult(episodes=concat_episodes(episodes), uav_steps=uav_steps, losses=losses)
 
     # ------------------------------------------------------------------ the seam Ray workers share

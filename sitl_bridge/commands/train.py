@@ -36,7 +36,8 @@ examples:
   swarmsearch train --scenario paper --out runs/paper --resume
   swarmsearch train --scenario paper --ablate-avoidance --out runs/paper-ablation
   swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru
-  swarmsearch train --scenario evasive --imitate lawnmower --imitate-uav-steps 4000000 --out runs/evasive
+  swarmsearch train --scenario evasive --imitate lawnmower --imitate-uav-steps 4000000 \
+      --imitate-handover 12000000 --out runs/evasive
   swarmsearch train --scenario large --ray --ray-workers 2 --out runs/large-ray
   swarmsearch train --scenario large --ray 10.0.0.1:6379 --ray-workers 32 --n-envs 512 --out runs/large-cluster
 
@@ -115,6 +116,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
           "improves on it")
     hyper("--imitate-uav-steps", type=int, metavar="UAV_STEPS",
           help=f"ppo: UAV-steps of imitation before PPO (default {DEFAULT_IMITATE_UAV_STEPS:,} with --imitate)")
+    hyper("--imitate-handover", type=int, metavar="UAV_STEPS", dest="imitate_handover_uav_steps",
+          help="ppo: after the imitation, hand over gradually over this many UAV-steps: the expert flies the "
+          "first part of each episode and the policy (PPO) the rest, the expert's part shrinking from the "
+          "whole episode to nothing (Jump-Start RL); default: at once")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")

@@ -76,3 +76,34 @@ def test_imitation_options_are_checked() -> None:
     assert given["imitate"] == "bayes-search" and given["imitate_uav_steps"] == 5_000_000
     with pytest.raises(ValueError, match="give both or neither"):
         PPOConfig(imitate="lawnmower")
+
+
+def test_the_hand_over_gives_the_policy_a_growing_share_of_each_episode(tiny_scenario) -> None:
+    """Jump-start hand-over: the expert flies each episode's first h steps, h falling from the
+    time limit to 0 over the hand-over; the rollout marks the expert's decisions."""
+    per_iteration = 8 * 32 * tiny_scenario.n_uav
+    config = PPOConfig(n_envs=8, n_steps=32, hidden=(16,), imitate="lawnmower", imitate_uav_steps=per_iteration,
+                       imitate_handover_uav_steps=4 * per_iteration)
+    trainer = PPOTrainer(tiny_scenario, config, seed=0)
+    limit = tiny_scenario.episode.time_limit_steps
+    shares, horizons = [], []
+    for _ in range(6):
+        imitating, handing_over = trainer.imitating, trainer.handing_over
+        horizons.append(trainer._expert_steps() if imitating or handing_over else 0)
+        buf, _ = trainer.collect_rollout()
+        trainer.update_from(buf)
+        trainer.uav_steps += per_iteration
+        shares.append(float(buf["expert"].mean()) if "expert" in buf else 0.0)
+        if handing_over:  # the expert's rows are exactly the episodes' first h steps, for every UAV
+            assert (buf["expert"] == buf["expert"][..., :1]).all()
+    assert horizons[0] > limit, "imitating: the expert flies every step"
+    assert horizons[1:5] == [int(np.ceil(limit * f)) for f in (1.0, 0.75, 0.5, 0.25)]
+    assert shares[0] == 1.0 and 1.0 >= shares[1] > shares[2] > shares[3] > shares[4] > 0.0
+    assert shares[5] == 0.0 and not trainer.imitating and not trainer.handing_over
+
+
+def test_hand_over_option_needs_imitate() -> None:
+    with pytest.raises(ValueError, match="--imitate-handover needs --imitate"):
+        TrainConfig("paper", Path("o"), imitate_handover_uav_steps=1000)
+    with pytest.raises(ValueError, match="--imitate-handover must be >= 1"):
+        TrainConfig("paper", Path("o"), imitate="lawnmower", imitate_handover_uav_steps=0)
