@@ -9,7 +9,8 @@ policy acts in the mode its artifact recommends (its own greedy-vs-sampled evalu
 Results go to ``--out``: ``search.json`` (one row per scenario, team size, seed and policy: the
 evaluation summary, or ``refused`` with the reason for a policy that cannot fly that team) and
 ``search.md`` (one table per scenario and team size: success per seed with its Wilson 95 %
-interval, mean steps to find all over successful episodes, collisions per episode). Both files are
+interval, mean steps to find all over successful episodes and mean targets found, collisions per
+episode). Both files are
 rewritten atomically after every row, and a row already in ``search.json`` with the same episodes
 and n_envs is not run again: an interrupted benchmark goes on where it stopped.
 """
@@ -99,17 +100,20 @@ def _cell(row: dict[str, Any]) -> str:
     low, high = s["success_ci95"]
     steps = s["mean_steps_to_find_all"]
     steps_text = "-" if steps is None else f"{steps:.1f}"
-    return f"{s['success_rate']:.1%} ({low:.1%}-{high:.1%}), {steps_text} steps"
+    found = s.get("mean_targets_found")
+    found_text = "" if found is None else f", {found:.2f} targets"
+    return f"{s['success_rate']:.1%} ({low:.1%}-{high:.1%}), {steps_text} steps{found_text}"
 
 
 def render_markdown(rows: Iterable[dict[str, Any]]) -> str:
     """One table per (scenario, team size): a row per policy, a column per seed
-    ("success (Wilson 95 %), mean steps"), then collisions per episode over every seed."""
+    ("success (Wilson 95 %), mean steps, mean targets found"), then collisions per episode over
+    every seed."""
     rows = list(rows)
     out = ["# Search benchmark", "",
-           "Success with its Wilson 95 % interval and mean steps to find every target (over successful "
-           "episodes), per seed; collisions per episode over all seeds. Paired episodes: every policy "
-           "of a table meets the same worlds.", ""]
+           "Success with its Wilson 95 % interval, mean steps to find every target (over successful "
+           "episodes) and mean targets found per episode, per seed; collisions per episode over all "
+           "seeds. Paired episodes: every policy of a table meets the same worlds.", ""]
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for row in rows:
         groups.setdefault((row["scenario"], row["uavs"], row["episodes"], row["n_envs"]), []).append(row)
