@@ -47,10 +47,9 @@ the hand-over is gradual instead, as Jump-Start RL does it (Uchendu et al., ICML
 flies each episode's first ``h`` steps and the policy the rest, ``h`` falling linearly from the
 episode's time limit to 0 over that many UAV-steps; the policy's PPO loss covers the steps it
 flies, the imitation loss the expert's (the ``expert`` mask of the rollout), so it learns first to
-finish searches the expert began, then to run more and more of them. From scratch, PPO needs tens of millions of
-UAV-steps before a team sweeps the space at all (``large``: 140 M for 90 %); started from a
-sweep it spends its budget improving one (behaviour cloning as a warm start, as in the
-deep-RL literature's "demonstrations then RL" recipes).
+finish searches the expert began, then to run more and more of them. From scratch, PPO needs
+tens of millions of UAV-steps before a team sweeps the space at all (``large``: 140 M for 90 %);
+started from a sweep it spends its budget improving one.
 """
 
 from __future__ import annotations
@@ -114,7 +113,8 @@ class PPOConfig:
     the first ``imitate_uav_steps`` UAV-steps: the actor learns its actions (behaviour cloning,
     :func:`policy.train.losses.imitation_loss`, the entropy bonus kept) and the critic its
     returns, so PPO starts from the expert's level with a critic that already knows what its
-    states are worth; None (the default) starts from random weights.
+    states are worth; None (the default) starts from random weights. imitate_handover_uav_steps:
+    UAV-steps of the gradual hand-over after it (the module docstring; 0: at once).
     """
 
     n_envs: int = 64
@@ -250,10 +250,10 @@ class PPOTrainer(BatchedTrainer):
         if self.recurrent:
             self.memory, self.starts = state["memory"].numpy().copy(), state["starts"].numpy().copy()
         self.env = env
-        if self.expert is not None and self.imitating:
+        if self.expert is not None and (self.imitating or self.handing_over):
             # the baselines keep their plans in memory, not in the checkpoint: they plan again from
-            # here, so a run resumed while imitating differs from an unbroken one until PPO takes over
-            log.warning("resumed while imitating %s: the expert plans again from the restored worlds",
+            # here, so a run resumed while the expert flies differs from an unbroken one until PPO takes over
+            log.warning("resumed while %s flies: the expert plans again from the restored worlds",
                         self.config.imitate)
             self.expert.reset(env)
 
