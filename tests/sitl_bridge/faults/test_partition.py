@@ -100,6 +100,13 @@ def _final_map(summary: dict) -> set[Cell]:
     return {(int(a), int(b), int(c)) for a, b, c in np.argwhere(explored)}
 
 
+def _lost_at(records: list[dict], t_cut: float) -> float | None:
+    """Swarm time at which this agent's log first says the cut UAV's token went away after
+    ``t_cut`` (None: not yet)."""
+    return next((r["t_s"] for r in records if r["kind"] == "bus" and r.get("peer") == CUT_UAV
+                 and r.get("alive") is False and r["t_s"] > t_cut), None)
+
+
 def _first_map_from(records: list[dict], peer: int, after_s: float) -> float | None:
     return next((r["t_s"] for r in records if r["kind"] == "map" and r.get("peer") == peer and r["t_s"] > after_s),
                 None)
@@ -152,7 +159,13 @@ def test_a_cut_host_is_lost_within_the_lease_keeps_flying_rejoins_and_merges(hos
         wait_until(lambda: all(len(_decisions(p)) >= 4 for p in logs.values()), 150, "every agent's first decisions")
         cut_unix = time.time()
         hosts.set_link("cut", "bus", up=False)
-        time.sleep(run.cut_wall_s)  # the partition itself lasts this long
+        t_cut_swarm = epoch + (cut_unix - epoch) * speed
+
+        def cut_long_enough() -> bool:  # the cut lasts cut_wall_s, and every peer has seen the cut UAV go
+            return time.time() - cut_unix >= run.cut_wall_s and all(
+                _lost_at(_records(logs[uav]), t_cut_swarm) is not None for uav in range(n_uav) if uav != CUT_UAV)
+
+        wait_until(cut_long_enough, run.cut_wall_s + 60, f"a {run.cut_wall_s:g} s cut that every peer notices")
         hosts.set_link("cut", "bus", up=True)
         restore_unix = time.time()
         codes = {uav: p.wait(run.max_mission_s / speed + 120) for uav, p in agents.items()}
@@ -178,7 +191,7 @@ def test_a_cut_host_is_lost_within_the_lease_keeps_flying_rejoins_and_merges(hos
         if uav == CUT_UAV:
             continue
         bus = [r for r in records[uav] if r["kind"] == "bus" and r["peer"] == CUT_UAV]
-        lost = next((r["t_s"] for r in bus if r["alive"] is False and r["t_s"] > t_cut), None)
+        lost = _lost_at(records[uav], t_cut)
         back = next((r["t_s"] for r in bus if r["alive"] is True and lost is not None and r["t_s"] > lost), None)
         figures[f"uav{uav}_lost_after_cut_wall_s"] = None if lost is None else (lost - t_cut) / speed
         figures[f"uav{uav}_back_after_restore_wall_s"] = None if back is None else (back - t_restore) / speed
