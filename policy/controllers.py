@@ -68,12 +68,16 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
     return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)
 
 
-def recommended_mode_for(name_or_path: str, scenario: Scenario,
-                         contract_fields: Mapping[str, str] | None = None) -> str:
-    """The mode ``name_or_path`` should be evaluated and deployed in: the ``recommended_mode`` its
-    artifact or model records (the trainer's own greedy-vs-sampled evaluation), ``greedy`` for a
-    baseline. Loads and checks the policy against ``scenario``; raises ValueError as
-    :func:`resolve_controller` does."""
+def deployment_mode(name_or_path: str, scenario: Scenario, mode: str = "recommended",
+                    contract_fields: Mapping[str, str] | None = None) -> str:
+    """The mode ``name_or_path`` flies in: ``mode`` itself when it is greedy or sampled; for
+    ``recommended``, the ``recommended_mode`` its artifact or model records (the trainer's own
+    greedy-vs-sampled evaluation), ``greedy`` for a baseline. Loads and checks the policy against
+    ``scenario`` for that; raises ValueError as :func:`resolve_controller` does."""
+    if mode != "recommended":
+        if mode not in MODES:
+            raise ValueError(f"mode must be recommended or one of {list(MODES)}, got '{mode}'")
+        return mode
     if name_or_path in BASELINE_NAMES:
         return "greedy"
     from policy.runtime.loading import load_deployable_policy, policy_kind

@@ -145,7 +145,7 @@ class Progress:
 
 def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
-    from policy.controllers import recommended_mode_for, resolve_controller
+    from policy.controllers import deployment_mode, resolve_controller
     from policy.evaluate import write_episodes_csv
     from policy.runtime.loading import policy_kind
     from sim.scenario import load_scenario
@@ -167,8 +167,7 @@ def run(args: argparse.Namespace) -> int:
     if args.uavs is not None and args.uavs < 1:
         raise ValueError(f"--uavs must be >= 1, got {args.uavs}")
     scenario = load_scenario(args.scenario, n_uav=args.uavs)
-    modes = {name: args.mode if args.mode != "recommended"
-             else recommended_mode_for(name, scenario, meta if name in onnx_names else None) for name in names}
+    modes = {name: deployment_mode(name, scenario, args.mode, meta if name in onnx_names else None) for name in names}
     factories = [(name, resolve_controller(name, scenario, args.seed, modes[name],
                                            meta if name in onnx_names else None)) for name in names]
     with contextlib.ExitStack() as stack:
