@@ -4,13 +4,17 @@ seeded episodes as the baselines and the ``.npz`` policies.
 
 One decision per (world, UAV) per step through the contract's ``act``, each UAV carrying its own
 recurrent state (zeros at every ``reset``); sampled actions draw from a Generator re-seeded
-from ``seed`` at every ``reset``, so sampled evaluations repeat. Torch-free.
+from ``seed`` at every ``reset``, so sampled evaluations repeat. A policy whose contract names an
+``advisor`` flies with it beside it, as the ``.npz`` policies do
+(:class:`policy.policy_controller.RuntimeController`). Torch-free.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from policy.advice import Advice
+from policy.policy_controller import advice_for
 from policy.runtime.contract import DeployablePolicy
 from sim.env import SearchEnv
 
@@ -25,18 +29,22 @@ class DeployableController:
         self._resets = 0
         self._rng = np.random.default_rng(seed)
         self._state: np.ndarray | None = None
+        self._advice: Advice | None = None
 
     def reset(self, env: SearchEnv) -> None:
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._resets]))
         self._resets += 1
         first = self.policy.initial_state()
         self._state = np.broadcast_to(first, (env.n_envs, env.n_uav, first.shape[0])).copy()
+        self._advice = advice_for(self.policy.contract.advisor, env, self.seed)
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
         """obs (E, U, D) -> (E, U) int64 actions, or (E, U, 3) float32 velocities."""
         if self._state is None:
             self.reset(env)
         assert self._state is not None
+        if self._advice is not None:
+            obs = self._advice.augment(env, obs)
         n_envs, n_uav = obs.shape[:2]
         actions = []
         for e in range(n_envs):

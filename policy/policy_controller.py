@@ -9,6 +9,10 @@ Recurrent policies (``runtime.state_dim > 0``) carry one state per env and UAV, 
 zeroed at ``reset`` and, before each decision, in every env whose episode has just started
 (``env.state.step == 0``: a reset or an auto-reset), so no memory leaks from one episode into
 the next.
+
+A policy trained with an advisor (``runtime.advisor``, :mod:`policy.advice`) flies with that
+baseline beside it: reset with the env, stepped once per decision, its actions appended to the
+observation before the policy reads it.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.advice import Advice
 from policy.runtime.numpy_runtime import PolicyRuntime
 from sim.env import SearchEnv
 from sim.scenario import Scenario
@@ -32,6 +37,7 @@ class RuntimeController:
         self._resets = 0
         self._rng = np.random.default_rng(seed)
         self._state: np.ndarray | None = None
+        self._advice: Advice | None = None
 
     @classmethod
     def from_file(cls, name_or_path: str | Path, scenario: Scenario, greedy: bool = True,
@@ -48,6 +54,7 @@ class RuntimeController:
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, self._resets]))
         self._resets += 1
         self._state = self.runtime.initial_state((env.n_envs, env.n_uav))
+        self._advice = advice_for(self.runtime.contract.advisor, env, self.seed)
 
     @property
     def state(self) -> np.ndarray | None:
@@ -55,12 +62,15 @@ class RuntimeController:
         return self._state
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
+        if self._advice is not None:
+            obs = self._advice.augment(env, obs)
         if self.runtime.state_dim == 0:
             return self.runtime.act(obs, greedy=self.greedy, rng=self._rng)
         return self.act_obs(obs, env.state.step == 0)
 
     def act_obs(self, obs: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
-        """Actions for obs (E, U, D), the state zeroed first where ``episode_starts`` (E,) is True."""
+        """Actions for obs (E, U, D) (the advice already appended, for an advised policy), the
+        state zeroed first where ``episode_starts`` (E,) is True."""
         if self._state is None or self._state.shape[:2] != obs.shape[:2]:
             self._state = self.runtime.initial_state(obs.shape[:2])
         if self.runtime.state_dim == 0:
@@ -68,3 +78,12 @@ class RuntimeController:
         state = np.where(np.asarray(episode_starts)[:, None, None], np.float32(0.0), self._state)
         actions, self._state = self.runtime.step(obs, state, greedy=self.greedy, rng=self._rng)
         return actions
+
+
+def advice_for(advisor: str | None, env: SearchEnv, seed: int) -> Advice | None:
+    """The advisor ``advisor`` (a policy contract's, None: no advice) reset on ``env``."""
+    if advisor is None:
+        return None
+    advice = Advice(advisor, env.scenario, seed)
+    advice.reset(env)
+    return advice

@@ -9,7 +9,9 @@ Contents (no pickles; ``numpy.load(allow_pickle=False)`` reads it):
   clip applied after normalisation, the scenario it was trained on (name and sha256), the
   training command, algorithm, seed and counters, its evaluation figures, ``state_dim`` (the
   recurrent state per UAV, 0 for memoryless networks), ``recommended_mode`` (``greedy`` or
-  ``sampled``, the mode its evaluation found best; files from before it read as ``greedy``), and
+  ``sampled``, the mode its evaluation found best; files from before it read as ``greedy``),
+  ``advisor`` (the scripted baseline whose action ends its observation, :mod:`policy.advice`;
+  absent or null: none), and
   ``arrays_sha256``, a digest over every array (name, dtype, shape, bytes),
 * ``__header_sha256__``: the digest of the header bytes.
 
@@ -31,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from policy.advice import ADVISORS, advice_size
 from policy.atomic import atomic_write
 from policy.runtime.spec import NetworkSpec
 
@@ -85,6 +88,12 @@ class PolicyArtifact:
     def state_dim(self) -> int:
         return self.spec.state_dim
 
+    @property
+    def advisor(self) -> str | None:
+        """The baseline whose action its observation ends with (:mod:`policy.advice`), or None."""
+        value = self.header.get("advisor")
+        return None if value is None else str(value)
+
 
 def action_set_to_dict(action_set: Any) -> dict:
     """An ``ActionSet`` (name, n, directions) or a dict of those as JSON-ready data."""
@@ -112,15 +121,19 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
                   obs_mean: np.ndarray, obs_std: np.ndarray, obs_clip: float,
                   layout_version: int, obs_names: list[str] | None, action_set: Any,
                   scenario_name: str, scenario_sha256: str, training: dict,
-                  evaluation: dict | None = None, recommended_mode: str = "greedy") -> Path:
+                  evaluation: dict | None = None, recommended_mode: str = "greedy",
+                  advisor: str | None = None) -> Path:
     """Write a policy artifact atomically; returns the path.
 
     training: JSON-ready facts about the run (algo, command, seed, episodes, uav_steps, ...).
     evaluation: JSON-ready evaluation figures (success rate, collisions, ...).
     recommended_mode: ``greedy`` or ``sampled``, the deployment mode the evaluation found best.
+    advisor: the baseline whose action ends the observation (:mod:`policy.advice`), or None.
     """
     if recommended_mode not in ("greedy", "sampled"):
         raise ArtifactError(f"recommended_mode must be 'greedy' or 'sampled', got {recommended_mode!r}")
+    if advisor is not None and advisor not in ADVISORS:
+        raise ArtifactError(f"unknown advisor {advisor!r}: choose one of {', '.join(ADVISORS)}")
     expected = spec.array_shapes()
     if set(weights) != set(expected):
         raise ArtifactError(f"weights {sorted(weights)} do not match the network spec {sorted(expected)}")
@@ -140,6 +153,7 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
         "evaluation": evaluation or {},
         "state_dim": spec.state_dim,
         "recommended_mode": recommended_mode,
+        **({"advisor": advisor} if advisor is not None else {}),
         "arrays_sha256": arrays_digest(arrays),
     }
     header_bytes = json.dumps(header, sort_keys=True).encode()
@@ -194,6 +208,13 @@ def _build(source: str, header: dict, arrays: dict[str, np.ndarray]) -> PolicyAr
                             f"{spec.array_shapes()}")
     if mean.shape != (spec.obs_dim,) or std.shape != (spec.obs_dim,) or not np.all(std > 0):
         raise ArtifactError(f"{source}: normalisation statistics do not fit obs_dim {spec.obs_dim}")
+    advisor = header.get("advisor")
+    if advisor is not None and advisor not in ADVISORS:
+        raise ArtifactError(f"{source}: policy header names advisor {advisor!r}; this swarmsearch knows "
+                            f"{', '.join(ADVISORS)}")
+    if advisor is not None and spec.obs_dim <= advice_size(spec.n_actions):
+        raise ArtifactError(f"{source}: an observation of {spec.obs_dim} values cannot end with "
+                            f"{advice_size(spec.n_actions)} values of {advisor}'s advice")
     directions = None if dirs is None else np.asarray(dirs, dtype=np.float64)
     return PolicyArtifact(path=source, header=header, spec=spec, weights=weights, obs_mean=mean,
                           obs_std=std, obs_clip=obs_clip, action_directions=directions)

@@ -11,7 +11,10 @@ One decision of one UAV::
     action, state = policy.act(obs, state, agent_index=i, greedy=True, rng=None)
 
 - ``obs`` (obs_dim,) float32: the observation that :func:`sim.observation.build_observation`
-  builds (layout ``layout_version``), in world units; never pre-normalised by the caller.
+  builds (layout ``layout_version``), in world units; never pre-normalised by the caller. A
+  policy with an ``advisor`` (:mod:`policy.advice`) reads that observation followed by the
+  advisor's action for the same UAV (one-hot, or a velocity / speed): its ``obs_dim`` counts both,
+  and whoever flies it runs the advisor beside it (the agent, ``swarmsearch eval``).
 - ``state`` (state_dim,) float32: the recurrent state the policy returned last time (or
   :meth:`DeployablePolicy.initial_state` at episode start / after a restart). Memoryless
   policies take and return an empty array.
@@ -32,6 +35,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from policy.advice import ADVISORS, advice_size
+
 #: The modes a policy may recommend for deployment (the agent's default unless overridden).
 DEPLOY_MODES = ("greedy", "sampled")
 
@@ -45,6 +50,8 @@ CONTRACT_FIELDS: dict[str, str] = {
     "n_agents": "integer, or any (the default): the team size it was built for",
     "state_dim": "integer (default 0): length of its recurrent state",
     "recommended_mode": "greedy (the default) or sampled",
+    "advisor": "name (default none): the scripted baseline whose action follows the observation "
+               "(policy.advice: lawnmower, greedy-frontier or bayes-search)",
 }
 #: The fields without a default: a model must carry them or be given them.
 REQUIRED_FIELDS = ("layout_version", "obs_dim", "action_set", "n_actions")
@@ -104,6 +111,11 @@ def _checked_field_value(flag: str, key: str, value: str) -> str:
         return str(number)
     if key == "recommended_mode" and value not in DEPLOY_MODES:
         raise bad(" or ".join(DEPLOY_MODES))
+    if key == "advisor":
+        if value.lower() == "none":
+            return ""
+        if value not in ADVISORS:
+            raise bad("none or one of " + ", ".join(ADVISORS))
     if not value:
         raise bad("a name")
     return value
@@ -119,6 +131,8 @@ class PolicyContract:
     n_agents: the team size it was built for, or ``None`` for a policy that flies any team size.
     state_dim: the length of its recurrent state (0: memoryless).
     recommended_mode: ``greedy`` or ``sampled``, the mode its evaluation found best.
+    advisor: the scripted baseline whose action its observation ends with (:mod:`policy.advice`),
+    or None: ``obs_dim`` is then the layout's size plus the advice's.
     source: where it came from, for messages (``npz``, ``onnx``, ``python``).
     """
 
@@ -129,6 +143,7 @@ class PolicyContract:
     n_agents: int | None = None
     state_dim: int = 0
     recommended_mode: str = "greedy"
+    advisor: str | None = None
     source: str = "npz"
 
     def __post_init__(self) -> None:
@@ -142,16 +157,21 @@ class PolicyContract:
             raise PolicyContractError(f"state_dim must be >= 0, got {self.state_dim}")
         if self.recommended_mode not in DEPLOY_MODES:
             raise PolicyContractError(f"recommended_mode must be one of {DEPLOY_MODES}, got {self.recommended_mode!r}")
+        if self.advisor is not None and self.advisor not in ADVISORS:
+            raise PolicyContractError(f"advisor must be one of {ADVISORS} or none, got {self.advisor!r}")
 
     def check_against(self, *, layout_version: int, obs_dim: int, action_set: str, n_actions: int | None,
                       n_uav: int, what: str = "policy") -> None:
-        """Raise :class:`PolicyContractError` naming the first difference from what the scenario needs."""
+        """Raise :class:`PolicyContractError` naming the first difference from what the scenario
+        needs; ``obs_dim`` is the observation layout's size (the advice, if any, is added here)."""
         if self.layout_version != layout_version:
             raise PolicyContractError(f"{what} reads observation layout {self.layout_version}, "
                                       f"this version builds layout {layout_version}")
-        if self.obs_dim != obs_dim:
+        advice = advice_size(n_actions) if self.advisor is not None else 0
+        if self.obs_dim != obs_dim + advice:
+            given = f"{obs_dim} + {advice} of {self.advisor}'s advice" if advice else f"{obs_dim}"
             raise PolicyContractError(f"{what} expects observations of {self.obs_dim} values, "
-                                      f"the scenario gives {obs_dim}")
+                                      f"the scenario gives {given}")
         if self.action_set != action_set:
             raise PolicyContractError(f"{what} acts in action set {self.action_set!r}, "
                                       f"the scenario uses {action_set!r}")
@@ -192,6 +212,7 @@ class PolicyContract:
                    n_agents=opt_int("n_agents", get("n_agents", required=False)),
                    state_dim=req_int("state_dim", get("state_dim", required=False, default="0")),
                    recommended_mode=get("recommended_mode", required=False, default="greedy"),
+                   advisor=get("advisor", required=False) or None,
                    source=get("source", required=False, default="onnx"))
 
 

@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
+from policy.advice import AdvisedEnv
 from policy.runtime.spec import NetworkSpec
 from policy.train.phases import PhaseTimes
 from sim.env import SearchEnv
@@ -113,7 +114,8 @@ class BatchedTrainer:
     given, is trained in instead of the scenario's :class:`SearchEnv` (anything with its batched
     interface: ``n_envs``, ``n_uav``, ``obs_dim``, ``action_set``, ``layout``, ``reset``, ``step``,
     ``state.uav_active``; the tests' synthetic tasks); the scenario still gives the discount and
-    the run's identity.
+    the run's identity. A config with an ``advisor`` wraps the env in a
+    :class:`policy.advice.AdvisedEnv` (its observations carry the advisor's actions).
     """
 
     algo = "abstract"
@@ -127,6 +129,8 @@ class BatchedTrainer:
         self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
         self.env = env if env is not None else SearchEnv(scenario, n_envs=config.n_envs, seed=seed,
                                                          ablate_avoidance=config.ablate_avoidance)
+        if getattr(config, "advisor", None) is not None:  # the advisor's actions join the observation
+            self.env = AdvisedEnv(self.env, config.advisor, seed)
         self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,
                                 hidden=tuple(config.hidden), per_agent=per_agent, agent_index=agent_index)
         #: seconds per phase, when the caller injects a clock (policy.train.phases)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from policy.advice import ADVISORS
 from policy.train.budget import Budget
 
 ALGOS = ("ppo", "paper")
@@ -27,7 +28,8 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
-            "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps")
+            "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps",
+            "advisor", "advice_coef")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
 IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
@@ -80,6 +82,7 @@ _RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
     "ent_coef_final": (_non_negative, ">= 0"),
     "anneal_uav_steps": (_positive, ">= 1"),
     "team_reward": (_unit_interval, "in [0, 1]"),
+    "advice_coef": (_non_negative, ">= 0"),
     "epsilon_decay_episodes": (_positive, "> 0"),
     "stop_threshold": (_positive, "> 0"),
     "stop_window": (_positive, ">= 1"),
@@ -115,6 +118,9 @@ class TrainConfig:
     ``imitate_uav_steps`` UAV-steps (:data:`DEFAULT_IMITATE_UAV_STEPS` when only ``imitate`` is
     given), before PPO improves on it; ``imitate_handover_uav_steps``: UAV-steps of a gradual
     hand-over after it (the expert flies a shrinking first part of each episode; None: at once).
+    ``advisor`` (PPO): a scripted baseline whose action for each UAV joins its observation
+    (:mod:`policy.advice`), in training and wherever the policy flies after; ``advice_coef``:
+    the weight of the cross-entropy to the advisor's actions in PPO's loss.
     ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
     otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
@@ -153,6 +159,8 @@ class TrainConfig:
     imitate: str | None = None
     imitate_uav_steps: int | None = None
     imitate_handover_uav_steps: int | None = None
+    advisor: str | None = None
+    advice_coef: float | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -232,6 +240,12 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError("--imitate-handover needs --imitate (the expert to hand over from)")
     if config.imitate is not None and config.ray is not None:
         raise ValueError("--imitate runs in this process: it cannot be combined with --ray")
+    if config.advisor is not None and config.advisor not in ADVISORS:
+        raise ValueError(f"--advisor must be one of {', '.join(ADVISORS)}, got {config.advisor!r}")
+    if config.advice_coef is not None and config.advisor is None:
+        raise ValueError("--advice-coef needs --advisor (the baseline whose actions are the prior)")
+    if config.advisor is not None and config.ray is not None:
+        raise ValueError("--advisor runs in this process: it cannot be combined with --ray")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:
         raise ValueError(f"--memory must be one of {', '.join(MEMORY_CHOICES)}, got {config.memory!r}")
     other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY

@@ -195,7 +195,8 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
               "obs_std": exported.obs_std, "obs_clip": exported.obs_clip,
               "layout_version": env.layout.version, "obs_names": _obs_names(env),
               "action_set": env.action_set, "scenario_name": setup.scenario.name,
-              "scenario_sha256": setup.scenario.sha256, "training": training}
+              "scenario_sha256": setup.scenario.sha256, "training": training,
+              "advisor": getattr(trainer.config, "advisor", None)}
     path = run_dir / "policy.npz"
     save_artifact(path, **common)
     evaluation: dict = {}

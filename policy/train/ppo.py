@@ -63,6 +63,7 @@ from typing import cast
 import numpy as np
 import torch
 
+from policy.advice import AdvisedEnv, check_advisor
 from policy.baselines import get_baseline
 from policy.runtime.normalization import RunningMeanStd
 from policy.train.base import (
@@ -115,6 +116,14 @@ class PPOConfig:
     returns, so PPO starts from the expert's level with a critic that already knows what its
     states are worth; None (the default) starts from random weights. imitate_handover_uav_steps:
     UAV-steps of the gradual hand-over after it (the module docstring; 0: at once).
+
+    advisor: the name of a scripted baseline whose action for each UAV is appended to its
+    observation (:mod:`policy.advice`: the policy learns when to follow the planner and when to
+    leave it); None (the default): the observation alone. advice_coef: with an advisor, the
+    weight of the cross-entropy to the advisor's action added to PPO's loss on every decision (a
+    prior the policy leaves only where its advantages pay for it; without it PPO's noisy first
+    updates undo the imitation: the entropy of the cloned policy rose from 0.9 to 1.8 nats within
+    five iterations on ``evasive``); 0 (the default): none.
     """
 
     n_envs: int = 64
@@ -140,8 +149,14 @@ class PPOConfig:
     imitate: str | None = None
     imitate_uav_steps: int = 0
     imitate_handover_uav_steps: int = 0
+    advisor: str | None = None
+    advice_coef: float = 0.0
 
     def __post_init__(self) -> None:
+        check_advisor(self.advisor)
+        if self.advice_coef < 0 or (self.advice_coef and self.advisor is None):
+            raise ValueError(f"advice_coef must be >= 0 and needs an advisor, got {self.advice_coef} "
+                             f"with advisor={self.advisor!r}")
         if not 0.0 <= self.team_reward <= 1.0:
             raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
         if self.memory not in MEMORIES:
@@ -223,6 +238,10 @@ class PPOTrainer(BatchedTrainer):
             del config["imitate"], config["imitate_uav_steps"]
         if config["imitate_handover_uav_steps"] == 0:  # and runs handed over at once, from before the hand-over
             del config["imitate_handover_uav_steps"]
+        if config["advisor"] is None:  # and runs without advice, from before advice existed
+            del config["advisor"]
+        if config["advice_coef"] == 0.0:
+            del config["advice_coef"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:
@@ -360,11 +379,16 @@ class PPOTrainer(BatchedTrainer):
         if expert is not None:
             buf["expert"] = np.zeros((T, E, U), bool)
             expert_steps = self._expert_steps()
+        advice = self.env.advice if isinstance(self.env, AdvisedEnv) and cfg.advice_coef > 0 else None
+        if advice is not None:
+            buf["advice"] = np.zeros_like(buf["actions"])
         acting = None
         if isinstance(self.policy, PolicyNet) and ActingNet.fits(self.policy, self.critic):
             acting = ActingNet(self.policy, self.critic)
         for t in range(T):
             buf["memory"][t], buf["starts"][t] = self.memory, self.starts
+            if advice is not None:  # the advisor's actions in this step's observation
+                buf["advice"][t] = advice.last_actions
             obs_n = self._normalized(self.obs, update=True)
             actions, logp, values = self._act(to_tensor(obs_n, self.device), acting)
             if expert is not None:  # the expert flies its share; the policy's own state still follows (GRU)
@@ -451,6 +475,8 @@ class PPOTrainer(BatchedTrainer):
                 + ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask & ~expert, count)
         else:
             pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
+        if "advice" in mb:  # the prior toward the advisor's actions, on every decision
+            pg = pg + cfg.advice_coef * imitation_loss(dist.log_prob(mb["advice"]), chunk_mask, count)
         vl = value_loss(values, mb["returns"], chunk_mask, count)
         ent = entropy_bonus(dist.entropy(), chunk_mask, count)
         loss = pg + cfg.vf_coef * vl - ent_coef * ent
@@ -488,6 +514,8 @@ class PPOTrainer(BatchedTrainer):
         keys: tuple[str, ...] = ("obs", "actions", "logp", "advantages", "returns", "mask")
         if "expert" in buf:  # imitation and hand-over: which decisions the expert flew
             keys += ("expert",)
+        if "advice" in buf:  # the advisor's actions, for the advice prior (config.advice_coef)
+            keys += ("advice",)
         if self.recurrent:
             tensors = {k: to_tensor(buf[k], self.device) for k in (*keys, "memory", "starts")}
         else:

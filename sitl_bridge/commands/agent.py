@@ -7,7 +7,7 @@ import logging
 import signal
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from sitl_bridge.agent.config import AGENT_BASELINES, COMM_MODELS, DEFAULT_MAP_DIGEST_STEPS, ON_COMPLETE
 
@@ -186,17 +186,16 @@ def with_policy_mode(config: AgentConfig, policy: object) -> AgentConfig:
 
 
 def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
-    """Load the scenario and policy (:func:`policy.runtime.loading.load_deployable_policy`:
-    checked against the scenario before anything is armed), check the vehicle may be flown,
-    build the link, bus and tracker from ``config`` and fly
+    """Load the scenario and policy (:func:`sitl_bridge.agent.advised_policy.load_agent_policy`:
+    checked against the scenario before anything is armed, its advisor beside it if it has
+    one), check the vehicle may be flown, build the link, bus and tracker from ``config`` and fly
     (:class:`~sitl_bridge.agent.runner.AgentRunner`). ``mode_from_policy``: fly the policy's
     recommended mode instead of ``config.flight.greedy`` (neither --greedy nor --sampled given).
     Returns the process exit code (:mod:`sitl_bridge.agent.exit_codes`): 0 when the mission
     completed or was interrupted, 3 when the vehicle failed, 1 otherwise."""
-    from policy.runtime.loading import load_deployable_policy
     from sim.scenario import load_scenario
     from sitl_bridge.agent import hil
-    from sitl_bridge.agent.baseline_policy import is_agent_baseline, make_agent_baseline
+    from sitl_bridge.agent.advised_policy import load_agent_policy
     from sitl_bridge.agent.decision import safety_config_for
     from sitl_bridge.agent.eventlog import EventLog
     from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED, VEHICLE_FAILED_OUTCOME
@@ -213,12 +212,7 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
     uav = config.uav
     if not uav < scenario.n_uav:
         raise ValueError(f"--uav {uav}: scenario '{scenario.name}' has UAVs 0..{scenario.n_uav - 1}")
-    if is_agent_baseline(config.policy):  # a baseline flown through the decision path (no policy file)
-        if config.policy_meta:
-            raise ValueError(f"--policy-meta applies to .onnx models only, not to --policy {config.policy}")
-        policy: Any = make_agent_baseline(str(config.policy), scenario, uav)
-    else:
-        policy = load_deployable_policy(config.policy or scenario.name, scenario, dict(config.policy_meta))
+    policy = load_agent_policy(config.policy, scenario, uav, dict(config.policy_meta))
     if mode_from_policy:
         config = with_policy_mode(config, policy)
     hil.check_arm_consent(config.link.url, arm=config.hil.arm, dry_run=config.flight.dry_run,

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from policy.train.config import TrainConfig
 
 HELP = "train a search policy on a scenario (PPO, or --algo paper for Algorithm 1)"
-DESCRIPTION = """Train a search policy and write it, with its logs, to a run folder.
+DESCRIPTION = r"""Train a search policy and write it, with its logs, to a run folder.
 
 The run folder gets run.json, metrics.csv (one row per iteration), blocks.csv (averages per
 100 episodes, the paper's Figure 5), checkpoint.pt (replaced atomically; --resume continues
@@ -38,6 +38,8 @@ examples:
   swarmsearch train --scenario large --memory gru --central-critic --out runs/large-gru
   swarmsearch train --scenario evasive --imitate lawnmower --imitate-uav-steps 4000000 \
       --imitate-handover 12000000 --out runs/evasive
+  swarmsearch train --scenario evasive --advisor lawnmower --advice-coef 0.2 --imitate lawnmower \
+      --imitate-uav-steps 3000000 --out runs/evasive-advised
   swarmsearch train --scenario large --ray --ray-workers 2 --out runs/large-ray
   swarmsearch train --scenario large --ray 10.0.0.1:6379 --ray-workers 32 --n-envs 512 --out runs/large-cluster
 
@@ -64,6 +66,7 @@ def _hidden(text: str) -> tuple[int, ...]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of :class:`policy.train.config.TrainConfig`, each under its field name (``dest``);
     an option not given is left out of the namespace, so the defaults live in TrainConfig only."""
+    from policy.advice import ADVISORS
     from policy.train.config import (
         ALGOS,
         DEFAULT_EPISODES,
@@ -120,6 +123,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
           help="ppo: after the imitation, hand over gradually over this many UAV-steps: the expert flies the "
           "first part of each episode and the policy (PPO) the rest, the expert's part shrinking from the "
           "whole episode to nothing (Jump-Start RL); default: at once")
+    hyper("--advisor", choices=ADVISORS, metavar="BASELINE",
+          help="ppo: append this scripted baseline's action for each UAV (" + ", ".join(ADVISORS) + ") to its "
+          "observation, in training and wherever the policy flies after (eval, the agent): the policy learns "
+          "when to follow the planner and when to leave it")
+    hyper("--advice-coef", type=float, metavar="WEIGHT",
+          help="ppo, with --advisor: weight of the cross-entropy to the advisor's action in PPO's loss on every "
+          "decision, a prior the policy leaves only where its advantages pay for it (default 0: none)")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")

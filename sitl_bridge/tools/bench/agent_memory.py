@@ -63,13 +63,14 @@ def measure(policy: str | None, backend: str, scenario_name: str = "paper") -> d
     _stage_memory(stages, "tracker")
     import sitl_bridge.agent.runner
     import sitl_bridge.commands.agent
-    from policy.runtime.loading import load_deployable_policy
+    from policy.runtime.loading import as_deployable
     from sim.observation import observation_layout
     from sim.scenario import load_scenario
+    from sitl_bridge.agent.advised_policy import load_agent_policy
 
     _stage_memory(stages, "agent code")
     scenario = load_scenario(scenario_name)
-    deployable = load_deployable_policy(policy or scenario.name, scenario)
+    deployable = as_deployable(load_agent_policy(policy, scenario, 0), scenario)  # with its advisor, if any
     obs = np.zeros(observation_layout(scenario).dim, np.float32)
     deployable.act(obs, deployable.initial_state(), agent_index=0)
     _stage_memory(stages, "policy")
