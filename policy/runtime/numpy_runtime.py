@@ -146,6 +146,10 @@ class PolicyRuntime:
         obs = np.asarray(obs)
         if obs.shape[-1:] != (self.obs_dim,):
             raise ValueError(f"policy expects observations of {self.obs_dim} values, got shape {obs.shape}")
+        if self.spec.team_size_independent:  # one shared stack, no index: every row alike, any team size
+            lead = obs.shape[:-1]
+            return (normalize(obs.reshape(-1, 1, self.obs_dim), self.artifact.obs_mean, self.artifact.obs_std,
+                              self.artifact.obs_clip).astype(np.float64), np.zeros(1, np.int64), lead)
         if agent_index is None:
             if obs.ndim < 2 or obs.shape[-2] != self.n_agents:
                 raise ValueError(f"policy expects obs of shape (..., {self.n_agents}, {self.obs_dim}), "

@@ -29,7 +29,7 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
             "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps",
-            "advisor", "advice_coef")
+            "advisor", "advice_coef", "agent_index")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
 IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
@@ -39,7 +39,7 @@ MEMORY_CHOICES = ("none", "gru")
 PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
 
 #: field name -> the command-line option, for error messages.
-OPTION_NAMES = {"anneal_uav_steps": "--anneal", "imitate_handover_uav_steps": "--imitate-handover",
+OPTION_NAMES = {"anneal_uav_steps": "--anneal", "agent_index": "--no-agent-index", "imitate_handover_uav_steps": "--imitate-handover",
                 "checkpoint_every_s": "--checkpoint-every", "use_stopping_rule": "--no-stopping-rule"}
 
 
@@ -120,7 +120,8 @@ class TrainConfig:
     hand-over after it (the expert flies a shrinking first part of each episode; None: at once).
     ``advisor`` (PPO): a scripted baseline whose action for each UAV joins its observation
     (:mod:`policy.advice`), in training and wherever the policy flies after; ``advice_coef``:
-    the weight of the cross-entropy to the advisor's actions in PPO's loss.
+    the weight of the cross-entropy to the advisor's actions in PPO's loss. ``agent_index``
+    (PPO, memoryless): False trains a policy without the one-hot agent index (any team size).
     ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
     otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
@@ -161,6 +162,7 @@ class TrainConfig:
     imitate_handover_uav_steps: int | None = None
     advisor: str | None = None
     advice_coef: float | None = None
+    agent_index: bool | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -246,10 +248,13 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError("--advice-coef needs --advisor (the baseline whose actions are the prior)")
     if config.advisor is not None and config.ray is not None:
         raise ValueError("--advisor runs in this process: it cannot be combined with --ray")
+    if config.agent_index is False and config.memory == "gru":
+        raise ValueError("--no-agent-index is for the memoryless policy: --memory gru never reads an agent index")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:
         raise ValueError(f"--memory must be one of {', '.join(MEMORY_CHOICES)}, got {config.memory!r}")
     other = PAPER_ONLY if config.algo == "ppo" else PPO_ONLY
-    given = [name for name in other if getattr(config, name) not in (None, False)]
+    given = [name for name in other if getattr(config, name) not in (None, False)
+             or (name == "agent_index" and config.agent_index is False)]
     if given:
         owner = "paper" if config.algo == "ppo" else "ppo"
         raise ValueError(f"{option_name(given[0])} is an option of --algo {owner}, not --algo {config.algo}")

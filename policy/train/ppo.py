@@ -124,6 +124,10 @@ class PPOConfig:
     prior the policy leaves only where its advantages pay for it; without it PPO's noisy first
     updates undo the imitation: the entropy of the cloned policy rose from 0.9 to 1.8 nats within
     five iterations on ``evasive``); 0 (the default): none.
+
+    agent_index: the memoryless policy reads a one-hot agent index (True, the default: it is
+    then built for the training team size); False: no index, so the artifact flies any team
+    size (the peers enter as the observation's nearest slots; the critic keeps its index).
     """
 
     n_envs: int = 64
@@ -151,6 +155,7 @@ class PPOConfig:
     imitate_handover_uav_steps: int = 0
     advisor: str | None = None
     advice_coef: float = 0.0
+    agent_index: bool = True
 
     def __post_init__(self) -> None:
         check_advisor(self.advisor)
@@ -192,7 +197,7 @@ class PPOTrainer(BatchedTrainer):
     def __init__(self, scenario: Scenario, config: PPOConfig, seed: int,
                  device: torch.device | str = "cpu", env: SearchEnv | None = None) -> None:
         """``env``: train in this env instead of the scenario's (see :class:`BatchedTrainer`)."""
-        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=True, env=env)
+        super().__init__(scenario, config, seed, device, per_agent=False, agent_index=config.agent_index, env=env)
         self.discrete = self.env.action_set.n is not None
         self.recurrent = config.memory != "none"
         if self.recurrent:
@@ -242,6 +247,8 @@ class PPOTrainer(BatchedTrainer):
             del config["advisor"]
         if config["advice_coef"] == 0.0:
             del config["advice_coef"]
+        if config["agent_index"]:
+            del config["agent_index"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:

@@ -130,6 +130,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper("--advice-coef", type=float, metavar="WEIGHT",
           help="ppo, with --advisor: weight of the cross-entropy to the advisor's action in PPO's loss on every "
           "decision, a prior the policy leaves only where its advantages pay for it (default 0: none)")
+    hyper("--no-agent-index", action="store_const", const=False, dest="agent_index",
+          help="ppo, memoryless: no one-hot agent index in the policy's input, so the artifact flies any team "
+          "size (default: the index, tied to the training team size)")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")

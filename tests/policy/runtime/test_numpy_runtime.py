@@ -90,3 +90,18 @@ def test_importing_the_runtime_does_not_import_torch():
     code = ("import sys, policy.runtime.numpy_runtime, policy.runtime.artifact, policy.rollout; "
             "assert 'torch' not in sys.modules, 'torch was imported'")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_a_policy_without_agent_index_flies_any_team_size_row_by_row(tmp_path):
+    spec = NetworkSpec(obs_dim=12, n_agents=8, n_actions=7, hidden=(16,), agent_index=False)
+    net, mean, std, rt = _make(tmp_path, spec)
+    assert rt.contract.n_agents is None  # flies any team size
+    for team in (1, 3, 32):
+        obs = np.random.default_rng(team).normal(size=(4, team, 12)).astype(np.float32)
+        got = rt.probabilities(obs)
+        assert got.shape == (4, team, 7)
+        x = np.clip((obs.astype(np.float64) - mean) / std, -5, 5).astype(np.float32)
+        with torch.no_grad():  # torch's network, row by row as one-UAV teams
+            want = torch.softmax(net.body(torch.from_numpy(x.reshape(-1, 1, 12)), index_inputs=0), -1).numpy()
+        np.testing.assert_allclose(got.reshape(-1, 7), want.reshape(-1, 7), atol=1e-5)
+        np.testing.assert_allclose(rt.probabilities(obs[0, -1], agent_index=0), got[0, -1], atol=1e-12)

@@ -83,3 +83,14 @@ def test_advice_options_are_checked() -> None:
         TrainConfig("paper", Path("o"), advisor="lawnmower", advice_coef=-1.0)
     with pytest.raises(ValueError, match="needs an advisor"):
         PPOConfig(advice_coef=0.5)
+
+
+def test_no_agent_index_trains_a_policy_for_any_team_size(tiny_scenario) -> None:
+    trainer = PPOTrainer(tiny_scenario, PPOConfig(n_envs=4, n_steps=8, hidden=(16,), agent_index=False), seed=0)
+    trainer.iterate()
+    exported = trainer.export()
+    assert exported.spec.team_size_independent and exported.spec.input_dim == exported.spec.obs_dim
+    with pytest.raises(ValueError, match="--no-agent-index is for the memoryless policy"):
+        TrainConfig("paper", Path("o"), memory="gru", agent_index=False)
+    with pytest.raises(ValueError, match="--no-agent-index is an option of --algo ppo"):
+        TrainConfig("paper", Path("o"), algo="paper", agent_index=False)
