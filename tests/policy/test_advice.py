@@ -12,7 +12,7 @@ from policy.advice import ADVICE_PART, AdvisedEnv, advice_features, advice_size,
 from policy.baselines import get_baseline
 from policy.controllers import resolve_controller
 from policy.evaluate import evaluate
-from policy.runtime.artifact import ArtifactError, save_artifact
+from policy.runtime.artifact import ArtifactError
 from policy.runtime.contract import PolicyContract, PolicyContractError, parse_contract_fields
 from policy.runtime.loading import load_deployable_policy
 from sim.actions import action_set_for
