@@ -30,7 +30,7 @@ def test_advice_features_are_a_one_hot_or_a_scaled_velocity():
     velocity = advice_features(np.array([[0.3, -0.15, 0.0]]), None, speed=0.3)
     np.testing.assert_allclose(velocity, [[1.0, -0.5, 0.0]])
     assert advice_size(None) == 3 and advice_size(7) == 7
-    with pytest.raises(ValueError, match="outside 0..4"):
+    with pytest.raises(ValueError, match=r"outside 0\.\.4"):
         advice_features(np.array([5]), 5, speed=0.3)
 
 

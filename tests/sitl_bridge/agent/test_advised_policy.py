@@ -74,11 +74,11 @@ def test_a_loss_replans_the_advisors_lanes(tmp_path) -> None:
 
 def test_a_baseline_name_is_flown_as_the_baseline_and_takes_no_policy_meta() -> None:
     assert isinstance(load_agent_policy("lawnmower", SCENARIO, OWN), LaneSweepPolicy)
-    with pytest.raises(ValueError, match="--policy-meta applies to .onnx models only"):
+    with pytest.raises(ValueError, match=r"--policy-meta applies to \.onnx models only"):
         load_agent_policy("lawnmower", SCENARIO, OWN, {"swarmsearch.obs_dim": "105"})
 
 
 def test_an_advised_policy_for_another_action_set_is_refused_before_flight(tmp_path) -> None:
     path = save_copying_policy(tmp_path / "copy.npz", load_scenario("paper"))  # paper5: 5 actions
-    with pytest.raises((PolicyContractError, ValueError), match="action set|actions|observations"):
+    with pytest.raises((PolicyContractError, ValueError), match=r"action set|actions|observations"):
         load_agent_policy(str(path), SCENARIO, OWN)
