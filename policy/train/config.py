@@ -40,7 +40,8 @@ PAPER_ONLY = ("epsilon_decay_episodes", "stop_threshold", "stop_window")
 
 #: field name -> the command-line option, for error messages.
 OPTION_NAMES = {"anneal_uav_steps": "--anneal", "agent_index": "--no-agent-index",
-                "imitate_handover_uav_steps": "--imitate-handover", "checkpoint_every_s": "--checkpoint-every", "use_stopping_rule": "--no-stopping-rule"}
+                "imitate_handover_uav_steps": "--imitate-handover", "checkpoint_every_s": "--checkpoint-every",
+                "use_stopping_rule": "--no-stopping-rule"}
 
 
 def option_name(field_name: str) -> str:
