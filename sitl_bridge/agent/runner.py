@@ -377,7 +377,7 @@ class AgentRunner:
         log.info("uav %d: policy (%s, %s) starts from its initial state (state_dim %d, zeros)",
                  self.options.uav, contract.source, mode, contract.state_dim)
         self.events.write("policy", self.clock.now(), event="start", source=contract.source, mode=mode,
-                          state_dim=contract.state_dim, state="zeros")
+                          state_dim=contract.state_dim, state="zeros", advisor=contract.advisor)
 
     def _log_comm_start(self) -> None:
         """Say which comm model the peers' team messages go through (``--comm-model``)."""

@@ -96,3 +96,20 @@ def decisions_logged(path: Path) -> int:
         except json.JSONDecodeError:
             continue
     return count
+
+
+def run_paper_swarm(out: Path, *args: str, timeout_s: float = 240) -> tuple[int, dict]:
+    """``swarmsearch swarm --scenario paper --speed 4`` with ``args`` into ``out``: (exit code, report)."""
+    done = subprocess.run(swarm_cli("swarm", "--scenario", "paper", "--speed", "4", "--no-plots", "--out", str(out),
+                                    *args), cwd=REPO, capture_output=True, text=True, timeout=timeout_s, check=False)
+    report_path = out / "report.json"
+    assert report_path.exists(), f"no report (exit {done.returncode}):\n{done.stderr[-3000:]}"
+    return done.returncode, json.loads(report_path.read_text())
+
+
+def agent_summary(out: Path, uav: int) -> dict:
+    """The ``summary`` record of UAV ``uav``'s event log in the swarm run folder ``out``."""
+    from sitl_bridge.agent.eventlog import read_events
+
+    return next(r for r in read_events(out / f"agent{uav}.jsonl") if r["kind"] == "summary")
+

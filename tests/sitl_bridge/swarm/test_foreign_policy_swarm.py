@@ -6,29 +6,13 @@ time limit, not crash."""
 
 from __future__ import annotations
 
-import json
-import subprocess
-from pathlib import Path
-
 import pytest
 
 from sitl_bridge.agent.eventlog import read_events
-from tests.harness.swarm_harness import REPO, swarm_cli
+from tests.harness.swarm_harness import agent_summary, run_paper_swarm
 
 pytest.importorskip("onnxruntime")
 pytestmark = [pytest.mark.network, pytest.mark.timeout(400)]
-
-
-def _swarm(out: Path, *args: str, timeout_s: float = 240) -> tuple[int, dict]:
-    done = subprocess.run(swarm_cli("swarm", "--scenario", "paper", "--speed", "4", "--no-plots", "--out", str(out),
-                                    *args), cwd=REPO, capture_output=True, text=True, timeout=timeout_s, check=False)
-    report_path = out / "report.json"
-    assert report_path.exists(), f"no report (exit {done.returncode}):\n{done.stderr[-3000:]}"
-    return done.returncode, json.loads(report_path.read_text())
-
-
-def _summary(out: Path, uav: int) -> dict:
-    return next(r for r in read_events(out / f"agent{uav}.jsonl") if r["kind"] == "summary")
 
 
 def test_an_exported_onnx_model_flies_the_paper_mission(tmp_path) -> None:
@@ -37,25 +21,25 @@ def test_an_exported_onnx_model_flies_the_paper_mission(tmp_path) -> None:
     from policy.train.onnx_export import export_onnx
 
     model = export_onnx(PolicyRuntime.from_file("paper"), tmp_path / "paper.onnx")
-    rc, report = _swarm(tmp_path / "run", "--policy", str(model))
+    rc, report = run_paper_swarm(tmp_path / "run", "--policy", str(model))
     assert report["agents_failed"] == [] and report["collisions"] == 0, report
     assert sum(report["path_length_m"]) > 10.0, "the UAVs flew the model's setpoints"
     if report.get("holds_real_time"):  # a machine too loaded to hold real time cannot fly the mission
         assert rc == 0 and report["success"] and report["targets_found"] == report["targets_total"] == 3, report
     for uav in range(4):
-        summary = _summary(tmp_path / "run", uav)
+        summary = agent_summary(tmp_path / "run", uav)
         assert summary["policy_refusals"] == 0 and not summary["torch_imported"]
     start = next(r for r in read_events(tmp_path / "run" / "agent0.jsonl") if r["kind"] == "policy")
     assert start["source"] == "onnx" and start["mode"] == "greedy"
 
 
 def test_a_python_policy_that_raises_holds_and_is_counted_never_crashes(tmp_path) -> None:
-    rc, report = _swarm(tmp_path / "run", "--vehicles", "1", "--policy",
+    rc, report = run_paper_swarm(tmp_path / "run", "--vehicles", "1", "--policy",
                         "python:tests.harness.python_policies:make_raising_act")
     assert rc == 1 and not report["success"]
     (agent,) = report["agents"]
     assert agent["exit_code"] == 1 and agent["outcome"] == "time limit", agent
-    summary = _summary(tmp_path / "run", 0)
+    summary = agent_summary(tmp_path / "run", 0)
     assert summary["policy_refusals"] == summary["steps"] > 0
     records = read_events(tmp_path / "run" / "agent0.jsonl")
     refused = [r for r in records if r["kind"] == "policy" and r["event"] == "refused"]
