@@ -44,6 +44,7 @@ zero velocity (hover) when the decision loop has not produced one for ``stall_wa
 from __future__ import annotations
 
 import logging
+import math
 import resource
 import sys
 import threading
@@ -63,7 +64,7 @@ from sitl_bridge.agent.exit_codes import VEHICLE_FAILED_OUTCOME
 from sitl_bridge.agent.obstacles import TrackedObstacles
 from sitl_bridge.agent.radio import TeamIntake
 from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
-from sitl_bridge.agent.swarm_clock import SwarmClock
+from sitl_bridge.agent.swarm_clock import SwarmClock, decision_phase_s
 from sitl_bridge.agent.sweep_policy import TeamAwarePolicy
 from sitl_bridge.agent.team import TeamKnowledge
 from sitl_bridge.agent.team_losses import FAILED_STATUS, TeamLosses
@@ -264,7 +265,14 @@ class AgentRunner:
                 self.stop_event.wait(retry_wall_s)
 
     def _loop(self) -> None:
+        """Decide every ``step_s`` of swarm time at this UAV's phase of the step
+        (:func:`~sitl_bridge.agent.swarm_clock.decision_phase_s`: the swarm's agents take turns
+        instead of waking together). A step that overran is followed at once by the next
+        decision, which stays on the phase grid (no burst of catch-up decisions)."""
         step_s = self.scenario.space.step_s
+        period_wall_s = self.clock.wall_seconds(step_s)
+        if self.stop_event.wait(self.clock.wall_until_phase(decision_phase_s(self.options.uav, step_s), step_s)):
+            return
         next_wall = time.monotonic()
         limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s
         while not self.stop_event.is_set():
@@ -278,11 +286,11 @@ class AgentRunner:
                 self.summary.outcome = "time limit"
                 log.warning("mission time limit of %.0f s reached", limit_s)
                 return
-            next_wall += self.clock.wall_seconds(step_s)
-            delay = next_wall - time.monotonic()
-            if delay < 0:
-                next_wall = time.monotonic()
-            elif self.stop_event.wait(delay):
+            next_wall += period_wall_s
+            late_s = time.monotonic() - next_wall
+            if late_s > 0:  # overran: decide at once, from the last slot of the grid passed
+                next_wall += math.floor(late_s / period_wall_s) * period_wall_s
+            elif self.stop_event.wait(-late_s):
                 return
 
     def _finish(self) -> None:

@@ -13,6 +13,25 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+#: The golden ratio's fractional part, ``(sqrt(5) - 1) / 2``: the spacing of the UAVs' decision
+#: phases (:func:`decision_phase_s`).
+GOLDEN_FRACTION = 0.6180339887498949
+
+
+def decision_phase_s(uav: int, step_s: float) -> float:
+    """Where in each decision step UAV ``uav`` decides: swarm seconds after a multiple of
+    ``step_s`` on the swarm clock, ``frac(uav * GOLDEN_FRACTION) * step_s``.
+
+    Agents that decide at the same instant wake together and queue for the machine's cores:
+    a swarm whose agents took off together decided within a few tens of milliseconds of each
+    other every step (measured: 10 of 16 agents inside 65 ms of a 500 ms step), and the last
+    one of the bunch waited for the others' decisions before its own ran (issue 15). Spread
+    by the golden ratio, the first N UAVs of any team split the step into gaps of at most
+    three sizes (the three-gap theorem), each between 0.45 / N and 1.9 / N of the step (checked
+    for every N up to 128), so an agent needs no count of its team to find its slot.
+    """
+    return (uav * GOLDEN_FRACTION) % 1.0 * step_s
+
 
 class SwarmClock:
     """Seconds on the swarm's clock, advancing ``speed`` times faster than the monotonic clock."""
@@ -44,6 +63,11 @@ class SwarmClock:
         if abs(error) > self.resync_s:
             self._anchor_stamp_s += error
             self.resyncs += 1
+
+    def wall_until_phase(self, phase_s: float, period_s: float) -> float:
+        """Wall seconds from now until the swarm clock next reads ``k * period_s + phase_s``
+        (swarm seconds, any integer k): 0 up to, not including, one period."""
+        return self.wall_seconds((phase_s - self.now()) % period_s)
 
     def wall_seconds(self, swarm_seconds: float) -> float:
         """Wall-clock duration of ``swarm_seconds`` of swarm time."""

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from sitl_bridge.agent.swarm_clock import SwarmClock
+import itertools
+
+import pytest
+
+from sitl_bridge.agent.swarm_clock import SwarmClock, decision_phase_s
 
 
 class _Fake:
@@ -49,3 +53,21 @@ def test_an_offset_clock_is_followed() -> None:
     before = clock.now()
     src.mono_s += 1.0
     assert abs(clock.now() - before - 2.0) < 1e-9
+
+
+def test_wall_until_phase_waits_for_the_next_slot_at_the_clock_speed() -> None:
+    src = _Fake()
+    clock = SwarmClock(speed=2.0, epoch_unix_s=1000.0, unix=src.unix, monotonic=src.monotonic)  # swarm now 1000.0
+    assert clock.wall_until_phase(0.1, 0.5) == pytest.approx(0.05)  # 0.1 swarm s at speed 2
+    src.mono_s += 0.1  # swarm 1000.2: the slot at 1000.1 is past, the next is 1000.6
+    assert clock.wall_until_phase(0.1, 0.5) == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("n_uav", [2, 4, 8, 16, 32, 64])
+def test_decision_phases_of_any_team_spread_over_the_step(n_uav: int) -> None:
+    step_s = 0.5
+    phases = sorted(decision_phase_s(uav, step_s) for uav in range(n_uav))
+    assert all(0.0 <= p < step_s for p in phases)
+    gaps = [b - a for a, b in itertools.pairwise(phases)] + [step_s - phases[-1] + phases[0]]
+    assert min(gaps) >= 0.45 * step_s / n_uav
+    assert max(gaps) <= 1.9 * step_s / n_uav
