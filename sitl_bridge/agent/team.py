@@ -303,20 +303,25 @@ class TeamKnowledge:
         for uav in sorted(self._peers):
             p = self._peers[uav]
             alive = uav not in self._lost
-            stale = (not alive) or (now_s - p.heard_s > self.stale_after_s)
+            stale = self._is_stale(p, now_s)
             if stale and not include_stale:
                 continue
-            ahead_s = float(np.clip(now_s - p.stamp_s, 0.0, self.stale_after_s))
+            ahead_s = min(max(now_s - p.stamp_s, 0.0), self.stale_after_s)  # floats: runs per peer and step
             out.append(PeerState(uav=uav, pos_ned_m=p.pos_ned_m + p.vel_ned_m_s * ahead_s,
                                  vel_ned_m_s=p.vel_ned_m_s.copy(), status=p.status,
                                  mission_complete=p.mission_complete, seq=p.seq, stamp_s=p.stamp_s,
                                  heard_s=p.heard_s, alive=alive, stale=stale))
         return out
 
+    def _is_stale(self, peer: PeerState, now_s: float) -> bool:
+        """Stale (see the module docstring): its liveliness token went away or it was not
+        heard within ``stale_after_s`` of ``now_s``."""
+        return peer.uav in self._lost or now_s - peer.heard_s > self.stale_after_s
+
     def take_heard(self, now_s: float) -> HeardPeers:
         """The live peers' last messages as sent and who was heard since the last call (see
         :class:`HeardPeers`); forgets the latter. A stale peer is left out of both."""
-        live = {p.uav for p in self.peers(now_s)}
+        live = {uav for uav, p in self._peers.items() if not self._is_stale(p, now_s)}
         heard = HeardPeers(pos_ned_m={u: self._peers[u].pos_ned_m.copy() for u in sorted(live)},
                            vel_ned_m_s={u: self._peers[u].vel_ned_m_s.copy() for u in sorted(live)},
                            swept=frozenset(self._merged_since & live))
