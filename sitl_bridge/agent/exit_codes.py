@@ -11,6 +11,9 @@
 
 from __future__ import annotations
 
+#: Exit status of an agent whose mission ended unfinished but in order: its time limit
+#: (``--max-mission-s``, the scenario's episode length), the link lost for good, ...
+EXIT_MISSION_UNFINISHED = 1
 #: Exit status of an agent whose vehicle failed (see the module docstring).
 EXIT_VEHICLE_FAILED = 3
 #: ``AgentSummary.outcome`` when the vehicle failed.

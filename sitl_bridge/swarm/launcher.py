@@ -9,7 +9,11 @@ directly (peer to peer), so the hub carries no agent-to-agent traffic and may go
 
 End of a run: when every agent has exited (each leaves once the team has found every
 target, or at its mission time limit), on ``timeout_s``, on Ctrl-C / SIGTERM, or when the
-server dies. A crashed agent (a non-zero exit the launcher did not ask for, e.g. SIGKILL) is
+server dies. An agent that ends its mission unfinished in order (exit
+:data:`~sitl_bridge.agent.exit_codes.EXIT_MISSION_UNFINISHED` after its log's summary record:
+its time limit, e.g. ``swarmsearch bench swarm``'s ``--max-mission-s``) is no crash and is logged
+as such. A crashed agent (another non-zero exit the launcher did not ask for, e.g. SIGKILL, exit 2
+or an exit 1 with no summary) is
 reported and the others fly on: the swarm is built to lose a member (its liveliness token
 lapses and its peers carry on), and the report then says ``success: false`` with the UAV
 listed in ``agents_failed``. A planned vehicle failure (scenario ``[attrition]``: the server
@@ -35,7 +39,7 @@ from typing import Any
 
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
-from sitl_bridge.agent.exit_codes import EXIT_VEHICLE_FAILED
+from sitl_bridge.agent.exit_codes import EXIT_MISSION_UNFINISHED, EXIT_VEHICLE_FAILED
 from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, policy_meta_args, sitl_argv
@@ -194,6 +198,16 @@ class _StopFlag:
             signal.signal(sig, old)
 
 
+def _summary_outcome(log_path: Path) -> str | None:
+    """The outcome an agent's log ends with (its ``summary`` record), None without one (it
+    crashed: an uncaught exception also exits 1)."""
+    if not log_path.exists():
+        return None
+    records = read_events(log_path)
+    last = records[-1] if records else {}
+    return str(last["outcome"]) if last.get("kind") == "summary" and "outcome" in last else None
+
+
 def _supervise(state: _RunState, watcher: SwarmWatcher, progress: ProgressDisplay, stop: _StopFlag,
                timeout_s: float, n: int) -> None:
     """Watch the children until the run ends (see the module docstring)."""
@@ -212,7 +226,10 @@ def _supervise(state: _RunState, watcher: SwarmWatcher, progress: ProgressDispla
             if uav in reported or code in (None, 0):
                 continue
             reported.add(uav)
-            if code == EXIT_VEHICLE_FAILED:
+            outcome = _summary_outcome(agent.output_path.with_suffix(".jsonl"))
+            if code == EXIT_MISSION_UNFINISHED and outcome is not None:  # e.g. its time limit: in order
+                log.info("agent %d ended its mission unfinished: %s (%s)", uav, outcome, agent.describe_exit())
+            elif code == EXIT_VEHICLE_FAILED:
                 state.vehicle_failed.append(uav)
                 log.warning("agent %d left the swarm: its vehicle failed (MAV_STATE_EMERGENCY); the others search on",
                             uav)
