@@ -639,13 +639,33 @@ def team_row_starts(scenario_data: Mapping[str, Any], n_uav: int, source: str) -
     return [[(i + 0.5) * size_x / n_uav, y, z] for i in range(n_uav)]
 
 
+def team_layout_name(name: str | Path) -> tuple[str, int] | None:
+    """``"swarm32-64uav"`` -> ``("swarm32", 64)``: the name :func:`load_scenario` gives a shipped
+    scenario laid out for another team size, so that the name loads that scenario again (in
+    every process of a swarm: ``--scenario swarm32-64uav``). None for anything else, among
+    them a file or a shipped scenario of that very name."""
+    text = str(name)
+    stem, sep, count = text.rpartition("-")
+    if not sep or not count.endswith("uav") or not count[:-3].isdigit() or Path(text).exists():
+        return None
+    shipped = scenario_names()
+    if text in shipped or stem not in shipped:
+        return None
+    return stem, int(count[:-3])
+
+
 def load_scenario(name_or_path: str | Path, *, n_uav: int | None = None) -> Scenario:
     """Load and validate a scenario by shipped name or path. Raises ScenarioError.
 
     ``n_uav``: fly it with a team of that size instead of its own (:func:`team_row_starts`); the
     scenario is named ``<name>-<n>uav`` and validated again as a whole, so every rule that depends
-    on the team (attrition counts, separation of the starts) is checked for the new size.
+    on the team (attrition counts, separation of the starts) is checked for the new size. That
+    name loads it again (:func:`team_layout_name`): ``load_scenario("large-32uav")`` is
+    ``load_scenario("large", n_uav=32)``.
     """
+    team = team_layout_name(name_or_path) if n_uav is None else None
+    if team is not None:
+        name_or_path, n_uav = team
     text, source = scenario_text(name_or_path)
     try:
         data = tomllib.loads(text)

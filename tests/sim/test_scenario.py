@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sim.scenario import ScenarioError, load_scenario, scenario_names, scenario_text
+from sim.scenario import ScenarioError, load_scenario, scenario_names, scenario_text, team_layout_name
 
 
 def test_shipped_scenarios_are_listed_and_load() -> None:
@@ -123,3 +123,14 @@ def test_team_size_override_keeps_the_row_and_revalidates() -> None:
     assert load_scenario("attrition", n_uav=16).attrition is not None
     with pytest.raises(ScenarioError, match="at least 1 UAV"):
         load_scenario("large", n_uav=0)
+
+
+def test_the_name_of_a_team_layout_loads_it_again() -> None:
+    """Every process of a swarm loads ``--scenario swarm32-64uav`` as swarm32 laid out for 64."""
+    wide = load_scenario("swarm32", n_uav=64)
+    again = load_scenario(wide.name)
+    assert again.name == "swarm32-64uav" and again.uav.count == 64
+    assert again.sha256 == wide.sha256
+    assert team_layout_name("swarm32") is None and team_layout_name("swarm32-uav") is None
+    with pytest.raises(ScenarioError, match="unknown scenario 'nosuch-4uav'"):
+        load_scenario("nosuch-4uav")
