@@ -111,12 +111,32 @@ def _escape(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleEstimate],
     return direction * float(np.linalg.norm(vel))
 
 
+#: Metres of slack in :func:`_peers_within_reach` over the triangle inequality it relies on
+#: (a vectorised norm may round apart from a scalar one by far less).
+_REACH_SLACK_M = 1e-6
+
+
+def _peers_within_reach(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], reach_m: float,
+                        horizon_s: float) -> list[PeerEstimate]:
+    """The peers (in their order) whose predicted position lies within ``reach_m`` plus this
+    step's travel ``|vel| * horizon_s`` of ``pos``: the only ones a rule that looks at the
+    position reached (within ``reach_m`` of it) can act on, whatever ``vel`` of at most this
+    speed it is given (the triangle inequality). One vectorised pass instead of a norm per
+    peer for a team of 32 far-away peers; the rules then run unchanged on the few left."""
+    if len(peers) <= 1:
+        return peers
+    nxt = np.array([p.pos_ned_m for p in peers]) + np.array([p.vel_ned_m_s for p in peers]) * horizon_s
+    reach = reach_m + float(np.linalg.norm(vel)) * horizon_s + _REACH_SLACK_M
+    near = np.linalg.norm(nxt - pos, axis=1) <= reach
+    return [peer for peer, keep in zip(peers, near, strict=True) if keep]
+
+
 def _peer_reflex(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], cfg: SafetyConfig,
                  fired: list[str]) -> np.ndarray:
     if cfg.peer_reflex_m is None or not peers or not vel.any() or "obstacle_reflex" in fired:
         return vel
     reached = pos + vel * cfg.horizon_s
-    for peer in peers:
+    for peer in _peers_within_reach(pos, vel, peers, cfg.peer_reflex_m, cfg.horizon_s):
         peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
         after = np.linalg.norm(reached - peer_next)
         if after <= cfg.peer_reflex_m and after < np.linalg.norm(pos - peer_next):
@@ -127,7 +147,8 @@ def _peer_reflex(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], cf
 
 def _peer_separation(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate],
                      cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
-    for peer in peers:
+    # each change below only takes a component off vel, so its speed never grows in the loop
+    for peer in _peers_within_reach(pos, vel, peers, cfg.separation_m, cfg.horizon_s):
         peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
         if np.linalg.norm(pos + vel * cfg.horizon_s - peer_next) > cfg.separation_m:
             continue
