@@ -261,7 +261,10 @@ class SwarmBus:
                 log.debug("undeclare failed", exc_info=True)
         self._entities.clear()
         self._publishers.clear()
-        session.close()
+        try:
+            session.close()
+        except Exception as exc:  # zenoh.ZError "close operation timed out" on a starved machine: leaving anyway
+            log.warning("the zenoh session did not close cleanly: %s", first_line(exc))
 
     def __enter__(self) -> SwarmBus:
         return self.open()
