@@ -90,6 +90,8 @@ class SwarmConfig:
     #: the live browser page (sitl_bridge.web): None for none, else its TCP port on web_host (0: a free one)
     web_port: int | None = None
     web_host: str = "127.0.0.1"
+    #: how much lower the agents' scheduling priority is than the server's (nice increments; 0: the same)
+    agent_nice: int = 0
     #: the agents' ``--comm-model`` (None: theirs, ``scenario``); their ``--comm-seed`` is ``seed``
     comm_model: str | None = None
 
@@ -331,7 +333,8 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
                                     out / "sitl.out")
             agents = [children.start(f"agent{i}", _agent_argv(config, i, policy_path, base_port + i, swarm_id,
-                                                              epoch, hub, out), out / f"agent{i}.out")
+                                                              epoch, hub, out), out / f"agent{i}.out",
+                                     nice=config.agent_nice)
                       for i in range(n)]
             state = _RunState(children, server, agents)
             with ProcessSampler(lambda: {c.name: c.pid for c in children.children if c.poll() is None}) as sampler:

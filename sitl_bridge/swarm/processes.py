@@ -72,6 +72,25 @@ def python_module_argv(args: Sequence[str], verbose: int = 1) -> list[str]:
     return [sys.executable, "-m", "sitl_bridge", *flags, *args]
 
 
+def _lower_priority(pid: int, nice: int, name: str) -> None:
+    """Lower process ``pid``'s scheduling priority by ``nice`` (see :meth:`ProcessGroupSet.start`).
+
+    Each child starts its own session, and Linux with ``sched_autogroup_enabled`` schedules
+    each session as one group with a fair share of the CPU whatever its threads' nice values:
+    a process's nice only ranks it within its own session. So the session's group is niced
+    too (``/proc/<pid>/autogroup``, raising a nice needs no privilege), and the process's
+    main thread, for kernels without autogroups; its threads, all started later, inherit it."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, pid, os.getpriority(os.PRIO_PROCESS, 0) + nice)
+        autogroup = Path(f"/proc/{pid}/autogroup")
+        if autogroup.exists():
+            own = Path("/proc/self/autogroup").read_text().split()
+            base = int(own[-1]) if own and own[-1].lstrip("-").isdigit() else 0
+            autogroup.write_text(str(min(base + nice, 19)))
+    except OSError as exc:  # the child may already be gone; its exit is reported as any other
+        log.debug("could not lower the priority of %s: %s", name, exc)
+
+
 class ProcessGroupSet:
     """The children of one run (see the module docstring). A context manager: leaving it
     stops whatever still runs."""
@@ -79,8 +98,12 @@ class ProcessGroupSet:
     def __init__(self) -> None:
         self.children: list[Child] = []
 
-    def start(self, name: str, argv: Sequence[str], output_path: Path, env: dict[str, str] | None = None) -> Child:
-        """Start ``argv`` with stdout and stderr going to ``output_path``."""
+    def start(self, name: str, argv: Sequence[str], output_path: Path, env: dict[str, str] | None = None,
+              nice: int = 0) -> Child:
+        """Start ``argv`` with stdout and stderr going to ``output_path``; ``nice`` > 0 lowers
+        its scheduling priority by that much (Linux nice increments; set on its main thread
+        the moment it starts, before its interpreter has started any thread, so every thread it
+        starts inherits it; where that is refused it runs at the launcher's priority)."""
         output_path.parent.mkdir(parents=True, exist_ok=True)
         out = open(output_path, "wb")  # noqa: SIM115 - closed in Child.close_output
         try:
@@ -89,6 +112,8 @@ class ProcessGroupSet:
         except BaseException:
             out.close()
             raise
+        if nice > 0:
+            _lower_priority(process.pid, nice, name)
         child = Child(name, list(argv), process, output_path, time.monotonic(), out)
         self.children.append(child)
         log.info("started %s (pid %d): %s", name, process.pid, " ".join(argv))

@@ -64,6 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="policy name or path, or lawnmower (default lawnmower: any team size)")
     parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
                         help="the agents' MAVLink client (default mavsdk)")
+    parser.add_argument("--agent-nice", type=int, default=0, metavar="N",
+                        help="run the agents N nice steps below the server (0-19; default 0: the same priority)")
     parser.add_argument("--out", type=Path, default=None, help="keep each run's files here (default: a temp dir)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -87,7 +89,7 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     wall0 = time.monotonic()
     report = run_swarm(SwarmConfig(
         scenario=args.scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
-        plots=False, progress_tty=False, agent_verbose=1,
+        plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice,
         timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
         agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
     rt = report["real_time"]
@@ -99,6 +101,8 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     sizes = parse_sizes(args.uavs)
+    if not 0 <= args.agent_nice <= 19:
+        raise ValueError(f"--agent-nice {args.agent_nice}: give a nice increment from 0 to 19")
     preflight(args.scenario, sizes)
     runs: list[dict[str, Any]] = []
     # run_swarm prints its one-line banner on stdout: keep stdout for the result alone

@@ -30,6 +30,18 @@ def test_bench_swarm_refuses_a_size_beyond_the_scenario_before_the_first_run(tmp
     assert not (tmp_path / "b").exists()  # not even the 4-UAV run started
 
 
+def test_bench_swarm_refuses_a_nice_increment_outside_0_to_19(tmp_path: Path) -> None:
+    out = _cli("bench", "swarm", "--uavs", "4", "--agent-nice", "25", "--out", str(tmp_path / "b"))
+    assert out.returncode == 2 and "--agent-nice 25: give a nice increment from 0 to 19" in out.stderr
+    assert not (tmp_path / "b").exists()
+
+
+def test_a_team_layout_name_gives_bench_swarm_the_starts_it_lacks(tmp_path: Path) -> None:
+    """``swarm32-64uav`` has 64 starts, so 64 UAVs pass the check ``swarm32`` refuses."""
+    out = _cli("bench", "swarm", "--scenario", "swarm32-64uav", "--uavs", "65", "--out", str(tmp_path / "b"))
+    assert out.returncode == 2 and "--uavs 65: scenario 'swarm32-64uav' has 64 UAV starts" in out.stderr
+
+
 def test_swarm_refuses_more_vehicles_than_starts(tmp_path: Path) -> None:
     out = _cli("swarm", "--scenario", "paper", "--vehicles", "5", "--out", str(tmp_path / "s"))
     assert out.returncode == 2 and "--vehicles 5: scenario 'paper' has 4 UAV starts" in out.stderr
