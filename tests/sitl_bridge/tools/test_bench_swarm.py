@@ -32,6 +32,8 @@ def _bench(sizes: str, seconds: float, out: Path, timeout_s: float) -> dict:
                            str(seconds), "--json", "--out", str(out)], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout_s, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    # every agent ends at its --max-mission-s (exit 1 after its summary): an end in order, no crash
+    assert "ended abnormally" not in proc.stderr, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
