@@ -12,7 +12,11 @@ the swarm clock) and largest gap between two messages of a peer, and ``holds_rea
 scenario's starts and the open-files limit before the first run starts.
 
 The default scenario is ``swarm32`` (32 starts) flown with ``--policy lawnmower`` (the
-baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet).
+baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet); a
+size N of 4 flies the first 4 of its starts. More UAVs than a scenario has starts: its team
+layout's name, ``--scenario swarm32-64uav`` (:func:`sim.scenario.team_layout_name`).
+``--agent-nice N`` runs the agents N nice steps below the server (their sessions' scheduling
+groups too: :meth:`sitl_bridge.swarm.processes.ProcessGroupSet.start`).
 The machine's load during the run is reported (``os.getloadavg`` before and after each size):
 on a shared machine, figures are upper bounds of the swarm's own cost.
 """
@@ -38,7 +42,9 @@ and report whether it held: every agent's decision p99 <= 20 ms and every vehicl
 examples:
   swarmsearch bench swarm --uavs 4,8 --seconds 20 --json
   swarmsearch bench swarm --uavs 4,8,16,32 --seconds 60 --json
-  swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60"""
+  swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60
+  swarmsearch bench swarm --scenario swarm32-64uav --uavs 64 --seconds 30   # swarm32 laid out for 64
+  swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents"""
 
 log = logging.getLogger(__name__)
 #: Wall seconds allowed per UAV for start-up on top of the launcher's allowance (imports on few cores).
