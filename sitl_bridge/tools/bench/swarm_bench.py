@@ -12,7 +12,11 @@ the swarm clock) and largest gap between two messages of a peer, and ``holds_rea
 scenario's starts and the open-files limit before the first run starts.
 
 The default scenario is ``swarm32`` (32 starts) flown with ``--policy lawnmower`` (the
-baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet).
+baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet); a
+size N of 4 flies the first 4 of its starts. More UAVs than a scenario has starts: its team
+layout's name, ``--scenario swarm32-64uav`` (:func:`sim.scenario.team_layout_name`).
+``--agent-nice N`` runs the agents N nice steps below the server (their sessions' scheduling
+groups too: :meth:`sitl_bridge.swarm.processes.ProcessGroupSet.start`).
 The machine's load during the run is reported (``os.getloadavg`` before and after each size):
 on a shared machine, figures are upper bounds of the swarm's own cost.
 """
@@ -38,7 +42,9 @@ and report whether it held: every agent's decision p99 <= 20 ms and every vehicl
 examples:
   swarmsearch bench swarm --uavs 4,8 --seconds 20 --json
   swarmsearch bench swarm --uavs 4,8,16,32 --seconds 60 --json
-  swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60"""
+  swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60
+  swarmsearch bench swarm --scenario swarm32-64uav --uavs 64 --seconds 30   # swarm32 laid out for 64
+  swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents"""
 
 log = logging.getLogger(__name__)
 #: Wall seconds allowed per UAV for start-up on top of the launcher's allowance (imports on few cores).
@@ -64,6 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="policy name or path, or lawnmower (default lawnmower: any team size)")
     parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
                         help="the agents' MAVLink client (default mavsdk)")
+    parser.add_argument("--agent-nice", type=int, default=0, metavar="N",
+                        help="run the agents N nice steps below the server (0-19; default 0: the same priority)")
     parser.add_argument("--out", type=Path, default=None, help="keep each run's files here (default: a temp dir)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -87,7 +95,7 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     wall0 = time.monotonic()
     report = run_swarm(SwarmConfig(
         scenario=args.scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
-        plots=False, progress_tty=False, agent_verbose=1,
+        plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice,
         timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
         agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
     rt = report["real_time"]
@@ -99,6 +107,8 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     sizes = parse_sizes(args.uavs)
+    if not 0 <= args.agent_nice <= 19:
+        raise ValueError(f"--agent-nice {args.agent_nice}: give a nice increment from 0 to 19")
     preflight(args.scenario, sizes)
     runs: list[dict[str, Any]] = []
     # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
