@@ -1,4 +1,5 @@
-"""Baseline controllers (no torch): ``random``, ``lawnmower``, ``greedy-frontier`` and ``bayes-search``.
+"""Baseline controllers (no torch): ``random``, ``lawnmower``, ``greedy-frontier``, ``bayes-search``
+and ``noisy-lawnmower``.
 
 >>> controller = get_baseline("lawnmower", scenario, seed=0)
 >>> controller.reset(env); actions = controller.act(env, obs)   # (E, U) for env.step

@@ -8,6 +8,7 @@ from policy.baselines.base import Controller
 from policy.baselines.bayes_search import BayesSearch
 from policy.baselines.greedy_frontier import GreedyFrontier
 from policy.baselines.lawnmower import Lawnmower
+from policy.baselines.noisy_lawnmower import NoisyLawnmower
 from policy.baselines.random_baseline import RandomController
 from sim.scenario import Scenario
 
@@ -16,6 +17,7 @@ _FACTORIES: dict[str, Callable[[Scenario, int], Controller]] = {
     "lawnmower": lambda scenario, seed: Lawnmower(),
     "greedy-frontier": lambda scenario, seed: GreedyFrontier(),
     "bayes-search": lambda scenario, seed: BayesSearch(),
+    "noisy-lawnmower": lambda scenario, seed: NoisyLawnmower(seed),
 }
 
 #: Names accepted by :func:`get_baseline`, in the order tables list them.
@@ -23,8 +25,9 @@ BASELINE_NAMES: tuple[str, ...] = tuple(_FACTORIES)
 
 
 def get_baseline(name: str, scenario: Scenario, seed: int = 0) -> Controller:
-    """A fresh baseline controller. ``seed`` feeds the random baseline's Generator (the others
-    are deterministic). Raises ValueError naming the known baselines for an unknown name."""
+    """A fresh baseline controller. ``seed`` feeds the Generator of ``random`` and
+    ``noisy-lawnmower`` (the others are deterministic). Raises ValueError naming the known
+    baselines for an unknown name."""
     try:
         factory = _FACTORIES[name]
     except KeyError:

@@ -26,7 +26,7 @@ def _summary(scenario, name: str, episodes: int, seed: int = 0, n_envs: int = 50
 
 def test_registry_names_and_unknown_name() -> None:
     scenario = load_scenario("paper")
-    assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier", "bayes-search")
+    assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier", "bayes-search", "noisy-lawnmower")
     for name in BASELINE_NAMES:
         assert isinstance(get_baseline(name, scenario, 0), Controller)
     with pytest.raises(ValueError, match=r"unknown baseline 'zigzag'.*lawnmower"):
@@ -218,3 +218,21 @@ def test_lawnmower_watchdog_escapes_the_cross_track_trap() -> None:
     stuck, env = _run_one(scenario, Lawnmower(stall_steps=10**6), steps)
     assert found and not stuck
     assert env.state.uav_pos[0, 0, 1] < 1.5
+
+
+def test_the_noisy_lawnmower_deviates_at_its_rate_and_repeats() -> None:
+    scenario = load_scenario("paper-random")
+    env = SearchEnv(scenario, n_envs=32, seed=4)
+    obs = env.reset()
+    noisy, sweep = get_baseline("noisy-lawnmower", scenario, 7), get_baseline("lawnmower", scenario)
+    noisy.reset(env)
+    sweep.reset(env)
+    differ = []
+    for _ in range(40):  # both follow the same worlds: the sweep's plan is the noisy one's plan
+        planned, flown = sweep.act(env, obs), noisy.act(env, obs)
+        differ.append((planned != flown)[env.state.uav_active].mean())
+        obs = env.step(planned)[0]
+    assert 0.005 < float(np.mean(differ)) < 0.04  # 2 % of the draws, 6 of 7 of them another action
+    twice = [_summary(scenario, "noisy-lawnmower", 20, seed=3, n_envs=20) for _ in range(2)]
+    assert twice[0] == twice[1]
+    assert twice[0]["success_rate"] >= 0.8

@@ -15,7 +15,7 @@ from sim.scenario import load_scenario
 REQUIRED = ("paper", "paper-random")
 # The mode each policy's figures are reported in (policy/artifacts/README.md): memoryless
 # policies on random layouts find every target more often when they sample.
-MODES = {"paper": "greedy", "paper-random": "sampled", "large": "greedy", "evasive": "sampled"}
+MODES = {"paper": "greedy", "paper-random": "sampled", "large": "greedy"}
 
 
 def test_required_policies_are_shipped():
@@ -40,9 +40,9 @@ def test_shipped_policy_loads_strictly_and_acts(name):
 
 @pytest.mark.parametrize("name", [n for n in shipped_policy_names() if n not in REQUIRED])
 def test_every_other_shipped_policy_loads_strictly_and_searches(name):
-    """Policies shipped beyond the required ones (``large``, ``evasive``) load against their
-    scenario and find most targets on a few seeded episodes (a loose bar, since ``evasive`` is
-    won one time in five by anything so far: their figures are in the artifacts README)."""
+    """Policies shipped beyond the required ones (``large``) load against their scenario and
+    find most targets on a few seeded episodes (a loose bar: their figures are in the artifacts
+    README, and a dynamic world may be won rarely by any searcher)."""
     scenario = load_scenario(name)
     load_artifact(resolve_policy_path(name), scenario=scenario, strict_scenario=True,
                   action_set=action_set_for(scenario.uav.action_set))
