@@ -101,6 +101,16 @@ class Advice:
         return advised(obs, actions, env.action_set.n, env.scenario.uav.speed)
 
 
+def advice_for(advisor: str | None, env: Any, seed: int = 0) -> Advice | None:
+    """The advisor ``advisor`` (a policy contract's; None: no advice, None returned) reset on
+    ``env``, for a controller that flies an advised policy there."""
+    if advisor is None:
+        return None
+    advice = Advice(advisor, env.scenario, seed)
+    advice.reset(env)
+    return advice
+
+
 class AdvisedEnv:
     """A batched env whose observations carry an advisor's actions (module docstring).
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.advice import Advice
-from policy.policy_controller import advice_for
+from policy.advice import Advice, advice_for
 from policy.runtime.contract import DeployablePolicy
 from sim.env import SearchEnv
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.advice import Advice
+from policy.advice import Advice, advice_for
 from policy.runtime.numpy_runtime import PolicyRuntime
 from sim.env import SearchEnv
 from sim.scenario import Scenario
@@ -79,11 +79,3 @@ class RuntimeController:
         actions, self._state = self.runtime.step(obs, state, greedy=self.greedy, rng=self._rng)
         return actions
 
-
-def advice_for(advisor: str | None, env: SearchEnv, seed: int) -> Advice | None:
-    """The advisor ``advisor`` (a policy contract's, None: no advice) reset on ``env``."""
-    if advisor is None:
-        return None
-    advice = Advice(advisor, env.scenario, seed)
-    advice.reset(env)
-    return advice
