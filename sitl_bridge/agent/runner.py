@@ -273,7 +273,7 @@ class AgentRunner:
         period_wall_s = self.clock.wall_seconds(step_s)
         if self.stop_event.wait(self.clock.wall_until_phase(decision_phase_s(self.options.uav, step_s), step_s)):
             return
-        next_wall = time.monotonic()
+        next_wall = self.clock.monotonic_s()
         limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s
         while not self.stop_event.is_set():
             try:
@@ -287,7 +287,7 @@ class AgentRunner:
                 log.warning("mission time limit of %.0f s reached", limit_s)
                 return
             next_wall += period_wall_s
-            late_s = time.monotonic() - next_wall
+            late_s = self.clock.monotonic_s() - next_wall
             if late_s > 0:  # overran: decide at once, from the last slot of the grid passed
                 next_wall += math.floor(late_s / period_wall_s) * period_wall_s
             elif self.stop_event.wait(-late_s):

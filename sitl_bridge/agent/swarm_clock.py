@@ -64,6 +64,11 @@ class SwarmClock:
             self._anchor_stamp_s += error
             self.resyncs += 1
 
+    def monotonic_s(self) -> float:
+        """The wall-clock source this clock advances from (monotonic seconds): what the agent's
+        decision loop paces itself by, so a test can drive the loop and the clock together."""
+        return self._monotonic()
+
     def wall_until_phase(self, phase_s: float, period_s: float) -> float:
         """Wall seconds from now until the swarm clock next reads ``k * period_s + phase_s``
         (swarm seconds, any integer k): 0 up to, not including, one period."""
