@@ -26,17 +26,23 @@ NO_FAILURE = -1
 
 def draw_failure_steps(scenario: Scenario, n_worlds: int, rng: np.random.Generator) -> np.ndarray:
     """The failure plan of ``n_worlds`` new episodes: (n_worlds, U) int32 steps, -1 for UAVs that
-    do not fail. Random draws (none without ``[attrition]`` or with ``n_failures = 0``): (n, U)
-    float64 uniforms whose k smallest pick the failing UAVs, then (n, k) int64 steps in the window."""
+    do not fail. Random draws (none without ``[attrition]`` or with at most 0 failures): with
+    ``n_failures_max``, first (n,) int64 failure counts in [n_failures, n_failures_max]; then
+    (n, U) float64 uniforms whose k smallest pick the failing UAVs (k the most that fail), then
+    (n, k) int64 steps in the window, of which each world keeps its count's first."""
     plan = np.full((n_worlds, scenario.n_uav), NO_FAILURE, np.int32)
     attrition = scenario.attrition
-    if attrition is None or attrition.n_failures == 0 or n_worlds == 0:
+    if attrition is None or attrition.max_failures == 0 or n_worlds == 0:
         return plan
-    k = attrition.n_failures
+    k = attrition.max_failures
+    counts = None if attrition.n_failures_max is None else rng.integers(
+        attrition.n_failures, attrition.n_failures_max + 1, size=n_worlds)
     who = np.argsort(rng.random((n_worlds, scenario.n_uav)), axis=1, kind="stable")[:, :k]
     first, last = attrition.window_steps(scenario.episode.time_limit_steps)
-    when = rng.integers(first, last + 1, size=(n_worlds, k))
-    np.put_along_axis(plan, who, when.astype(np.int32), axis=1)
+    when = rng.integers(first, last + 1, size=(n_worlds, k)).astype(np.int32)
+    if counts is not None:  # the worlds failing fewer than k keep the first of their picks
+        when[np.arange(k)[None, :] >= counts[:, None]] = NO_FAILURE
+    np.put_along_axis(plan, who, when, axis=1)
     return plan
 
 

@@ -214,11 +214,21 @@ class Attrition:
     Each episode ``n_failures`` distinct UAVs, drawn at random (seeded), fail each at a step
     drawn uniformly from the integers in ``window_frac`` (fractions of T, ``time_limit_steps``,
     both ends included after rounding inward). A failed UAV lands in place: it never moves
-    again and counts neither as a collision nor as a searcher.
+    again and counts neither as a collision nor as a searcher. With ``n_failures_max`` each
+    episode first draws how many fail, uniformly from ``n_failures`` to ``n_failures_max``
+    (both included); with ``window_frac = [0, 0]`` they fail before the first step, so the
+    episodes' teams have every size from ``U - n_failures_max`` to ``U - n_failures``
+    (training one policy for several team sizes, ``sim/scenarios/large-teams.toml``).
     """
 
     n_failures: int = 2
     window_frac: tuple[float, float] = (0.2, 0.6)
+    n_failures_max: int | None = dataclasses.field(default=None, repr=False)
+
+    @property
+    def max_failures(self) -> int:
+        """The most UAVs that fail in one episode."""
+        return self.n_failures if self.n_failures_max is None else self.n_failures_max
 
     def window_steps(self, time_limit_steps: int) -> tuple[int, int]:
         """The first and last step (both included) at which a failure may happen."""
@@ -507,11 +517,16 @@ def _parse_attrition(r: TableReader, n_uav: int, time_limit_steps: int) -> Attri
     n_failures = r.integer("n_failures", 2, lo=0)
     if n_failures >= n_uav:
         raise r.fail("n_failures", f"must be below the team size ({n_uav}): someone must search, got {n_failures}")
+    n_failures_max = r.integer("n_failures_max", lo=0) if r.has("n_failures_max") else None
+    if n_failures_max is not None and not n_failures <= n_failures_max < n_uav:
+        raise r.fail("n_failures_max", f"must be from n_failures ({n_failures}) to below the team size ({n_uav}), "
+                                       f"got {n_failures_max}")
     window = r.vector("window_frac", 2, (0.2, 0.6))
     if not 0.0 <= window[0] <= window[1] <= 1.0:
         raise r.fail("window_frac", f"must be 0 <= start <= end <= 1 (fractions of T = {time_limit_steps} steps, "
                                     f"the failures happen inside [0, T]), got {list(window)}")
-    attrition = Attrition(n_failures=n_failures, window_frac=window)  # type: ignore[arg-type]
+    attrition = Attrition(n_failures=n_failures, window_frac=window,  # type: ignore[arg-type]
+                          n_failures_max=n_failures_max)
     first, last = attrition.window_steps(time_limit_steps)
     if first > last:
         raise r.fail("window_frac", f"holds no whole step of T = {time_limit_steps}: widen it")
@@ -595,6 +610,7 @@ def _extension_fields(value: Any, path: str) -> list[str]:
                     f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING)
                 if item != default:
                     found.append(f"{path}.{f.name}={item!r}")
+                    found += _extension_fields(item, f"{path}.{f.name}")  # its own later fields
             else:
                 found += _extension_fields(item, f"{path}.{f.name}")
     return found

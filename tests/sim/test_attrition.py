@@ -11,7 +11,7 @@ import pytest
 
 from sim.attrition import NO_FAILURE, draw_failure_steps
 from sim.env import SearchEnv
-from sim.scenario import ScenarioError, load_scenario, scenario_text
+from sim.scenario import Scenario, ScenarioError, load_scenario, scenario_text
 from tests.conftest import scenario_with
 
 
@@ -32,6 +32,46 @@ def test_each_world_plans_k_failures_inside_the_window_and_the_plan_is_seeded() 
     assert not np.array_equal(plan, plans[2].state.uav_failure_step)
     share = (plan != NO_FAILURE).mean(axis=0)  # each UAV fails in k / U = 25 % of the worlds
     assert np.all(np.abs(share - 0.25) < 0.08)
+
+
+def test_a_failure_range_draws_every_count_equally_and_keeps_the_fixed_count_stream() -> None:
+    """``n_failures_max``: each world draws its count in [n_failures, n_failures_max]; without it
+    the draws (and so every shipped attrition episode) are as before."""
+    scenario = scenario_with("large", attrition={"n_failures": 1, "n_failures_max": 5, "window_frac": [0.0, 0.1]})
+    plan = draw_failure_steps(scenario, 3000, np.random.default_rng(3))
+    counts = (plan != NO_FAILURE).sum(axis=1)
+    assert counts.min() == 1 and counts.max() == 5
+    assert np.all(np.abs(np.bincount(counts, minlength=6)[1:] / 3000 - 0.2) < 0.03)
+    planned = plan[plan != NO_FAILURE]
+    assert planned.min() == 0 and planned.max() == 50
+    assert np.array_equal(plan, draw_failure_steps(scenario, 3000, np.random.default_rng(3)))
+    fixed = scenario_with("large", attrition={"n_failures": 2, "window_frac": [0.2, 0.6]})
+    assert np.array_equal(draw_failure_steps(fixed, 50, np.random.default_rng(4)),
+                          _fixed_count_reference(fixed, 50, np.random.default_rng(4)))
+    ranged = scenario_with("large", attrition={"n_failures": 2, "n_failures_max": 2, "window_frac": [0.2, 0.6]})
+    assert ranged.sha256 != fixed.sha256  # the key is part of what the scenario means
+
+
+def _fixed_count_reference(scenario: Scenario, n_worlds: int, rng: np.random.Generator) -> np.ndarray:
+    """The draw as it was before ``n_failures_max`` existed (issue 12)."""
+    plan = np.full((n_worlds, scenario.n_uav), NO_FAILURE, np.int32)
+    k = scenario.attrition.n_failures
+    who = np.argsort(rng.random((n_worlds, scenario.n_uav)), axis=1, kind="stable")[:, :k]
+    first, last = scenario.attrition.window_steps(scenario.episode.time_limit_steps)
+    np.put_along_axis(plan, who, rng.integers(first, last + 1, size=(n_worlds, k)).astype(np.int32), axis=1)
+    return plan
+
+
+def test_large_teams_flies_every_team_size_from_4_to_16_from_the_first_step() -> None:
+    scenario, large = load_scenario("large-teams"), load_scenario("large")
+    assert scenario.space == large.space and scenario.random_layout == large.random_layout
+    assert scenario.uav.starts == load_scenario("large-16uav").uav.starts
+    env = SearchEnv(scenario, n_envs=600, seed=0, backend="numpy")
+    env.reset()
+    _, _, _, _, info = env.step(np.full((600, 16), 6))  # hover
+    sizes = info["active"].sum(axis=1)
+    assert sizes.min() == 4 and sizes.max() == 16 and len(np.unique(sizes)) == 13
+    assert np.array_equal(info["failed"].sum(axis=1), 16 - sizes)  # the absent failed before flying
 
 
 def test_no_attrition_draws_nothing() -> None:
@@ -134,6 +174,9 @@ K, WINDOW = "n_failures = 2", "window_frac = [0.2, 0.6]"
     (WINDOW, "window_frac = [0.2]", "attrition.window_frac"),
     (WINDOW, "window_frac = [0.2011, 0.2019]", "attrition.window_frac"),  # no whole step of T = 500
     (WINDOW, WINDOW + "\nwhen = 3", "attrition.when"),
+    (K, K + "\nn_failures_max = 1", "attrition.n_failures_max"),  # below n_failures
+    (K, K + "\nn_failures_max = 8", "attrition.n_failures_max"),  # nobody left to search
+    (K, K + "\nn_failures_max = 2.5", "attrition.n_failures_max"),
 ])
 def test_bad_attrition_values_name_the_file_and_key(tmp_path: Path, old: str, new: str, key: str) -> None:
     path = _modified(tmp_path, old, new)

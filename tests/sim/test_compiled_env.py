@@ -102,7 +102,7 @@ def test_paper_successes_equal_the_reference() -> None:
     assert ends["success"] >= 3
 
 
-@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets", "evasive", "attrition"])
+@pytest.mark.parametrize("name", ["paper-random", "large", "moving-targets", "evasive", "attrition", "large-teams"])
 def test_random_layouts_and_walkers_equal_the_reference(name: str) -> None:
     ends = _lockstep(load_scenario(name), 3, 1300)
     assert sum(ends.values()) >= 2

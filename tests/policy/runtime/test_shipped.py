@@ -22,6 +22,12 @@ def test_required_policies_are_shipped():
     assert set(REQUIRED) <= set(shipped_policy_names())
 
 
+@pytest.mark.parametrize("name", sorted(MODES))
+def test_each_shipped_policy_recommends_the_mode_of_its_figures(name):
+    """What ``eval``, ``agent`` and ``swarm`` fly by default is the mode the README reports."""
+    assert load_artifact(resolve_policy_path(name)).recommended_mode == MODES[name]
+
+
 @pytest.mark.parametrize("name", REQUIRED)
 def test_shipped_policy_loads_strictly_and_acts(name):
     scenario = load_scenario(name)
