@@ -19,6 +19,11 @@ layout's name, ``--scenario swarm32-64uav`` (:func:`sim.scenario.team_layout_nam
 groups too: :meth:`sitl_bridge.swarm.processes.ProcessGroupSet.start`).
 The machine's load during the run is reported (``os.getloadavg`` before and after each size):
 on a shared machine, figures are upper bounds of the swarm's own cost.
+
+With ``--out DIR`` the result so far is written to ``DIR/bench_swarm.json`` after every size.
+Ctrl-C (or SIGTERM) stops the swarm flying now, in order, and the bench with it: the sizes not
+flown yet are not started, the result says ``"interrupted": true`` with the sizes done (the
+interrupted one among them, its ``stop_reason`` saying so), and the exit status is 130.
 """
 
 from __future__ import annotations
@@ -44,11 +49,19 @@ examples:
   swarmsearch bench swarm --uavs 4,8,16,32 --seconds 60 --json
   swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60
   swarmsearch bench swarm --scenario swarm32-64uav --uavs 64 --seconds 30   # swarm32 laid out for 64
-  swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents"""
+  swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents
+  swarmsearch bench swarm --uavs 4,8,16,32 --out runs/bench-swarm   # runs/bench-swarm/bench_swarm.json
+
+With --out, DIR/bench_swarm.json holds the result so far after every size, and each size's run
+(report.json, agent logs, tlogs) is kept in DIR/uavsN. Ctrl-C stops the size flying now and the
+whole bench: the sizes done are reported with "interrupted": true, exit status 130."""
 
 log = logging.getLogger(__name__)
 #: Wall seconds allowed per UAV for start-up on top of the launcher's allowance (imports on few cores).
 STARTUP_S_PER_UAV = 4.0
+#: Exit status of a bench stopped by Ctrl-C or SIGTERM (the shell's 128 + SIGINT).
+EXIT_INTERRUPTED = 130
+RESULT_FILE = "bench_swarm.json"
 
 
 def parse_sizes(text: str) -> list[int]:
@@ -72,7 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the agents' MAVLink client (default mavsdk)")
     parser.add_argument("--agent-nice", type=int, default=0, metavar="N",
                         help="run the agents N nice steps below the server (0-19; default 0: the same priority)")
-    parser.add_argument("--out", type=Path, default=None, help="keep each run's files here (default: a temp dir)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="keep each run's files and bench_swarm.json here (default: a temp dir)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -105,12 +119,21 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
             "out_dir": str(out)}
 
 
+def _result(args: argparse.Namespace, runs: list[dict[str, Any]], interrupted: bool) -> dict[str, Any]:
+    held = [r["uavs"] for r in runs if r["holds_real_time"]]
+    return {"scenario": args.scenario, "policy": args.policy, "seconds": args.seconds, "cpu_count": os.cpu_count(),
+            "largest_realtime_uavs": max(held) if held else 0, "interrupted": interrupted, "sizes": runs}
+
+
 def run(args: argparse.Namespace) -> int:
     sizes = parse_sizes(args.uavs)
     if not 0 <= args.agent_nice <= 19:
         raise ValueError(f"--agent-nice {args.agent_nice}: give a nice increment from 0 to 19")
     preflight(args.scenario, sizes)
+    from policy.atomic import atomic_write
+
     runs: list[dict[str, Any]] = []
+    interrupted = False
     # run_swarm prints its one-line banner on stdout: keep stdout for the result alone
     with tempfile.TemporaryDirectory(prefix="bench-swarm-") as tmp, contextlib.redirect_stdout(sys.stderr):
         root = args.out or Path(tmp)
@@ -118,9 +141,15 @@ def run(args: argparse.Namespace) -> int:
             runs.append(run_size(n, args, root / f"uavs{n}"))
             log.info("%d UAVs: holds_real_time=%s p99=%s", n, runs[-1]["holds_real_time"],
                      runs[-1]["decision_ms_p99_worst"])
-    held = [r["uavs"] for r in runs if r["holds_real_time"]]
-    result = {"scenario": args.scenario, "policy": args.policy, "seconds": args.seconds, "cpu_count": os.cpu_count(),
-              "largest_realtime_uavs": max(held) if held else 0, "sizes": runs}
+            interrupted = runs[-1]["stop_reason"].startswith("interrupted")
+            if args.out is not None:
+                text = json.dumps(_result(args, runs, interrupted), default=float, indent=1)
+                atomic_write(args.out / RESULT_FILE, lambda f, text=text: f.write(text.encode()))
+            if interrupted:
+                log.warning("bench swarm interrupted during %d UAVs: %s not flown", n,
+                            ", ".join(str(m) for m in sizes[len(runs):]) or "no size left")
+                break
+    result = _result(args, runs, interrupted)
     if args.json:
         print(json.dumps(result, default=float))  # noqa: T201
     else:
@@ -130,5 +159,6 @@ def run(args: argparse.Namespace) -> int:
                   f"setpoints {r['setpoint_hz_slowest']} Hz, agent CPU max {r['agent_cpu_fraction_max']}, "
                   f"server CPU {r['server_cpu_fraction']}, RSS max {r['agent_rss_mb_max']} MB, "
                   f"bus p50/p99 {r['bus_latency_ms_p50_worst']}/{r['bus_latency_ms_p99_worst']} ms")
-        print(f"largest_realtime_uavs {result['largest_realtime_uavs']}")  # noqa: T201
-    return 0
+        print(f"largest_realtime_uavs {result['largest_realtime_uavs']}"  # noqa: T201
+              + (" (interrupted)" if interrupted else ""))
+    return EXIT_INTERRUPTED if interrupted else 0

@@ -12,6 +12,7 @@ consistent, and prints the figures, rather than asserting the machine is idle.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 from collections import Counter
@@ -23,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.swarm.tlogs import iter_frames
 from tests.harness.swarm_harness import REPO
+from tests.harness.waiting import wait_until
 
 pytestmark = [pytest.mark.network]
 
@@ -69,10 +71,41 @@ def test_bench_swarm_4_and_8_uavs(tmp_path: Path) -> None:
     result = _bench("4,8", 8.0, tmp_path, timeout_s=600)
     print("bench swarm 4,8:", json.dumps(result, default=str))  # noqa: T201
     assert result["scenario"] == "swarm32" and [r["uavs"] for r in result["sizes"]] == [4, 8]
+    assert result["interrupted"] is False
+    saved = json.loads((tmp_path / "bench_swarm.json").read_text())  # the file people open
+    assert [r["uavs"] for r in saved["sizes"]] == [4, 8] and saved["interrupted"] is False
     for run, n in zip(result["sizes"], (4, 8), strict=True):
         _check_size(run, n)
     held = [r["uavs"] for r in result["sizes"] if r["holds_real_time"]]
     assert result["largest_realtime_uavs"] == (max(held) if held else 0)
+
+
+def _deciding(events: Path) -> bool:
+    return events.exists() and any(r["kind"] == "decision" for r in read_events(events))
+
+
+def test_ctrl_c_stops_the_whole_bench_and_keeps_the_sizes_done(tmp_path: Path) -> None:
+    """SIGINT while the first of two sizes flies: that swarm stops in order, the second never
+    starts, the result (stdout and ``--out``'s bench_swarm.json) says interrupted, exit 130."""
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "bench", "swarm", "--uavs", "2,4", "--seconds",
+                             "120", "--json", "--out", str(tmp_path)], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_until(lambda: _deciding(tmp_path / "uavs2" / "agent1.jsonl"), 240, "agent 1 of 2 to decide")
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, stderr[-3000:]
+    result = json.loads(stdout.strip().splitlines()[-1])
+    assert result["interrupted"] is True and [r["uavs"] for r in result["sizes"]] == [2]
+    assert result["sizes"][0]["stop_reason"] == "interrupted (SIGINT)"
+    assert not (tmp_path / "uavs4").exists()
+    saved = json.loads((tmp_path / "bench_swarm.json").read_text())
+    assert saved["interrupted"] is True and saved["sizes"][0]["stop_reason"] == "interrupted (SIGINT)"
+    assert "4 not flown" in stderr
 
 
 @pytest.mark.slow
