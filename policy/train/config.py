@@ -29,7 +29,7 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
             "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps",
-            "advisor", "advice_coef", "agent_index")
+            "advisor", "advice_coef", "advice_coef_final", "agent_index")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
 IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
@@ -84,6 +84,7 @@ _RANGES: dict[str, tuple[Callable[[float], bool], str]] = {
     "anneal_uav_steps": (_positive, ">= 1"),
     "team_reward": (_unit_interval, "in [0, 1]"),
     "advice_coef": (_non_negative, ">= 0"),
+    "advice_coef_final": (_non_negative, ">= 0"),
     "epsilon_decay_episodes": (_positive, "> 0"),
     "stop_threshold": (_positive, "> 0"),
     "stop_window": (_positive, ">= 1"),
@@ -121,7 +122,8 @@ class TrainConfig:
     hand-over after it (the expert flies a shrinking first part of each episode; None: at once).
     ``advisor`` (PPO): a scripted baseline whose action for each UAV joins its observation
     (:mod:`policy.advice`), in training and wherever the policy flies after; ``advice_coef``:
-    the weight of the cross-entropy to the advisor's actions in PPO's loss. ``agent_index``
+    the weight of the cross-entropy to the advisor's actions in PPO's loss, annealed to
+    ``advice_coef_final`` over ``anneal_uav_steps`` when both are given. ``agent_index``
     (PPO, memoryless): False trains a policy without the one-hot agent index (any team size).
     ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
@@ -163,6 +165,7 @@ class TrainConfig:
     imitate_handover_uav_steps: int | None = None
     advisor: str | None = None
     advice_coef: float | None = None
+    advice_coef_final: float | None = None
     agent_index: bool | None = None
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
@@ -247,6 +250,8 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError(f"--advisor must be one of {', '.join(ADVISORS)}, got {config.advisor!r}")
     if config.advice_coef is not None and config.advisor is None:
         raise ValueError("--advice-coef needs --advisor (the baseline whose actions are the prior)")
+    if config.advice_coef_final is not None and not config.advice_coef:
+        raise ValueError("--advice-coef-final needs --advice-coef > 0 (the prior's weight to start from)")
     if config.advisor is not None and config.ray is not None:
         raise ValueError("--advisor runs in this process: it cannot be combined with --ray")
     if config.agent_index is False and config.memory == "gru":

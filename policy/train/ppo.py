@@ -58,7 +58,7 @@ import logging
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 import torch
@@ -93,6 +93,13 @@ log = logging.getLogger(__name__)
 UPDATE_CHUNK_SAMPLES = 4096
 
 
+class LossWeights(NamedTuple):
+    """The weights of the entropy bonus and of the advice prior in one update's loss."""
+
+    entropy: float
+    advice: float
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """PPO hyper-parameters; ``gamma`` None takes the scenario's (Table 1: 0.99).
@@ -123,7 +130,10 @@ class PPOConfig:
     weight of the cross-entropy to the advisor's action added to PPO's loss on every decision (a
     prior the policy leaves only where its advantages pay for it; without it PPO's noisy first
     updates undo the imitation: the entropy of the cloned policy rose from 0.9 to 1.8 nats within
-    five iterations on ``evasive``); 0 (the default): none.
+    five iterations on ``evasive``); 0 (the default): none. advice_coef_final: with
+    ``anneal_uav_steps``, the prior's weight falls (or rises) linearly from ``advice_coef`` to
+    this over those UAV-steps, as the entropy coefficient does (default ``advice_coef``: fixed),
+    so the policy can leave the advisor gradually where its advantages say so.
 
     agent_index: the memoryless policy reads a one-hot agent index (True, the default: it is
     then built for the training team size); False: no index, so the artifact flies any team
@@ -155,6 +165,7 @@ class PPOConfig:
     imitate_handover_uav_steps: int = 0
     advisor: str | None = None
     advice_coef: float = 0.0
+    advice_coef_final: float | None = None
     agent_index: bool = True
 
     def __post_init__(self) -> None:
@@ -162,6 +173,9 @@ class PPOConfig:
         if self.advice_coef < 0 or (self.advice_coef and self.advisor is None):
             raise ValueError(f"advice_coef must be >= 0 and needs an advisor, got {self.advice_coef} "
                              f"with advisor={self.advisor!r}")
+        if self.advice_coef_final is not None and (self.advice_coef_final < 0 or not self.advice_coef):
+            raise ValueError(f"advice_coef_final must be >= 0 and needs advice_coef > 0, got "
+                             f"{self.advice_coef_final} with advice_coef={self.advice_coef}")
         if not 0.0 <= self.team_reward <= 1.0:
             raise ValueError(f"team_reward must lie in [0, 1], got {self.team_reward}")
         if self.memory not in MEMORIES:
@@ -247,6 +261,8 @@ class PPOTrainer(BatchedTrainer):
             del config["advisor"]
         if config["advice_coef"] == 0.0:
             del config["advice_coef"]
+        if config["advice_coef_final"] is None:  # and runs with a fixed prior, from before its schedule
+            del config["advice_coef_final"]
         if config["agent_index"]:
             del config["agent_index"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
@@ -422,17 +438,21 @@ class PPOTrainer(BatchedTrainer):
         return buf, episodes
 
     # ------------------------------------------------------------------ update
-    def _schedule(self) -> tuple[float, float]:
-        """(learning rate, entropy coefficient) for the coming update."""
+    def _schedule(self) -> tuple[float, LossWeights]:
+        """(learning rate, the loss terms' weights) for the coming update."""
         cfg = self.config
         if cfg.anneal_uav_steps is None:
-            return cfg.lr, cfg.ent_coef
+            return cfg.lr, LossWeights(cfg.ent_coef, cfg.advice_coef)
         frac = min(1.0, self.uav_steps / cfg.anneal_uav_steps)
-        final_ent = cfg.ent_coef if cfg.ent_coef_final is None else cfg.ent_coef_final
-        return cfg.lr * (1.0 - 0.95 * frac), cfg.ent_coef + (final_ent - cfg.ent_coef) * frac
+
+        def towards(start: float, final: float | None) -> float:
+            return start if final is None else start + (final - start) * frac
+
+        return cfg.lr * (1.0 - 0.95 * frac), LossWeights(towards(cfg.ent_coef, cfg.ent_coef_final),
+                                                         towards(cfg.advice_coef, cfg.advice_coef_final))
 
     def _minibatch_backward(self, tensors: dict[str, torch.Tensor], idx: torch.Tensor,
-                            ent_coef: float, pool: ThreadPoolExecutor | None = None) -> dict[str, float]:
+                            weights: LossWeights, pool: ThreadPoolExecutor | None = None) -> dict[str, float]:
         """Set the parameters' ``.grad`` to the gradient of one minibatch's loss (the rows, or for
         a recurrent policy the envs, ``idx`` of the rollout ``tensors``); return its losses.
 
@@ -450,7 +470,7 @@ class PPOTrainer(BatchedTrainer):
         params = [*self.policy.parameters(), *self.critic.parameters()]
 
         def chunk(part: torch.Tensor) -> tuple[tuple[torch.Tensor | None, ...], dict[str, float]]:
-            return self._chunk_gradient(tensors, part, params, (adv_mean, adv_std, count), ent_coef)
+            return self._chunk_gradient(tensors, part, params, (adv_mean, adv_std, count), weights)
 
         parts = self._chunks(idx)
         results = list(pool.map(chunk, parts)) if pool is not None and len(parts) > 1 else [chunk(p) for p in parts]
@@ -465,7 +485,7 @@ class PPOTrainer(BatchedTrainer):
 
     def _chunk_gradient(self, tensors: dict[str, torch.Tensor], part: torch.Tensor, params: list[torch.nn.Parameter],
                         norm: tuple[torch.Tensor | float, torch.Tensor | float, torch.Tensor],
-                        ent_coef: float) -> tuple[tuple[torch.Tensor | None, ...], dict[str, float]]:
+                        weights: LossWeights) -> tuple[tuple[torch.Tensor | None, ...], dict[str, float]]:
         """One chunk's share of its minibatch's loss: the gradient of each of ``params`` (None
         where it plays no part) and the loss terms. ``norm``: the minibatch's advantage mean and
         standard deviation, and its sample count."""
@@ -483,10 +503,10 @@ class PPOTrainer(BatchedTrainer):
         else:
             pg = ppo_clip_loss(log_prob, mb["logp"], adv, cfg.clip, chunk_mask, count)
         if "advice" in mb:  # the prior toward the advisor's actions, on every decision
-            pg = pg + cfg.advice_coef * imitation_loss(dist.log_prob(mb["advice"]), chunk_mask, count)
+            pg = pg + weights.advice * imitation_loss(dist.log_prob(mb["advice"]), chunk_mask, count)
         vl = value_loss(values, mb["returns"], chunk_mask, count)
         ent = entropy_bonus(dist.entropy(), chunk_mask, count)
-        loss = pg + cfg.vf_coef * vl - ent_coef * ent
+        loss = pg + cfg.vf_coef * vl - weights.entropy * ent
         grads = torch.autograd.grad(loss, params, allow_unused=True)
         with torch.no_grad():
             kl = torch.where(chunk_mask, mb["logp"] - log_prob, log_prob.new_zeros(())).sum() / count
@@ -548,7 +568,7 @@ class PPOTrainer(BatchedTrainer):
     def _learn(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
         cfg = self.config
         logs: dict[str, list[float]] = {}
-        lr, ent_coef = self._schedule()
+        lr, weights = self._schedule()
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         axis = 1 if self.recurrent else 0
@@ -563,7 +583,7 @@ class PPOTrainer(BatchedTrainer):
             for _ in range(cfg.epochs):
                 for idx in self._epoch_batches(tensors["obs"].shape[axis]):
                     self.optimizer.zero_grad(set_to_none=True)
-                    info = self._minibatch_backward(tensors, idx.to(self.device), ent_coef, pool)
+                    info = self._minibatch_backward(tensors, idx.to(self.device), weights, pool)
                     torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                     self.optimizer.step()
                     for k, v in info.items():

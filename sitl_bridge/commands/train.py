@@ -130,6 +130,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper("--advice-coef", type=float, metavar="WEIGHT",
           help="ppo, with --advisor: weight of the cross-entropy to the advisor's action in PPO's loss on every "
           "decision, a prior the policy leaves only where its advantages pay for it (default 0: none)")
+    hyper("--advice-coef-final", type=float, metavar="WEIGHT",
+          help="ppo, with --advice-coef and --anneal: the prior's weight at the end of --anneal, reached linearly "
+          "(default: --advice-coef all along), so the policy can leave the advisor gradually")
     hyper("--no-agent-index", action="store_const", const=False, dest="agent_index",
           help="ppo, memoryless: no one-hot agent index in the policy's input, so the artifact flies any team "
           "size (default: the index, tied to the training team size)")

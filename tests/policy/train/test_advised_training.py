@@ -72,6 +72,29 @@ def test_an_advised_run_records_its_advisor_and_resumes_exactly(tmp_path: Path, 
         np.testing.assert_array_equal(weights, load_artifact(resumed.artifact_path).weights[name])
 
 
+def test_the_advice_prior_anneals_to_its_final_weight_and_weighs_the_loss(tiny_scenario) -> None:
+    """``advice_coef_final``: the prior's weight moves linearly over ``anneal_uav_steps`` as the
+    entropy coefficient does, then stays; the update's loss carries the weight of the moment."""
+    config = PPOConfig(n_envs=4, n_steps=8, hidden=(16,), advisor="lawnmower", advice_coef=0.4,
+                       advice_coef_final=0.1, anneal_uav_steps=1000, ent_coef=0.01, ent_coef_final=0.002)
+    trainer = PPOTrainer(tiny_scenario, config, seed=0)
+    weights = []
+    for steps in (0, 500, 1000, 5000):
+        trainer.uav_steps = steps
+        weights.append(trainer._schedule()[1])
+    assert [round(w.advice, 9) for w in weights] == [0.4, 0.25, 0.1, 0.1]
+    assert [round(w.entropy, 9) for w in weights] == [0.01, 0.006, 0.002, 0.002]
+    fixed = PPOTrainer(tiny_scenario, PPOConfig(n_envs=4, n_steps=8, hidden=(16,), advisor="lawnmower",
+                                                advice_coef=0.4, anneal_uav_steps=1000), seed=0)
+    fixed.uav_steps = 800
+    assert fixed._schedule()[1].advice == 0.4  # no final weight: the prior stays
+    buf, _ = trainer.collect_rollout()
+    tensors = trainer._rollout_tensors(buf)
+    idx = torch.arange(tensors["obs"].shape[0])
+    losses = [trainer._minibatch_backward(tensors, idx, weights[0]._replace(advice=a))["loss"] for a in (0.0, 1.0)]
+    assert losses[1] > losses[0]  # the cross-entropy to the advice is positive and weighed in
+
+
 def test_advice_options_are_checked() -> None:
     with pytest.raises(ValueError, match="--advice-coef needs --advisor"):
         TrainConfig("paper", Path("o"), advice_coef=0.5)
@@ -83,6 +106,12 @@ def test_advice_options_are_checked() -> None:
         TrainConfig("paper", Path("o"), advisor="lawnmower", advice_coef=-1.0)
     with pytest.raises(ValueError, match="needs an advisor"):
         PPOConfig(advice_coef=0.5)
+    with pytest.raises(ValueError, match="--advice-coef-final needs --advice-coef > 0"):
+        TrainConfig("paper", Path("o"), advisor="lawnmower", advice_coef_final=0.1)
+    with pytest.raises(ValueError, match="--advice-coef-final must be >= 0"):
+        TrainConfig("paper", Path("o"), advisor="lawnmower", advice_coef=0.2, advice_coef_final=-0.1)
+    with pytest.raises(ValueError, match="advice_coef_final must be >= 0 and needs advice_coef > 0"):
+        PPOConfig(advisor="lawnmower", advice_coef_final=0.1)
 
 
 def test_no_agent_index_trains_a_policy_for_any_team_size(tiny_scenario) -> None:

@@ -10,7 +10,7 @@ import torch
 
 from policy.runtime.spec import NetworkSpec
 from policy.train.network import ActingNet, PolicyNet, ValueNet
-from policy.train.ppo import PPOConfig, PPOTrainer
+from policy.train.ppo import LossWeights, PPOConfig, PPOTrainer
 
 SPEC = NetworkSpec(obs_dim=11, n_agents=3, n_actions=5, hidden=(16, 8))
 
@@ -64,7 +64,7 @@ def _trainer(scenario, **config) -> PPOTrainer:
 def _gradient(trainer: PPOTrainer, buf: dict) -> list[torch.Tensor]:
     tensors = trainer._rollout_tensors(buf)
     idx = torch.arange(tensors["obs"].shape[0])
-    trainer._minibatch_backward(tensors, idx, ent_coef=0.01)
+    trainer._minibatch_backward(tensors, idx, LossWeights(entropy=0.01, advice=0.0))
     return [p.grad.clone() for p in [*trainer.policy.parameters(), *trainer.critic.parameters()]]
 
 
