@@ -26,8 +26,13 @@ class PreflightError(ValueError):
 def check_team_size(requested: int, starts: int, scenario_name: str, flag: str = "--vehicles") -> None:
     """Refuse a team size the scenario has no starts for (or below 1)."""
     if not 1 <= requested <= starts:
+        from sim.scenario import team_layout_name
+
+        laid_out = f"{scenario_name}-{requested}uav"
+        hint = f", or the scenario laid out for the team: --scenario {laid_out}" \
+            if requested > starts and team_layout_name(laid_out) is not None else ""
         raise PreflightError(f"{flag} {requested}: scenario '{scenario_name}' has {starts} UAV starts "
-                             f"(use 1..{starts}, or a scenario with more starts, e.g. swarm32)")
+                             f"(use 1..{starts}, or a scenario with more starts, e.g. swarm32{hint})")
 
 
 def open_files_needed(n_uav: int) -> int:

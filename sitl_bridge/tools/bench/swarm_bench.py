@@ -12,9 +12,12 @@ the swarm clock) and largest gap between two messages of a peer, and ``holds_rea
 scenario's starts and the open-files limit before the first run starts.
 
 The default scenario is ``swarm32`` (32 starts) flown with ``--policy lawnmower`` (the
-baseline's lanes through the agent's decision path: no learned policy flies 32 UAVs yet); a
-size N of 4 flies the first 4 of its starts. More UAVs than a scenario has starts: its team
-layout's name, ``--scenario swarm32-64uav`` (:func:`sim.scenario.team_layout_name`).
+baseline's lanes through the agent's decision path). A size N below a shipped scenario's
+starts flies that scenario laid out for N (``swarm32-4uav``: :func:`sim.scenario.team_layout_name`,
+N starts spread along its row), so the N agents plan their lanes over the whole space, as a
+team of N would; a scenario file has no such layout and flies its first N starts (the agents
+then plan over all its starts: a warning says so). More UAVs than a scenario has starts: its
+team layout's name, ``--scenario swarm32-64uav``.
 ``--agent-nice N`` runs the agents N nice steps below the server (their sessions' scheduling
 groups too: :meth:`sitl_bridge.swarm.processes.ProcessGroupSet.start`).
 The machine's load during the run is reported (``os.getloadavg`` before and after each size):
@@ -101,19 +104,35 @@ def preflight(scenario_name: str, sizes: list[int]) -> None:
     check_open_files(max(sizes))
 
 
+def size_scenario(name: str, n: int) -> str:
+    """The scenario a team of ``n`` flies for the bench's ``name`` (see the module docstring)."""
+    from sim.scenario import load_scenario, team_layout_name
+
+    if load_scenario(name).n_uav == n:
+        return name
+    laid_out = f"{name}-{n}uav"
+    if team_layout_name(laid_out) is not None:
+        return laid_out
+    log.warning("%s has no team layout for %d UAVs: they fly its first %d starts and plan their lanes over all "
+                "of its UAVs", name, n, n)
+    return name
+
+
 def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     """One swarm of ``n`` UAVs at real time; the figures of its report."""
     from sitl_bridge.swarm.launcher import STARTUP_ALLOWANCE_S, SwarmConfig, run_swarm
 
     load_before = os.getloadavg()
     wall0 = time.monotonic()
+    scenario = size_scenario(args.scenario, n)
     report = run_swarm(SwarmConfig(
-        scenario=args.scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
+        scenario=scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
         plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice,
         timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
         agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
     rt = report["real_time"]
-    return {"uavs": n, **rt, "collisions": report["collisions"], "agents_failed": report["agents_failed"],
+    return {"uavs": n, "scenario": scenario, **rt, "collisions": report["collisions"],
+            "agents_failed": report["agents_failed"],
             "stop_reason": report["run"]["stop_reason"], "wall_s": time.monotonic() - wall0,
             "loadavg_1min_before": load_before[0], "loadavg_1min_after": os.getloadavg()[0],
             "out_dir": str(out)}

@@ -15,7 +15,9 @@ from sim.scenario import load_scenario
 REQUIRED = ("paper", "paper-random")
 # The mode each policy's figures are reported in (policy/artifacts/README.md): memoryless
 # policies on random layouts find every target more often when they sample.
-MODES = {"paper": "greedy", "paper-random": "sampled", "large": "greedy"}
+MODES = {"paper": "greedy", "paper-random": "sampled", "large": "greedy", "large-teams": "greedy"}
+#: The world a policy trained on a mix of team sizes flies at a given size (``large-<N>uav``).
+TEAM_WORLDS = {"large-teams": "large"}
 
 
 def test_required_policies_are_shipped():
@@ -67,7 +69,7 @@ def _any_team_size_policies() -> list[str]:
 @pytest.mark.parametrize("name", _any_team_size_policies())
 @pytest.mark.parametrize("team", [4, 32])
 def test_a_policy_for_any_team_size_loads_and_acts_for_4_and_32_uavs(name, team):
-    scenario = load_scenario(name, n_uav=team)
+    scenario = load_scenario(TEAM_WORLDS.get(name, name), n_uav=team)
     controller = RuntimeController.from_file(name, scenario)
     env = SearchEnv(scenario, n_envs=2, seed=0)
     obs = env.reset()
@@ -77,3 +79,16 @@ def test_a_policy_for_any_team_size_loads_and_acts_for_4_and_32_uavs(name, team)
         assert actions.shape == (2, team) and actions.dtype == np.int64
         assert ((actions >= 0) & (actions < env.action_set.n)).all()
         obs = env.step(actions)[0]
+
+
+@pytest.mark.parametrize("team", [4, 32])
+def test_the_team_size_policy_flies_as_its_advisor_at_sizes_it_was_and_was_not_trained_on(team):
+    """``large-teams`` (trained on 4-16 UAVs) finds what the lawnmower finds, as fast, on the
+    same seeded episodes (policy/artifacts/README.md: identical on 1000 episodes per size)."""
+    from policy.baselines.registry import get_baseline
+
+    scenario = load_scenario("large", n_uav=team)
+    policy = evaluate(scenario, lambda: RuntimeController.from_file("large-teams", scenario), 8, seed=5, n_envs=8)
+    sweep = evaluate(scenario, lambda: get_baseline("lawnmower", scenario), 8, seed=5, n_envs=8)
+    for key in ("success", "targets_found", "steps_to_find_all", "collisions"):
+        np.testing.assert_array_equal(policy.per_episode[key], sweep.per_episode[key], err_msg=key)

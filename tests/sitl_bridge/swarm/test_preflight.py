@@ -16,6 +16,17 @@ def test_a_team_larger_than_the_starts_is_refused_naming_the_flag_and_the_starts
     with pytest.raises(PreflightError, match=r"--uavs 33: scenario 'swarm32' has 32 UAV starts"):
         check_team_size(33, 32, "swarm32", flag="--uavs")
     check_team_size(32, 32, "swarm32")
+    with pytest.raises(PreflightError, match=r"laid out for the team: --scenario swarm32-64uav\)"):
+        check_team_size(64, 32, "swarm32")
+    with pytest.raises(PreflightError, match=r"e\.g\. swarm32\)$"):  # no layout of a file's scenario to offer
+        check_team_size(9, 8, "my-own-world")
+
+
+def test_bench_swarm_flies_a_smaller_team_over_the_whole_space() -> None:
+    """4 UAVs of swarm32 fly swarm32-4uav (their lanes span the space), 32 the scenario itself."""
+    from sitl_bridge.tools.bench.swarm_bench import size_scenario
+
+    assert size_scenario("swarm32", 4) == "swarm32-4uav" and size_scenario("swarm32", 32) == "swarm32"
 
 
 def _cli(*args: str, prefix: str = "") -> subprocess.CompletedProcess:

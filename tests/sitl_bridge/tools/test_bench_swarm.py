@@ -48,6 +48,7 @@ def _rates_late_hz(tlog: Path, sysid: int, last_s: float = 4.0) -> Counter:
 
 def _check_size(run: dict, n: int) -> None:
     assert run["uavs"] == n and run["agents_deciding"] == n and run["agents_failed"] == []
+    assert run["scenario"] == ("swarm32" if n == 32 else f"swarm32-{n}uav")
     bounds = run["bounds"]
     within = (run["decision_ms_p99_worst"] <= bounds["decision_p99_ms"]
               and run["setpoint_hz_slowest"] >= bounds["setpoint_hz_min"]
