@@ -12,7 +12,8 @@ the swarm clock) and largest gap between two messages of a peer, and ``holds_rea
 scenario's starts and the open-files limit before the first run starts.
 
 The default scenario is ``swarm32`` (32 starts) flown with ``--policy lawnmower`` (the
-baseline's lanes through the agent's decision path). A size N below a shipped scenario's
+baseline's lanes through the agent's decision path; ``--policy large-teams`` is the learned
+policy for any team size, which flies them as the lawnmower does). A size N below a shipped scenario's
 starts flies that scenario laid out for N (``swarm32-4uav``: :func:`sim.scenario.team_layout_name`,
 N starts spread along its row), so the N agents plan their lanes over the whole space, as a
 team of N would; a scenario file has no such layout and flies its first N starts (the agents
@@ -51,6 +52,7 @@ examples:
   swarmsearch bench swarm --uavs 4,8 --seconds 20 --json
   swarmsearch bench swarm --uavs 4,8,16,32 --seconds 60 --json
   swarmsearch bench swarm --scenario large --policy large --uavs 8 --seconds 60
+  swarmsearch bench swarm --policy large-teams --uavs 8,16,32   # the learned policy for any team size
   swarmsearch bench swarm --scenario swarm32-64uav --uavs 64 --seconds 30   # swarm32 laid out for 64
   swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents
   swarmsearch bench swarm --uavs 4,8,16,32 --out runs/bench-swarm   # runs/bench-swarm/bench_swarm.json
