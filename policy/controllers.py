@@ -45,43 +45,38 @@ def resolve_controller(name_or_path: str, scenario: Scenario, seed: int = 0,
     Baseline names (:data:`~policy.baselines.BASELINE_NAMES`) come first; then ``*.onnx`` models
     and ``python:...`` policies (checked against the scenario, as the agent checks them); otherwise
     a shipped policy name or a path to a ``.npz`` policy file, loaded once here (so a bad file fails before
-    any episode runs) and checked against ``scenario``. ``mode``: greedy (most probable action)
-    or sampled (seeded). ``contract_fields``: the contract of an ``.onnx`` model without this
-    project's metadata (``--policy-meta``; refused for any other kind). Raises ValueError naming
-    the baselines and shipped policies for an unknown name.
+    any episode runs) and checked against ``scenario``. ``mode``: greedy (most probable action),
+    sampled (seeded), or recommended (:func:`resolve_deployment`). ``contract_fields``: the
+    contract of an ``.onnx`` model without this project's metadata (``--policy-meta``; refused
+    for any other kind). Raises ValueError naming the baselines and shipped policies for an
+    unknown name.
     """
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {list(MODES)}, got '{mode}'")
+    return resolve_deployment(name_or_path, scenario, seed, mode, contract_fields)[1]
+
+
+def resolve_deployment(name_or_path: str, scenario: Scenario, seed: int = 0, mode: str = "recommended",
+                       contract_fields: Mapping[str, str] | None = None
+                       ) -> tuple[str, Callable[[], Controller]]:
+    """(the mode it flies in, a factory of fresh controllers) for ``name_or_path``, the policy
+    loaded and checked once (:func:`resolve_controller` for the kinds). The mode is ``mode``
+    itself when it is greedy or sampled; for ``recommended``, the ``recommended_mode`` its
+    artifact or model records (the trainer's own greedy-vs-sampled evaluation), ``greedy`` for a
+    baseline."""
+    if mode != "recommended" and mode not in MODES:
+        raise ValueError(f"mode must be recommended or one of {list(MODES)}, got '{mode}'")
     if name_or_path in BASELINE_NAMES:
         if contract_fields:
             raise ValueError(f"--policy-meta applies to .onnx models only, not to the baseline {name_or_path!r}")
-        return lambda: get_baseline(name_or_path, scenario, seed)
+        return ("greedy" if mode == "recommended" else mode), lambda: get_baseline(name_or_path, scenario, seed)
     from policy.runtime.loading import load_deployable_policy, policy_kind
 
     if policy_kind(name_or_path) != "npz" or contract_fields:
         from policy.deployable_controller import DeployableController
 
         deployable = load_deployable_policy(name_or_path, scenario, contract_fields)
-        return lambda: DeployableController(deployable, greedy=mode == "greedy", seed=seed)
+        chosen = deployable.contract.recommended_mode if mode == "recommended" else mode
+        return chosen, lambda: DeployableController(deployable, greedy=chosen == "greedy", seed=seed)
     _check_known_npz(name_or_path)
-    loaded = RuntimeController.from_file(name_or_path, scenario, greedy=mode == "greedy", seed=seed)
-    return lambda: RuntimeController(loaded.runtime, greedy=loaded.greedy, seed=seed)
-
-
-def deployment_mode(name_or_path: str, scenario: Scenario, mode: str = "recommended",
-                    contract_fields: Mapping[str, str] | None = None) -> str:
-    """The mode ``name_or_path`` flies in: ``mode`` itself when it is greedy or sampled; for
-    ``recommended``, the ``recommended_mode`` its artifact or model records (the trainer's own
-    greedy-vs-sampled evaluation), ``greedy`` for a baseline. Loads and checks the policy against
-    ``scenario`` for that; raises ValueError as :func:`resolve_controller` does."""
-    if mode != "recommended":
-        if mode not in MODES:
-            raise ValueError(f"mode must be recommended or one of {list(MODES)}, got '{mode}'")
-        return mode
-    if name_or_path in BASELINE_NAMES:
-        return "greedy"
-    from policy.runtime.loading import load_deployable_policy, policy_kind
-
-    if policy_kind(name_or_path) == "npz" and not contract_fields:
-        _check_known_npz(name_or_path)
-    return load_deployable_policy(name_or_path, scenario, contract_fields).contract.recommended_mode
+    loaded = RuntimeController.from_file(name_or_path, scenario, seed=seed)
+    chosen = loaded.runtime.contract.recommended_mode if mode == "recommended" else mode
+    return chosen, lambda: RuntimeController(loaded.runtime, greedy=chosen == "greedy", seed=seed)

@@ -145,7 +145,7 @@ class Progress:
 
 def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
-    from policy.controllers import deployment_mode, resolve_controller
+    from policy.controllers import resolve_deployment
     from policy.evaluate import write_episodes_csv
     from policy.runtime.loading import policy_kind
     from sim.scenario import load_scenario
@@ -167,9 +167,10 @@ def run(args: argparse.Namespace) -> int:
     if args.uavs is not None and args.uavs < 1:
         raise ValueError(f"--uavs must be >= 1, got {args.uavs}")
     scenario = load_scenario(args.scenario, n_uav=args.uavs)
-    modes = {name: deployment_mode(name, scenario, args.mode, meta if name in onnx_names else None) for name in names}
-    factories = [(name, resolve_controller(name, scenario, args.seed, modes[name],
-                                           meta if name in onnx_names else None)) for name in names]
+    resolved = {name: resolve_deployment(name, scenario, args.seed, args.mode, meta if name in onnx_names else None)
+                for name in names}  # every policy loaded and checked once, before the first episode
+    modes = {name: mode for name, (mode, _) in resolved.items()}
+    factories = [(name, factory) for name, (_, factory) in resolved.items()]
     with contextlib.ExitStack() as stack:
         evaluate = _local_evaluation() if args.ray is None else _ray_evaluation(stack, args)
         results = [evaluate(scenario, factory, args.episodes, args.seed, n_envs=args.n_envs, policy_name=name,

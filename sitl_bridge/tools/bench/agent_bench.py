@@ -18,8 +18,10 @@ Three parts, each a real run (no mocks):
 2. **Tracking** (``--tracking-runs``): RMSE and NEES of the obstacle tracker on the scenario's
    moving obstacle (:func:`sitl_bridge.tools.bench.tracking_bench.tracking_bench`).
 3. **Sim-to-SITL gap** (``--gap-runs N``, off by default: minutes): N seeded missions of the
-   full team against the server at ``--speed``, against the environment's steps to find all for
-   the same policy on the same scenario.
+   full team against the server at ``--speed``, against the same policy on the same scenario in
+   the environment (:data:`ENV_REFERENCE_EPISODES` seeded episodes): success rate (the
+   missions' with its Wilson 95 % interval, the environment's, and the gap in points) and mean
+   time to find every target (their ratio).
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ step_s at speed 1: decision_budget_ms); a decision over it is refused and held
 
 log = logging.getLogger(__name__)
 SETPOINT_MSGID = 84  # SET_POSITION_TARGET_LOCAL_NED
+#: Seeded episodes of the same policy in the environment that the gap runs are set against.
+ENV_REFERENCE_EPISODES = 1000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -148,7 +152,9 @@ def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
             **setpoint_stream(out / "tlogs" / "vehicle1.tlog", 1)}
 
 
-def _env_steps_to_find_all(scenario_name: str, policy: str | None, episodes: int) -> float:
+def _env_reference(scenario_name: str, policy: str | None, episodes: int) -> dict[str, float]:
+    """The same policy in the environment over ``episodes`` seeded episodes (seed 0): its
+    success rate and mean time to find every target (seconds of swarm time)."""
     from policy.baselines.base import Controller
     from policy.baselines.registry import get_baseline
     from policy.evaluate import evaluate
@@ -163,8 +169,10 @@ def _env_steps_to_find_all(scenario_name: str, policy: str | None, episodes: int
             return get_baseline(str(policy), scenario, 0)
         return RuntimeController.from_file(policy or scenario.name, scenario)
 
-    result = evaluate(scenario, controller, episodes=episodes, seed=0)
-    return float(result.summary["mean_steps_to_find_all"]) * scenario.space.step_s
+    summary = evaluate(scenario, controller, episodes=episodes, seed=0).summary
+    steps = summary["mean_steps_to_find_all"]
+    return {"success_rate": float(summary["success_rate"]),
+            "time_to_find_all_s": float("nan") if steps is None else float(steps) * scenario.space.step_s}
 
 
 def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
@@ -181,11 +189,18 @@ def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         if report.get("latency_ms_p99_max") is not None:
             latencies.append(float(report["latency_ms_p99_max"]))
         log.info("gap run %d: success=%s time=%s", seed, report["success"], report.get("search_time_to_find_all_s"))
-    env_s = _env_steps_to_find_all(args.scenario, args.policy, episodes=1000)
+    from policy.evaluate import wilson_interval
+
+    env = _env_reference(args.scenario, args.policy, episodes=ENV_REFERENCE_EPISODES)
     sitl_s = float(np.mean(times)) if times else float("nan")
-    return {"runs": args.gap_runs, "success_rate": float(np.mean(successes)), "collisions": int(sum(collisions)),
-            "sitl_mean_time_to_find_all_s": sitl_s, "env_mean_time_to_find_all_s": env_s,
-            "time_ratio": sitl_s / env_s, "agents_latency_ms_p99_max": max(latencies) if latencies else None}
+    success = float(np.mean(successes))
+    return {"runs": args.gap_runs, "success_rate": success,
+            "success_ci95": list(wilson_interval(int(sum(successes)), len(successes))),
+            "env_success_rate": env["success_rate"], "env_episodes": ENV_REFERENCE_EPISODES,
+            "success_gap_points": 100.0 * (success - env["success_rate"]), "collisions": int(sum(collisions)),
+            "sitl_mean_time_to_find_all_s": sitl_s, "env_mean_time_to_find_all_s": env["time_to_find_all_s"],
+            "time_ratio": sitl_s / env["time_to_find_all_s"],
+            "agents_latency_ms_p99_max": max(latencies) if latencies else None}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -145,7 +145,7 @@ def _write(out: Path, rows: list[dict[str, Any]]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from policy.baselines import BASELINE_NAMES
-    from policy.controllers import deployment_mode, resolve_controller
+    from policy.controllers import resolve_deployment
     from policy.evaluate import evaluate
     from sim.scenario import load_scenario
     from sitl_bridge.commands.evaluate import Progress
@@ -166,8 +166,7 @@ def run(args: argparse.Namespace) -> int:
         for seed in args.seeds:
             for policy in policies:
                 try:
-                    mode = deployment_mode(policy, scenario, args.mode)
-                    factory = resolve_controller(policy, scenario, seed, mode)
+                    mode, factory = resolve_deployment(policy, scenario, seed, args.mode)
                     refusal = None
                 except ValueError as exc:  # e.g. a policy built for another team size
                     mode, refusal = (args.mode if args.mode != "recommended" else "greedy"), str(exc)

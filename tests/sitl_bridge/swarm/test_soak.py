@@ -1,14 +1,19 @@
 """Soak: a long swarm run, the bus's latency over time, its largest gap, dropped and late
 messages (issue 15, "The bus over time").
 
-8 agents of ``swarm32`` with the lawnmower through the decision path, speed 4, each searching
-1800 swarm seconds (30 simulated minutes, 7.5 wall minutes plus start-up): telemetry (MAVLink),
+8 agents of ``swarm32`` laid out for 8 (``swarm32-8uav``: their lanes span the space) with the
+lawnmower through the decision path, speed 4, each searching 1800 swarm seconds (30 simulated
+minutes, 7.5 wall minutes plus start-up): telemetry (MAVLink),
 radar, world truth and team messages flow the whole time. From every agent's summary record:
 team-message latency percentiles per 60-swarm-second window, the largest gap between two
 team messages of one searching peer, late messages (older than 0.5 swarm s on arrival) and the
 bus's drops by reason. Asserted: no drop for overflow, decode or schema reasons, no late
 message, every window's p99 under 1 swarm second, and no stall: no gap between two messages
-of a searching peer above 4 decision steps. The figures are printed (the soak's report).
+of a searching peer above 4 decision steps, and no collision. The figures are printed (the
+soak's report).
+
+``swarm32`` itself (32 starts) would have the 8 agents plan 32 strips and fly 8 of them back and
+forth for the whole soak (its first run, 2026-12-17: 9 of 24 targets found).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ SOAK_SWARM_S, SPEED, UAVS, STEP_S = 1800.0, 4.0, 8, 0.5
 
 
 def test_soak_bus_latency_gaps_and_drops_over_30_simulated_minutes(tmp_path: Path) -> None:
-    report = run_swarm(SwarmConfig(scenario="swarm32", vehicles=UAVS, policy="lawnmower", speed=SPEED,
+    report = run_swarm(SwarmConfig(scenario=f"swarm32-{UAVS}uav", vehicles=UAVS, policy="lawnmower", speed=SPEED,
                                    out_dir=tmp_path, plots=False, progress_tty=False,
                                    timeout_s=SOAK_SWARM_S / SPEED + 300.0,
                                    agent_extra_args=("--max-mission-s", f"{SOAK_SWARM_S:g}")))
@@ -45,3 +50,4 @@ def test_soak_bus_latency_gaps_and_drops_over_30_simulated_minutes(tmp_path: Pat
         assert all(w["latency_ms_p99"] < 1000.0 for w in timing["windows"]), timing["windows"]
         assert timing["max_gap_ms"] <= 4 * STEP_S * 1e3, timing
     print("soak figures:", json.dumps(figures, default=str))  # noqa: T201
+    assert report["collisions"] == 0 and report["agents_failed"] == [], report["uav_failures"]

@@ -1,16 +1,22 @@
-"""The agent bench's setpoint-stream figure, on a tlog with known arrival times."""
+"""The agent bench: its setpoint-stream figure on a tlog with known arrival times, its memory
+breakdown, and the sim-to-SITL gap on one real mission."""
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_bridge.mavlink.tlog import TlogWriter
 from sitl_bridge.tools.bench.agent_bench import setpoint_stream
+from tests.harness.swarm_harness import REPO
 
 
 def _frame(sysid: int, msg: mavlink.MAVLink_message) -> bytes:
@@ -36,8 +42,6 @@ def test_rate_and_longest_gap_count_only_setpoints_sent_to_the_vehicle(tmp_path:
 
 
 def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_onnx_or_torch(tmp_path: Path) -> None:
-    import pytest
-
     pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
     from sitl_bridge.tools.bench.agent_memory import STAGES, measure_in_subprocess
@@ -50,3 +54,23 @@ def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_on
         assert all(s["rss_mb"] > 0 for s in result["stages"]) and not result["torch_imported"]
         assert not result["onnx_imported"], "metadata comes from onnxruntime's get_modelmeta, not the onnx package"
     assert not npz["onnxruntime_imported"] and onnx["onnxruntime_imported"]
+
+
+@pytest.mark.network
+def test_the_gap_bench_sets_real_missions_against_the_same_policy_in_the_environment(tmp_path: Path) -> None:
+    """``bench agent --gap-runs``: one real paper mission (server, 4 agents over MAVSDK and zenoh)
+    and the environment's figures for the same policy; the gap fields agree with each other."""
+    proc = subprocess.run([sys.executable, "-m", "sitl_bridge", "bench", "agent", "--scenario", "paper", "--seconds",
+                           "4", "--tracking-runs", "0", "--gap-runs", "1", "--speed", "4", "--json", "--out",
+                           str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=500, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    gap = json.loads(proc.stdout.strip().splitlines()[-1])["gap"]
+    assert gap["runs"] == 1 and gap["success_rate"] in (0.0, 1.0) and gap["env_episodes"] == 1000
+    assert 0.9 <= gap["env_success_rate"] <= 1.0  # paper.npz: 100 % in its own figures
+    assert gap["success_gap_points"] == pytest.approx(100.0 * (gap["success_rate"] - gap["env_success_rate"]))
+    low, high = gap["success_ci95"]
+    assert low <= gap["success_rate"] <= high
+    if gap["success_rate"] == 1.0:
+        ratio = gap["sitl_mean_time_to_find_all_s"] / gap["env_mean_time_to_find_all_s"]
+        assert gap["time_ratio"] == pytest.approx(ratio)
+    assert (tmp_path / "gap0" / "report.json").exists()
