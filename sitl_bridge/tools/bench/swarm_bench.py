@@ -164,8 +164,8 @@ def run(args: argparse.Namespace) -> int:
                      runs[-1]["decision_ms_p99_worst"])
             interrupted = runs[-1]["stop_reason"].startswith("interrupted")
             if args.out is not None:
-                text = json.dumps(_result(args, runs, interrupted), default=float, indent=1)
-                atomic_write(args.out / RESULT_FILE, lambda f, text=text: f.write(text.encode()))
+                data = json.dumps(_result(args, runs, interrupted), default=float, indent=1).encode()
+                atomic_write(args.out / RESULT_FILE, lambda handle: handle.write(data))  # noqa: B023 (written at once)
             if interrupted:
                 log.warning("bench swarm interrupted during %d UAVs: %s not flown", n,
                             ", ".join(str(m) for m in sizes[len(runs):]) or "no size left")
