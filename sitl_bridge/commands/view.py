@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import sys
 import time
@@ -54,6 +55,7 @@ def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from sitl_bridge.bus.bounded_exit import exit_within
     from sitl_bridge.commands.zenoh_options import zenoh_config_from_args
     from sitl_bridge.swarm.asciimap import render_frame
     from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
@@ -63,9 +65,13 @@ def run(args: argparse.Namespace) -> int:
     space = _space_m(args.scenario)
     config = zenoh_config_from_args(args)
     recorder = WorldRecorder(args.record, append=True) if args.record is not None else None
+    leaving = contextlib.ExitStack()
     try:
-        with SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
-            return _show(args, watcher, space, render_frame)
+        with leaving, SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
+            try:
+                return _show(args, watcher, space, render_frame)
+            finally:  # the watcher closes next: bounded, so Ctrl-C always ends the view
+                leaving.enter_context(exit_within())
     finally:
         if recorder is not None:
             recorder.close()
