@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import logging
+import signal
 import sys
 import time
 from pathlib import Path
@@ -55,23 +55,22 @@ def _space_m(scenario_name: str | None) -> tuple[float, float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sitl_bridge.bus.bounded_exit import exit_within
     from sitl_bridge.commands.zenoh_options import zenoh_config_from_args
     from sitl_bridge.swarm.asciimap import render_frame
     from sitl_bridge.swarm.watch import SwarmWatcher, WorldRecorder
 
+    # Ctrl-C / SIGINT ends the view even when it was started with SIGINT ignored (a background job
+    # of a shell without job control inherits SIG_IGN, and Python then leaves SIGINT ignored):
+    # the agents and the server install their own handlers for the same reason.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     if args.width < 10 or args.height < 5:
         raise ValueError(f"--width/--height must be at least 10 x 5, got {args.width} x {args.height}")
     space = _space_m(args.scenario)
     config = zenoh_config_from_args(args)
     recorder = WorldRecorder(args.record, append=True) if args.record is not None else None
-    leaving = contextlib.ExitStack()
     try:
-        with leaving, SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
-            try:
-                return _show(args, watcher, space, render_frame)
-            finally:  # the watcher closes next: bounded, so Ctrl-C always ends the view
-                leaving.enter_context(exit_within())
+        with SwarmWatcher(args.swarm_id, config=config, on_world=recorder) as watcher:
+            return _show(args, watcher, space, render_frame)
     finally:
         if recorder is not None:
             recorder.close()

@@ -80,3 +80,26 @@ def test_things_outside_the_box_are_left_out() -> None:
     rows = [line[1:-1] for line in render_map(_edge_snapshot(), space_m=(100.0, 100.0), width=10, height=10)[1:-1]]
     text = "\n".join(rows)
     assert "T" not in text and "*" not in text and "1" not in text and rows[9][0] == "0"
+
+
+def test_ctrl_c_ends_a_view_started_with_sigint_ignored(tmp_path) -> None:
+    """A background job of a shell without job control starts with SIGINT ignored; the view
+    installs its own handler, so SIGINT still ends it (as it ends the agents and the server)."""
+    import signal
+    import subprocess
+    import sys
+
+    from tests.harness.swarm_harness import REPO
+    from tests.harness.waiting import wait_until
+
+    view = f"exec {sys.executable} -m sitl_bridge view --swarm-id nobody-here --quiet --record {tmp_path / 'w.jsonl'}"
+    proc = subprocess.Popen(["bash", "-c", f"trap '' INT; {view}"], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    try:
+        wait_until((tmp_path / "w.jsonl").exists, 60, "the view to open its recording")
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(60) in (0, 130)  # ended: at once (130) or from its loop (0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
