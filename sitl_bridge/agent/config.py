@@ -41,6 +41,10 @@ AGENT_BASELINES = ("lawnmower", "bayes-search", "greedy-frontier")
 #: :class:`sitl_bridge.agent.team.TeamKnowledge`): 20 decision steps, 10 s of swarm time at the
 #: shipped scenarios' ``step_s`` of 0.5 s.
 DEFAULT_MAP_DIGEST_STEPS = 20
+#: The vehicle's acceleration, m/s^2, the safety layer's braking model assumes by default
+#: (``--brake-accel``, :func:`sitl_bridge.agent.safety.reach_path`): the lower of the firmware
+#: defaults, ArduCopter's WPNAV_ACCEL (250 cm/s^2) and PX4's MPC_ACC_HOR (3 m/s^2).
+DEFAULT_BRAKE_ACCEL_M_S2 = 2.5
 #: Default largest distance, metres, between the vehicle and where the scenario expects it.
 DEFAULT_MAX_HOME_OFFSET_M = 15.0
 
@@ -64,7 +68,8 @@ class AgentOptions:
     uav: this UAV's index (``--uav``); on_complete: hold, land or rtl (``--on-complete``);
     dry_run: never arm or send setpoints (``--dry-run``); greedy: the policy's most probable
     action, else sampled with ``sample_seed`` (``--sampled``, ``--sample-seed``);
-    max_speed_m_s: the speed limit (``--max-speed``; None: the scenario's); max_mission_s:
+    max_speed_m_s: the speed limit (``--max-speed``; None: the scenario's); brake_accel_m_s2:
+    the acceleration of the safety layer's braking model (``--brake-accel``); max_mission_s:
     give up after this long (``--max-mission-s``; None: the scenario's episode); comm_model:
     ``scenario`` (apply the scenario's ``[comm]`` radio to peers' team messages) or ``off``
     (``--comm-model``, :mod:`sitl_bridge.agent.radio`); comm_seed: the seed of its losses,
@@ -80,6 +85,7 @@ class AgentOptions:
     greedy: bool = True
     sample_seed: int = 0
     max_speed_m_s: float | None = None
+    brake_accel_m_s2: float = DEFAULT_BRAKE_ACCEL_M_S2
     max_mission_s: float | None = None
     connect_timeout_s: float = 30.0
     linger_s: float = 1.0
@@ -97,6 +103,7 @@ class AgentOptions:
         _require_choice(self.on_complete, "--on-complete", ON_COMPLETE)
         _require_choice(self.comm_model, "--comm-model", COMM_MODELS)
         _require_positive(self.max_speed_m_s, "--max-speed")
+        _require_positive(self.brake_accel_m_s2, "--brake-accel", optional=False)
         _require_positive(self.max_mission_s, "--max-mission-s")
         if (isinstance(self.map_digest_steps, bool) or not isinstance(self.map_digest_steps, int)
                 or self.map_digest_steps < 0):

@@ -83,8 +83,10 @@ class Decision:
 
 
 def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
-                      fence_margin_m: float = 1.0) -> SafetyConfig:
-    """Safety limits from the scenario: the space is the geofence, d_s the avoid distance."""
+                      fence_margin_m: float = 1.0, brake_accel_m_s2: float | None = None) -> SafetyConfig:
+    """Safety limits from the scenario: the space is the geofence, d_s the avoid distance;
+    ``brake_accel_m_s2``: the vehicle's acceleration for the braking model (None: the world's
+    instant velocity change, :mod:`sitl_bridge.agent.safety`)."""
     mpu = scenario.space.meters_per_unit
     uav = scenario.uav
     corner = world_to_ned_m(np.asarray(scenario.space.size), mpu)
@@ -99,6 +101,7 @@ def safety_config_for(scenario: Scenario, max_speed_m_s: float | None = None,
         fence_margin_m=fence_margin_m,
         horizon_s=scenario.space.step_s,
         peer_reflex_m=(uav.separation + uav.avoid_distance) * mpu if uav.peer_reflex else None,
+        brake_accel_m_s2=brake_accel_m_s2,
     )
 
 
@@ -170,7 +173,7 @@ class DecisionMaker:
         self.state = np.asarray(new_state, np.float32)
         displacement = self.action_set.displacement(action[None], self.scenario.uav.speed)[0]
         vel = world_to_ned_m(displacement, self._mpu) / self._step_s
-        result = apply_safety(inp.pos_ned_m, vel, inp.obstacles, inp.peers, self.safety)
+        result = apply_safety(inp.pos_ned_m, vel, inp.obstacles, inp.peers, self.safety, inp.vel_ned_m_s)
         return Decision(action=action, policy_vel_ned_m_s=vel, safe_vel_ned_m_s=result.vel_ned_m_s,
                         safety_fired=result.fired, observation=obs)
 
@@ -195,6 +198,6 @@ class DecisionMaker:
         on moves only, so it stays a hold); the state stays as it was."""
         self.refusals += 1
         hold = np.zeros(3)
-        result = apply_safety(inp.pos_ned_m, hold, inp.obstacles, inp.peers, self.safety)
+        result = apply_safety(inp.pos_ned_m, hold, inp.obstacles, inp.peers, self.safety, inp.vel_ned_m_s)
         return Decision(action=np.int64(-1), policy_vel_ned_m_s=hold, safe_vel_ned_m_s=result.vel_ned_m_s,
                         safety_fired=result.fired, observation=obs, refusal=why)

@@ -150,7 +150,9 @@ class AgentRunner:
         self.clock = clock
         self.events = events
         self.maker = DecisionMaker(scenario, policy, options.uav,
-                                   safety or safety_config_for(scenario, options.max_speed_m_s), greedy=options.greedy,
+                                   safety or safety_config_for(scenario, options.max_speed_m_s,
+                                                               brake_accel_m_s2=options.brake_accel_m_s2),
+                                   greedy=options.greedy,
                                    seed=options.sample_seed,
                                    decision_budget_s=clock.wall_seconds(scenario.space.step_s))
         self._mpu = scenario.space.meters_per_unit

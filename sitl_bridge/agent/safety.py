@@ -11,6 +11,17 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
    commanded speed (the world's step length) straight away from the predicted centre of the
    obstacle whose surface is nearest to its position now (straight up if it sits on that
    centre).
+
+   With ``brake_accel_m_s2`` set and the vehicle's velocity given, "the position reached" is
+   the path a real vehicle flies (:func:`reach_path`): its velocity moves from the measured one
+   toward the command at that acceleration over the horizon, and the next decision may at worst
+   have to brake to rest at the same acceleration, so the path runs on to that stop point; the
+   rule looks at the path's closest approach. A kinematic world turns on the spot; a vehicle
+   whose controller limits acceleration (PX4's velocity control at ``MPC_ACC_HOR``, default
+   3 m/s², ``src/modules/mc_pos_control/multicopter_autonomous_params.yaml``; ArduCopter's
+   ``WPNAV_ACCEL``, default 250 cm/s², ``libraries/AC_WPNav/AC_WPNav.cpp``) overshoots a
+   reversal by ``v^2 / 2a`` (2.7 m at 4 m/s and 3 m/s²), more than d_s in the shipped worlds:
+   without this the soak's swarm32 run flew a UAV into an obstacle after a lane-end reversal.
 2b. Peer reflex (the sim's step 2b, when the scenario sets ``uav.peer_reflex``): if no
    obstacle reflex fired and the position reached would come within ``peer_reflex_m`` of a
    peer's predicted position (<=), and closer to it than the UAV is now (<), the command is
@@ -18,13 +29,16 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
 3. Peer separation: a command that would bring the UAV within ``separation_m`` of a peer's
    predicted position loses its component toward that peer.
 4. Geofence: a command that would leave the box ``[fence_min_ned, fence_max_ned]`` (shrunk
-   by ``fence_margin_m``) has the offending components zeroed.
+   by ``fence_margin_m``) has the offending components zeroed; with ``brake_accel_m_s2`` the
+   box is tested at the stop point of :func:`reach_path`, per axis.
 
 Rules 2 and 2b are the world's own (:func:`sim.world.step_world`, steps 2 and 2b: the policy
 was trained on them), decision for decision: the same comparisons, the same escape direction
 and length. ``tests/sitl_bridge/agent/test_world_parity.py`` feeds both the same geometries.
 The world drops an escape component that would leave the space; here the geofence (4) does,
-with its margin. Peer separation (3) and the speed limit (1) are the agent's alone.
+with its margin. Peer separation (3) and the speed limit (1) are the agent's alone, and so is
+the braking model (``brake_accel_m_s2``; None, the default of :class:`SafetyConfig`, is the
+world's instant velocity change, which the parity test uses).
 
 :func:`apply_safety` is pure and returns the safe velocity and the rules that fired.
 """
@@ -48,6 +62,12 @@ class SafetyConfig:
     fence_margin_m: float = 1.0
     horizon_s: float = 0.5
     peer_reflex_m: float | None = None
+    #: the vehicle's acceleration (m/s^2) for :func:`reach_path`; None: velocity changes at once
+    brake_accel_m_s2: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.brake_accel_m_s2 is not None and not self.brake_accel_m_s2 > 0:
+            raise ValueError(f"brake_accel_m_s2 must be > 0 m/s^2 (or None), got {self.brake_accel_m_s2!r}")
 
 
 @dataclass(frozen=True)
@@ -84,17 +104,65 @@ def _surface_clearance(pos: np.ndarray, obstacles: list[ObstacleEstimate], horiz
     return np.linalg.norm(centres - pos, axis=1) - radii
 
 
-def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, obstacles: list[ObstacleEstimate],
-                     cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
+#: Samples of :func:`reach_path`: over the horizon, and over the braking that may follow it. At
+#: 4 m/s and a 0.5 s horizon they lie 0.125 m apart at most, against a d_s of metres.
+_PATH_SAMPLES_HORIZON = 16
+_PATH_SAMPLES_BRAKING = 8
+
+
+def reach_path(pos: np.ndarray, vehicle_vel: np.ndarray, cmd_vel: np.ndarray, horizon_s: float,
+               accel_m_s2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where a vehicle at ``pos`` (3,) m flying ``vehicle_vel`` (3,) m/s goes when commanded
+    ``cmd_vel`` (3,) m/s for ``horizon_s`` and then brought to rest, its velocity changing at
+    ``accel_m_s2`` at most (straight toward the command, then straight down to zero): points
+    (K, 3) m local NED along that path and their times (K,) s from now, the last one the stop
+    point. A bound on what an acceleration-limited controller flies, not its exact response:
+    PX4's and the simulator's first-order lag reach the command no sooner."""
+    change = cmd_vel - vehicle_vel
+    change_norm = float(np.linalg.norm(change))
+    t_turn = min(horizon_s, change_norm / accel_m_s2)
+    accel = change / change_norm * accel_m_s2 if change_norm > 1e-12 else np.zeros(3)
+    t = np.linspace(0.0, horizon_s, _PATH_SAMPLES_HORIZON + 1)[1:]
+    t_acc = np.minimum(t, t_turn)[:, None]
+    end_vel = vehicle_vel + accel * t_turn
+    points = pos + vehicle_vel * t_acc + 0.5 * accel * t_acc ** 2 + end_vel * (t[:, None] - t_acc)
+    speed = float(np.linalg.norm(end_vel))
+    t_stop = speed / accel_m_s2
+    tb = np.linspace(0.0, t_stop, _PATH_SAMPLES_BRAKING + 1)[1:]
+    brake = -end_vel / speed * accel_m_s2 if speed > 1e-12 else np.zeros(3)
+    tail = points[-1] + end_vel * tb[:, None] + 0.5 * brake * tb[:, None] ** 2
+    return np.vstack([points, tail]), np.concatenate([t, horizon_s + tb])
+
+
+def _path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[ObstacleEstimate]) -> float:
+    """The least distance (m) from the path ``points`` (K, 3) to any obstacle's surface, each
+    obstacle predicted to each point's time ``times_s`` (K,)."""
+    centres = np.array([o.pos_ned_m for o in obstacles])
+    velocities = np.array([o.vel_ned_m_s for o in obstacles])
+    radii = np.array([o.radius_m for o in obstacles])
+    predicted = centres[None] + velocities[None] * times_s[:, None, None]
+    return float((np.linalg.norm(predicted - points[:, None], axis=2) - radii).min())
+
+
+def _reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
+                       obstacles: list[ObstacleEstimate], cfg: SafetyConfig) -> float:
+    """The clearance (m) the rule tests for command ``vel``: at the position reached after the
+    horizon (the world's rule), or along :func:`reach_path` with the braking model."""
+    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
+        return float(_surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s).min())
+    points, times = reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)
+    return _path_clearance(points, times, obstacles)
+
+
+def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
+                     obstacles: list[ObstacleEstimate], cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
     if not obstacles or not vel.any():
         return vel
-    ahead = _surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s)
-    if ahead.min() > cfg.avoid_distance_m:
+    if _reached_clearance(pos, vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
         return vel
     fired.append("obstacle_reflex")
     reversed_vel = -vel
-    back = _surface_clearance(pos + reversed_vel * cfg.horizon_s, obstacles, cfg.horizon_s)
-    if back.min() > cfg.avoid_distance_m:
+    if _reached_clearance(pos, reversed_vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
         return reversed_vel
     fired.append("obstacle_escape")
     return _escape(pos, vel, obstacles, cfg.horizon_s)
@@ -164,10 +232,14 @@ def _peer_separation(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate]
     return vel
 
 
-def _geofence(pos: np.ndarray, vel: np.ndarray, cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
+def _geofence(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None, cfg: SafetyConfig,
+              fired: list[str]) -> np.ndarray:
     lo = np.asarray(cfg.fence_min_ned) + cfg.fence_margin_m
     hi = np.asarray(cfg.fence_max_ned) - cfg.fence_margin_m
-    nxt = pos + vel * cfg.horizon_s
+    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
+        nxt = pos + vel * cfg.horizon_s
+    else:
+        nxt = reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)[0][-1]
     leaving = ((nxt < lo) & (vel < 0)) | ((nxt > hi) & (vel > 0))
     if leaving.any():
         fired.append("geofence")
@@ -176,17 +248,23 @@ def _geofence(pos: np.ndarray, vel: np.ndarray, cfg: SafetyConfig, fired: list[s
 
 
 def apply_safety(pos_ned_m: np.ndarray, vel_cmd_ned_m_s: np.ndarray, obstacles: list[ObstacleEstimate],
-                 peers: list[PeerEstimate], cfg: SafetyConfig) -> SafetyResult:
-    """Make a velocity command safe (see the module docstring for the rules and order)."""
+                 peers: list[PeerEstimate], cfg: SafetyConfig,
+                 vehicle_vel_ned_m_s: np.ndarray | None = None) -> SafetyResult:
+    """Make a velocity command safe (see the module docstring for the rules and order).
+    ``vehicle_vel_ned_m_s`` (3,) m/s: the vehicle's measured velocity, for the braking model
+    (``cfg.brake_accel_m_s2``); None or a non-finite value: the world's instant model."""
     pos = np.asarray(pos_ned_m, dtype=np.float64)
+    vehicle_vel = None if vehicle_vel_ned_m_s is None else np.asarray(vehicle_vel_ned_m_s, dtype=np.float64)
+    if vehicle_vel is not None and not np.isfinite(vehicle_vel).all():
+        vehicle_vel = None
     vel = np.nan_to_num(np.asarray(vel_cmd_ned_m_s, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
     fired: list[str] = []
     speed = float(np.linalg.norm(vel))
     if speed > cfg.max_speed_m_s:
         vel = vel * (cfg.max_speed_m_s / speed)
         fired.append("speed_limit")
-    vel = _obstacle_reflex(pos, vel, obstacles, cfg, fired)
+    vel = _obstacle_reflex(pos, vel, vehicle_vel, obstacles, cfg, fired)
     vel = _peer_reflex(pos, vel, peers, cfg, fired)
     vel = _peer_separation(pos, vel, peers, cfg, fired)
-    vel = _geofence(pos, vel, cfg, fired)
+    vel = _geofence(pos, vel, vehicle_vel, cfg, fired)
     return SafetyResult(vel_ned_m_s=vel, fired=fired)

@@ -9,7 +9,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sitl_bridge.agent.config import AGENT_BASELINES, COMM_MODELS, DEFAULT_MAP_DIGEST_STEPS, ON_COMPLETE
+from sitl_bridge.agent.config import (
+    AGENT_BASELINES,
+    COMM_MODELS,
+    DEFAULT_BRAKE_ACCEL_M_S2,
+    DEFAULT_MAP_DIGEST_STEPS,
+    ON_COMPLETE,
+)
 
 if TYPE_CHECKING:
     from sitl_bridge.agent.config import AgentConfig
@@ -78,6 +84,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--on-complete", choices=ON_COMPLETE, default="hold",
                         help="what to do once the team found every target (default hold)")
     parser.add_argument("--max-speed", type=float, default=None, help="speed limit in m/s (default: the scenario's)")
+    parser.add_argument("--brake-accel", type=float, default=DEFAULT_BRAKE_ACCEL_M_S2, metavar="M_S2",
+                        help="the vehicle's acceleration in m/s^2 that the safety layer assumes when it predicts "
+                        "where a command (and the braking after it) takes the vehicle: set it to the autopilot's "
+                        "(PX4 MPC_ACC_HOR, ArduCopter WPNAV_ACCEL / 100); lower is safer "
+                        f"(default {DEFAULT_BRAKE_ACCEL_M_S2:g})")
     parser.add_argument("--max-mission-s", type=float, default=None,
                         help="give up (and hold) after this many swarm seconds of search "
                         "(default: the scenario's max_steps * step_s)")
@@ -140,6 +151,7 @@ def agent_config_from_args(args: argparse.Namespace) -> AgentConfig:
 
     flight = AgentOptions(uav=args.uav, swarm_id=args.swarm_id, on_complete=args.on_complete, dry_run=args.dry_run,
                           greedy=not args.sampled, sample_seed=args.sample_seed, max_speed_m_s=args.max_speed,
+                          brake_accel_m_s2=args.brake_accel,
                           max_mission_s=args.max_mission_s, comm_model=args.comm_model, comm_seed=args.comm_seed,
                           map_digest_steps=args.map_digest_steps)
     try:
@@ -217,7 +229,8 @@ def run_agent(config: AgentConfig, *, mode_from_policy: bool = False) -> int:
         config = with_policy_mode(config, policy)
     hil.check_arm_consent(config.link.url, arm=config.hil.arm, dry_run=config.flight.dry_run,
                           force_real=config.hil.real_vehicle)
-    safety = safety_config_for(scenario, config.flight.max_speed_m_s)
+    safety = safety_config_for(scenario, config.flight.max_speed_m_s,
+                               brake_accel_m_s2=config.flight.brake_accel_m_s2)
     if config.hil.geofence_m is not None:
         safety = hil.fenced_safety_config(safety, scenario, uav, config.hil.geofence_m)
     tracker = make_tracker(config.tracker, tracker_config_for(scenario))

@@ -53,3 +53,13 @@ def personality_named(name: str) -> Personality:
 def personality_of(dialect: Dialect) -> Personality:
     """The personality speaking ``dialect``."""
     return next(p for p in PERSONALITIES.values() if p.dialect is dialect)
+
+
+def horizontal_accel_m_s2(name: str) -> float:
+    """The horizontal acceleration, m/s^2, that personality ``name``'s vehicles fly velocity
+    setpoints at by default: its table's ``MPC_ACC_HOR`` (PX4's own parameter; ArduCopter's
+    ``WPNAV_ACCEL`` / 100 through :class:`ArduCopterParamTable`), the limit the fleet gives the
+    vehicle model. The launcher hands it to each agent as ``--brake-accel``."""
+    personality = personality_named(name)
+    table = personality.param_table(personality.specs(1, 100.0))
+    return float(table["MPC_ACC_HOR"])

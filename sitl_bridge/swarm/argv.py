@@ -78,6 +78,7 @@ def agent_argv(*, uav: int, scenario: str, policy: str | None = None, connect: s
                clock_epoch: float | None = None, on_complete: str | None = None, max_mission_s: float | None = None,
                sample_seed: int | None = None, log: Path | None = None, dry_run: bool = False,
                comm_model: str | None = None, comm_seed: int | None = None,
+               brake_accel_m_s2: float | None = None,
                zenoh: ZenohArgs | None = None, extra: Sequence[str] = ()) -> list[str]:
     """``agent ...``: one UAV's agent (see ``swarmsearch agent --help``); ``sample_seed`` given
     means ``--sampled`` with that seed."""
@@ -86,7 +87,7 @@ def agent_argv(*, uav: int, scenario: str, policy: str | None = None, connect: s
         ("--backend", backend), ("--swarm-id", swarm_id), ("--speed", speed), ("--clock-epoch", clock_epoch),
         ("--on-complete", on_complete), ("--max-mission-s", max_mission_s), ("--log", log),
         ("--sampled", sample_seed is not None), ("--sample-seed", sample_seed), ("--dry-run", dry_run),
-        ("--comm-model", comm_model), ("--comm-seed", comm_seed)]),
+        ("--comm-model", comm_model), ("--comm-seed", comm_seed), ("--brake-accel", brake_accel_m_s2)]),
         *(zenoh.argv() if zenoh else ()), *extra]
 
 

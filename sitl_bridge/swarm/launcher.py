@@ -41,6 +41,7 @@ from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.agent.exit_codes import EXIT_MISSION_UNFINISHED, EXIT_VEHICLE_FAILED
 from sitl_bridge.bus.config import BusError, zenoh_config
+from sitl_bridge.sitl.personalities import horizontal_accel_m_s2
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, policy_meta_args, sitl_argv
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
@@ -163,6 +164,7 @@ def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swar
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
         on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
         sample_seed=config.seed if config.sampled else None, comm_model=config.comm_model, comm_seed=config.seed,
+        brake_accel_m_s2=horizontal_accel_m_s2(config.autopilot),
         extra=(*_mode_args(config), *policy_meta_args(dict(config.policy_meta)), *config.agent_extra_args)),
         verbose=config.agent_verbose)
 

@@ -1,0 +1,113 @@
+"""The safety layer's braking model: a vehicle that cannot turn on the spot stays clear.
+
+Closed loop against the simulator's own vehicle model (:class:`sim.vehicle.MulticopterBatch`,
+the dynamics the simulated autopilots fly): a policy that keeps asking to fly into an obstacle,
+the safety layer between it and the vehicle every decision, the vehicle's horizontal
+acceleration limited as PX4's ``MPC_ACC_HOR`` limits it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sim.vehicle import MulticopterBatch, MulticopterLimits
+from sitl_bridge.agent.config import AgentOptions
+from sitl_bridge.agent.safety import ObstacleEstimate, SafetyConfig, apply_safety, reach_path
+from sitl_bridge.sitl.personalities import horizontal_accel_m_s2
+
+INSTANT = SafetyConfig(max_speed_m_s=4.0, avoid_distance_m=2.0, separation_m=3.0,
+                       fence_min_ned=(-500.0, -500.0, -60.0), fence_max_ned=(500.0, 500.0, 0.0),
+                       fence_margin_m=1.0, horizon_s=0.5)
+NORTH = np.array([4.0, 0.0, 0.0])
+SUBSTEPS = 10
+
+
+def _closest_approach_m(cfg: SafetyConfig, obstacle_north_m: float, obstacle_east_m: float,
+                        vehicle_accel_m_s2: float) -> float:
+    """Fly north at 4 m/s toward a 5 m obstacle for 30 s, the policy always asking north:
+    the least distance (m) the vehicle came to the obstacle's surface."""
+    obstacle = ObstacleEstimate(np.array([obstacle_north_m, obstacle_east_m, -20.0]), np.zeros(3), 5.0)
+    vehicle = MulticopterBatch(np.array([[0.0, 0.0, -20.0]]))
+    vehicle.vel_ned_m_s[:] = NORTH
+    limits = MulticopterLimits(accel_xy_m_s2=vehicle_accel_m_s2)
+    closest = np.inf
+    for _ in range(60):
+        safe = apply_safety(vehicle.pos_ned_m[0], NORTH, [obstacle], [], cfg, vehicle.vel_ned_m_s[0].copy())
+        for _ in range(SUBSTEPS):
+            vehicle.step(safe.vel_ned_m_s[None], np.array([np.nan]), np.zeros(1), np.array([True]),
+                         limits=limits, dt_s=cfg.horizon_s / SUBSTEPS)
+            closest = min(closest, float(np.linalg.norm(vehicle.pos_ned_m[0] - obstacle.pos_ned_m)) - 5.0)
+    return closest
+
+
+# every phase of the decision grid against the obstacle (2 m of travel per decision), head-on and
+# off-centre
+GEOMETRIES = [(40.0 + k * 0.1, east) for k in range(21) for east in (0.0, 3.0)]
+
+
+def test_the_world_rule_alone_flies_an_accelerating_vehicle_into_an_obstacle() -> None:
+    """The reason for the model: the world's turn-on-the-spot rule lets the vehicle hit."""
+    closest = min(_closest_approach_m(INSTANT, north, east, 3.0) for north, east in GEOMETRIES)
+    assert closest < 0.0
+
+
+@pytest.mark.parametrize("vehicle_accel_m_s2", [2.5, 3.0])
+def test_with_the_vehicle_acceleration_the_vehicle_keeps_the_avoid_distance(vehicle_accel_m_s2: float) -> None:
+    cfg = dataclasses.replace(INSTANT, brake_accel_m_s2=vehicle_accel_m_s2)
+    closest = min(_closest_approach_m(cfg, north, east, vehicle_accel_m_s2) for north, east in GEOMETRIES)
+    assert closest >= cfg.avoid_distance_m - 0.05  # the path's sampling, 0.125 m at most between points
+
+
+def test_a_mismatched_acceleration_still_never_touches() -> None:
+    """The agent's default (2.5) flying a PX4 vehicle (3) and the reverse: clear of the surface."""
+    for assumed, actual in ((2.5, 3.0), (3.0, 2.5)):
+        cfg = dataclasses.replace(INSTANT, brake_accel_m_s2=assumed)
+        assert min(_closest_approach_m(cfg, north, east, actual) for north, east in GEOMETRIES) > 1.0
+
+
+def test_reach_path_overshoots_a_reversal_by_v_squared_over_2a() -> None:
+    points, times = reach_path(np.zeros(3), NORTH, -NORTH, 0.5, 3.0)
+    assert points[:, 0].max() == pytest.approx(16.0 / 6.0, abs=0.01)
+    assert np.all(np.diff(times) > 0) and times[0] > 0
+    # commanded what it flies: straight on for the horizon, then braking to rest 16/6 m further
+    straight, _ = reach_path(np.zeros(3), NORTH, NORTH, 0.5, 3.0)
+    assert np.allclose(straight[15], [2.0, 0.0, 0.0]) and np.allclose(straight[-1], [2.0 + 16.0 / 6.0, 0.0, 0.0])
+    # at rest, holding: it stays where it is
+    rest, _ = reach_path(np.ones(3), np.zeros(3), np.zeros(3), 0.5, 3.0)
+    assert np.allclose(rest, 1.0)
+
+
+def test_the_geofence_brakes_in_time() -> None:
+    fence = dataclasses.replace(INSTANT, fence_max_ned=(10.0, 500.0, 0.0), brake_accel_m_s2=3.0)
+    # 4 m inside the margin (9 m): 2 m of travel is inside, braking to rest after it (4.67 m) is not
+    here = np.array([5.0, 0.0, -20.0])
+    assert apply_safety(here, NORTH, [], [], dataclasses.replace(fence, brake_accel_m_s2=None), NORTH).fired == []
+    braked = apply_safety(here, NORTH, [], [], fence, NORTH)
+    assert braked.fired == ["geofence"] and braked.vel_ned_m_s[0] == 0.0
+
+
+def test_without_a_usable_vehicle_velocity_the_world_rule_applies() -> None:
+    cfg = dataclasses.replace(INSTANT, brake_accel_m_s2=3.0)
+    obstacle = ObstacleEstimate(np.array([11.0, 0.0, -20.0]), np.zeros(3), 5.0)
+    here = np.array([0.0, 0.0, -20.0])
+    world = apply_safety(here, NORTH, [obstacle], [], INSTANT)
+    assert world.fired == []  # 11 - 2 - 5 = 4 m > d_s; braking to rest after: 11 - 4.67 - 5 < d_s
+    assert apply_safety(here, NORTH, [obstacle], [], cfg, np.array([np.nan, 0.0, 0.0])).fired == []
+    assert "obstacle_reflex" in apply_safety(here, NORTH, [obstacle], [], cfg, NORTH).fired
+
+
+def test_bad_accelerations_are_refused_by_name() -> None:
+    with pytest.raises(ValueError, match="brake_accel_m_s2"):
+        dataclasses.replace(INSTANT, brake_accel_m_s2=0.0)
+    with pytest.raises(ValueError, match="--brake-accel"):
+        AgentOptions(uav=0, brake_accel_m_s2=-1.0)
+
+
+def test_each_personality_names_the_acceleration_its_vehicles_fly() -> None:
+    assert horizontal_accel_m_s2("px4") == 3.0  # MPC_ACC_HOR
+    assert horizontal_accel_m_s2("ardupilot") == 2.5  # WPNAV_ACCEL 250 cm/s/s
+    with pytest.raises(ValueError, match="unknown autopilot"):
+        horizontal_accel_m_s2("inav")
