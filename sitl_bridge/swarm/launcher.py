@@ -43,6 +43,7 @@ from sitl_bridge.agent.exit_codes import EXIT_MISSION_UNFINISHED, EXIT_VEHICLE_F
 from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.sitl.personalities import horizontal_accel_m_s2
 from sitl_bridge.swarm import report as rep
+from sitl_bridge.swarm.agent_waves import start_in_waves, wave_size
 from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, policy_meta_args, sitl_argv
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
 from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
@@ -95,6 +96,8 @@ class SwarmConfig:
     agent_nice: int = 0
     #: the agents' ``--comm-model`` (None: theirs, ``scenario``); their ``--comm-seed`` is ``seed``
     comm_model: str | None = None
+    #: agents started per wave (:mod:`.agent_waves`; 0: all at once, None: its default)
+    agent_wave: int | None = None
 
 
 @dataclass
@@ -305,6 +308,7 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     n = config.vehicles if config.vehicles is not None else scenario.n_uav
     check_team_size(n, scenario.n_uav, scenario.name)
     check_open_files(n)
+    wave = wave_size(config.agent_wave, n)
     policy_path = _check_policy(config, scenario)
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -334,10 +338,15 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
         with ProcessGroupSet() as children, _StopFlag() as stop:
             server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
                                     out / "sitl.out")
-            agents = [children.start(f"agent{i}", _agent_argv(config, i, policy_path, base_port + i, swarm_id,
-                                                              epoch, hub, out), out / f"agent{i}.out",
-                                     nice=config.agent_nice)
-                      for i in range(n)]
+            if wave < n:
+                log.info("starting the %d agents in waves of %d", n, wave)
+            agents = start_in_waves(
+                n, wave,
+                lambda i: children.start(f"agent{i}", _agent_argv(config, i, policy_path, base_port + i, swarm_id,
+                                                                  epoch, hub, out), out / f"agent{i}.out",
+                                         nice=config.agent_nice),
+                lambda i: out / f"agent{i}.jsonl",
+                lambda: server.poll() is None and not stop.event.is_set())
             state = _RunState(children, server, agents)
             with ProcessSampler(lambda: {c.name: c.pid for c in children.children if c.poll() is None}) as sampler:
                 _supervise(state, watcher, ProgressDisplay(n, tty=config.progress_tty), stop, timeout_s, n)

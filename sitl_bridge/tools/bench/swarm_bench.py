@@ -90,6 +90,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the agents' MAVLink client (default mavsdk)")
     parser.add_argument("--agent-nice", type=int, default=0, metavar="N",
                         help="run the agents N nice steps below the server (0-19; default 0: the same priority)")
+    parser.add_argument("--agent-wave", type=int, default=None, metavar="N",
+                        help="start each size's agents N at a time (0: all at once; default: all at once up to 16 "
+                        "UAVs, else 8 at a time: sitl_bridge/swarm/agent_waves.py)")
     parser.add_argument("--out", type=Path, default=None,
                         help="keep each run's files and bench_swarm.json here (default: a temp dir)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -129,7 +132,7 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     scenario = size_scenario(args.scenario, n)
     report = run_swarm(SwarmConfig(
         scenario=scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
-        plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice,
+        plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice, agent_wave=args.agent_wave,
         timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
         agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
     rt = report["real_time"]
@@ -150,6 +153,9 @@ def run(args: argparse.Namespace) -> int:
     sizes = parse_sizes(args.uavs)
     if not 0 <= args.agent_nice <= 19:
         raise ValueError(f"--agent-nice {args.agent_nice}: give a nice increment from 0 to 19")
+    from sitl_bridge.swarm.agent_waves import wave_size
+
+    wave_size(args.agent_wave, max(sizes))  # a bad --agent-wave: its error before any run
     preflight(args.scenario, sizes)
     from policy.atomic import atomic_write
 
