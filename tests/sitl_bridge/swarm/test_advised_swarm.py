@@ -32,4 +32,5 @@ def test_an_advised_policy_flies_the_paper_mission_with_its_advisor_beside_it(tm
     logs = [read_events(tmp_path / "run" / f"agent{uav}.jsonl") for uav in range(4)]
     connected = [next(r["t_s"] for r in records if r["kind"] == "link" and r["event"] == "connected")
                  for records in logs[:2]]
-    assert min(records[0]["t_s"] for records in logs[2:]) >= max(connected), "the second wave started before the first had connected"
+    second_wave_first_s = min(records[0]["t_s"] for records in logs[2:])
+    assert second_wave_first_s >= max(connected), "the second wave started before the first had connected"
