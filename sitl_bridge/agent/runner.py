@@ -63,7 +63,7 @@ from sitl_bridge.agent.eventlog import EventLog
 from sitl_bridge.agent.exit_codes import VEHICLE_FAILED_OUTCOME
 from sitl_bridge.agent.obstacles import TrackedObstacles
 from sitl_bridge.agent.radio import TeamIntake
-from sitl_bridge.agent.safety import PeerEstimate, SafetyConfig
+from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock, decision_phase_s
 from sitl_bridge.agent.sweep_policy import TeamAwarePolicy
 from sitl_bridge.agent.team import TeamKnowledge
@@ -78,6 +78,16 @@ from sitl_bridge.tracking.protocol import Tracker
 log = logging.getLogger(__name__)
 
 __all__ = ["ON_COMPLETE", "AgentOptions", "AgentRunner", "AgentSummary"]
+
+
+def reflex_context(fired: list[str], obstacles: list[ObstacleEstimate]) -> dict[str, Any]:
+    """What a decision record adds when the obstacle reflex fired: the tracked obstacles the rule
+    saw (``obstacle_tracks``: local NED m and m/s, radius m), so that a near miss or a collision
+    can be replayed against the world's truth; nothing otherwise."""
+    if "obstacle_reflex" not in fired:
+        return {}
+    return {"obstacle_tracks": [{"pos_ned_m": o.pos_ned_m, "vel_ned_m_s": o.vel_ned_m_s, "radius_m": o.radius_m}
+                                for o in obstacles]}
 
 
 @dataclass
@@ -365,7 +375,8 @@ class AgentRunner:
                           vel_ned_m_s=decision.safe_vel_ned_m_s, policy_vel_ned_m_s=decision.policy_vel_ned_m_s,
                           safety=decision.safety_fired, tracks=len(inputs.obstacles), peers=len(inputs.peers),
                           found=len(self.team.found_targets), explored=self.team.explored_cells, latency_ms=latency_ms,
-                          sent=bool(self._commanding and not complete))
+                          sent=bool(self._commanding and not complete), vehicle_vel_ned_m_s=inputs.vel_ned_m_s,
+                          **reflex_context(decision.safety_fired, inputs.obstacles))
         self.summary.steps += 1
         if complete:
             self.summary.mission_complete = True

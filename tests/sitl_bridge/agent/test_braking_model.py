@@ -111,3 +111,19 @@ def test_each_personality_names_the_acceleration_its_vehicles_fly() -> None:
     assert horizontal_accel_m_s2("ardupilot") == 2.5  # WPNAV_ACCEL 250 cm/s/s
     with pytest.raises(ValueError, match="unknown autopilot"):
         horizontal_accel_m_s2("inav")
+
+
+def test_a_reflex_decision_logs_the_tracks_it_saw(tmp_path) -> None:
+    """The agent's decision record carries the tracked obstacles when the reflex fired (to replay
+    a near miss against the world's truth), and nothing more otherwise; it is plain JSON."""
+    from sitl_bridge.agent.eventlog import EventLog, read_events
+    from sitl_bridge.agent.runner import reflex_context
+
+    track = ObstacleEstimate(np.array([11.0, 0.0, -20.0]), np.array([-1.5, 0.0, 0.0]), 5.0)
+    assert reflex_context(["geofence"], [track]) == {}
+    log = EventLog(tmp_path / "agent0.jsonl")
+    log.write("decision", 1.0, safety=["obstacle_reflex"], **reflex_context(["obstacle_reflex"], [track]))
+    log.close()
+    (record,) = read_events(tmp_path / "agent0.jsonl")
+    assert record["obstacle_tracks"] == [{"pos_ned_m": [11.0, 0.0, -20.0], "vel_ned_m_s": [-1.5, 0.0, 0.0],
+                                          "radius_m": 5.0}]
