@@ -22,6 +22,8 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
    ``WPNAV_ACCEL``, default 250 cm/s², ``libraries/AC_WPNav/AC_WPNav.cpp``) overshoots a
    reversal by ``v^2 / 2a`` (2.7 m at 4 m/s and 3 m/s²), more than d_s in the shipped worlds:
    without this the soak's swarm32 run flew a UAV into an obstacle after a lane-end reversal.
+   Along that path a moving obstacle also grows by ``obstacle_speed_margin_m_s`` per second,
+   for the turns its track has not caught up with yet.
 2b. Peer reflex (the sim's step 2b, when the scenario sets ``uav.peer_reflex``): if no
    obstacle reflex fired and the position reached would come within ``peer_reflex_m`` of a
    peer's predicted position (<=), and closer to it than the UAV is now (<), the command is
@@ -64,10 +66,15 @@ class SafetyConfig:
     peer_reflex_m: float | None = None
     #: the vehicle's acceleration (m/s^2) for :func:`reach_path`; None: velocity changes at once
     brake_accel_m_s2: float | None = None
+    #: with the braking model: how fast (m/s) a moving obstacle may stray from its tracked
+    #: velocity; it grows by this much per second along the path (:func:`_path_clearance`)
+    obstacle_speed_margin_m_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.brake_accel_m_s2 is not None and not self.brake_accel_m_s2 > 0:
             raise ValueError(f"brake_accel_m_s2 must be > 0 m/s^2 (or None), got {self.brake_accel_m_s2!r}")
+        if not self.obstacle_speed_margin_m_s >= 0:
+            raise ValueError(f"obstacle_speed_margin_m_s must be >= 0 m/s, got {self.obstacle_speed_margin_m_s!r}")
 
 
 @dataclass(frozen=True)
@@ -134,14 +141,25 @@ def reach_path(pos: np.ndarray, vehicle_vel: np.ndarray, cmd_vel: np.ndarray, ho
     return np.vstack([points, tail]), np.concatenate([t, horizon_s + tb])
 
 
-def _path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[ObstacleEstimate]) -> float:
+#: A tracked obstacle at least this fast (m/s) counts as moving for the speed margin; the
+#: tracker's estimate of a static one stays well under it.
+MOVING_OBSTACLE_M_S = 0.3
+
+
+def _path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[ObstacleEstimate],
+                    speed_margin_m_s: float) -> float:
     """The least distance (m) from the path ``points`` (K, 3) to any obstacle's surface, each
-    obstacle predicted to each point's time ``times_s`` (K,)."""
+    obstacle predicted to each point's time ``times_s`` (K,) at its tracked velocity, a moving one
+    (tracked speed >= :data:`MOVING_OBSTACLE_M_S`) grown by ``speed_margin_m_s`` per second: a
+    patrolling obstacle turns, and its track's velocity lags the turn (the soak of 2026-12-18:
+    a UAV caught by an obstacle that closed faster than its track said)."""
     centres = np.array([o.pos_ned_m for o in obstacles])
     velocities = np.array([o.vel_ned_m_s for o in obstacles])
     radii = np.array([o.radius_m for o in obstacles])
+    moving = np.linalg.norm(velocities, axis=1) >= MOVING_OBSTACLE_M_S
+    grown = radii[None] + speed_margin_m_s * times_s[:, None] * moving[None]
     predicted = centres[None] + velocities[None] * times_s[:, None, None]
-    return float((np.linalg.norm(predicted - points[:, None], axis=2) - radii).min())
+    return float((np.linalg.norm(predicted - points[:, None], axis=2) - grown).min())
 
 
 def _reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
@@ -151,7 +169,7 @@ def _reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray
     if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
         return float(_surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s).min())
     points, times = reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)
-    return _path_clearance(points, times, obstacles)
+    return _path_clearance(points, times, obstacles, cfg.obstacle_speed_margin_m_s)
 
 
 def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,

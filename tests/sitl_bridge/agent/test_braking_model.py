@@ -68,6 +68,39 @@ def test_a_mismatched_acceleration_still_never_touches() -> None:
         assert min(_closest_approach_m(cfg, north, east, actual) for north, east in GEOMETRIES) > 1.0
 
 
+def _closest_to_a_closing_obstacle_m(cfg: SafetyConfig, start_north_m: float, track_share: float) -> float:
+    """The soak's collision (2026-12-18) in closed loop: the UAV flies south at 4 m/s, a 9.7 m
+    obstacle 3.2 m east and 1.2 m above its line comes north at 1.9 m/s, closing in east and down
+    too, and its track says only ``track_share`` of that velocity (a track lags a turning
+    obstacle): the least distance (m) to its surface over 20 s."""
+    true_vel = np.array([1.9, -0.5, 0.5])
+    centre = np.array([-30.0 - start_north_m, 3.2, -31.6])
+    vehicle = MulticopterBatch(np.array([[0.0, 0.0, -30.4]]))
+    vehicle.vel_ned_m_s[:] = -NORTH
+    limits = MulticopterLimits(accel_xy_m_s2=3.0)
+    closest = np.inf
+    for _ in range(40):
+        track = ObstacleEstimate(centre.copy(), true_vel * track_share, 9.71)
+        safe = apply_safety(vehicle.pos_ned_m[0], -NORTH, [track], [], cfg, vehicle.vel_ned_m_s[0].copy())
+        for _ in range(SUBSTEPS):
+            vehicle.step(safe.vel_ned_m_s[None], np.array([np.nan]), np.zeros(1), np.array([True]),
+                         limits=limits, dt_s=cfg.horizon_s / SUBSTEPS)
+            centre = centre + true_vel * cfg.horizon_s / SUBSTEPS
+            closest = min(closest, float(np.linalg.norm(vehicle.pos_ned_m[0] - centre)) - 9.71)
+    return closest
+
+
+def test_a_moving_obstacle_grows_by_the_speed_margin_so_a_lagging_track_does_not_catch_the_uav() -> None:
+    braking = dataclasses.replace(INSTANT, brake_accel_m_s2=3.0)
+    starts = [k * 0.1 for k in range(21)]
+    no_margin = dataclasses.replace(braking, obstacle_speed_margin_m_s=0.0)
+    assert min(_closest_to_a_closing_obstacle_m(no_margin, s, 0.3) for s in starts) < 0.0  # caught
+    assert min(_closest_to_a_closing_obstacle_m(braking, s, 0.3) for s in starts) > 0.5  # the default, 1 m/s
+    assert min(_closest_to_a_closing_obstacle_m(braking, s, 1.0) for s in starts) >= braking.avoid_distance_m
+    with pytest.raises(ValueError, match="obstacle_speed_margin_m_s"):
+        dataclasses.replace(braking, obstacle_speed_margin_m_s=-1.0)
+
+
 def test_reach_path_overshoots_a_reversal_by_v_squared_over_2a() -> None:
     points, times = reach_path(np.zeros(3), NORTH, -NORTH, 0.5, 3.0)
     assert points[:, 0].max() == pytest.approx(16.0 / 6.0, abs=0.01)
