@@ -87,8 +87,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--brake-accel", type=float, default=DEFAULT_BRAKE_ACCEL_M_S2, metavar="M_S2",
                         help="the vehicle's acceleration in m/s^2 that the safety layer assumes when it predicts "
                         "where a command (and the braking after it) takes the vehicle: set it to the autopilot's "
-                        "(PX4 MPC_ACC_HOR, ArduCopter WPNAV_ACCEL / 100); lower is safer "
-                        f"(default {DEFAULT_BRAKE_ACCEL_M_S2:g})")
+                        "(PX4 MPC_ACC_HOR, ArduCopter WPNAV_ACCEL / 100): only that value keeps the avoid "
+                        f"distance, a wrong one in either direction keeps less (default {DEFAULT_BRAKE_ACCEL_M_S2:g})")
     parser.add_argument("--max-mission-s", type=float, default=None,
                         help="give up (and hold) after this many swarm seconds of search "
                         "(default: the scenario's max_steps * step_s)")
