@@ -4,6 +4,7 @@ wave starts only once every agent of the one before reported ``link connected`` 
 from __future__ import annotations
 
 import json
+import os
 import sys
 import threading
 import time
@@ -17,16 +18,17 @@ from tests.harness.waiting import wait_until
 
 pytestmark = pytest.mark.timeout(120)
 
-# a stand-in agent: logs "connected" once the file GO exists (argv: LOG GO), then waits to be stopped
+# a stand-in agent (argv: LOG GO): logs its start, blocks reading the named pipe GO until the
+# test opens and closes it, logs "connected", then waits for a signal (the test stops it)
 FAKE_AGENT = """
-import json, pathlib, sys, time
+import json, pathlib, signal, sys
 log, go = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 log.write_text(json.dumps({"t_s": 0.0, "kind": "policy", "event": "start"}) + "\\n")
-while not go.exists():
-    time.sleep(0.02)
+with open(go) as pipe:
+    pipe.read()
 with log.open("a") as f:
     f.write(json.dumps({"t_s": 1.0, "kind": "link", "event": "connected"}) + "\\n")
-time.sleep(600)
+signal.pause()
 """
 
 
@@ -50,7 +52,9 @@ def test_has_connected_reads_the_agent_log(tmp_path: Path) -> None:
 
 
 def test_the_second_wave_waits_for_the_first_to_connect(tmp_path: Path) -> None:
-    go = [tmp_path / "go0", tmp_path / "go1"]
+    go = [tmp_path / f"go{i}" for i in range(4)]
+    for pipe in go:
+        os.mkfifo(pipe)
     polls = {"n": 0}
 
     def keep_waiting() -> bool:
@@ -60,7 +64,7 @@ def test_the_second_wave_waits_for_the_first_to_connect(tmp_path: Path) -> None:
     with ProcessGroupSet() as children:
         def start_agent(i: int):
             return children.start(f"agent{i}", [sys.executable, "-c", FAKE_AGENT, str(tmp_path / f"agent{i}.jsonl"),
-                                                str(go[i // 2])], tmp_path / f"agent{i}.out")
+                                                str(go[i])], tmp_path / f"agent{i}.out")
 
         result: dict = {}
         starter = threading.Thread(target=lambda: result.update(agents=start_in_waves(
@@ -70,7 +74,8 @@ def test_the_second_wave_waits_for_the_first_to_connect(tmp_path: Path) -> None:
         wait_until(lambda: polls["n"] >= 10, 60, "the starter polling the first wave")
         assert len(children.children) == 2
         released_s = time.monotonic()
-        go[0].touch()
+        for pipe in go[:2]:  # opening blocks until that agent reads; closing lets it connect
+            os.close(os.open(pipe, os.O_WRONLY))
         starter.join(60)
         assert not starter.is_alive() and len(result["agents"]) == 4
         assert [c.name for c in result["agents"]] == ["agent0", "agent1", "agent2", "agent3"]
