@@ -162,14 +162,23 @@ def _path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[Obs
     return float((np.linalg.norm(predicted - points[:, None], axis=2) - grown).min())
 
 
+def _braking_path(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
+                  cfg: SafetyConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`reach_path` for command ``vel`` when the braking model applies (an acceleration
+    configured and the vehicle's velocity known), else None: the world's rule."""
+    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
+        return None
+    return reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)
+
+
 def _reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
                        obstacles: list[ObstacleEstimate], cfg: SafetyConfig) -> float:
     """The clearance (m) the rule tests for command ``vel``: at the position reached after the
     horizon (the world's rule), or along :func:`reach_path` with the braking model."""
-    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
+    path = _braking_path(pos, vel, vehicle_vel, cfg)
+    if path is None:
         return float(_surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s).min())
-    points, times = reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)
-    return _path_clearance(points, times, obstacles, cfg.obstacle_speed_margin_m_s)
+    return _path_clearance(*path, obstacles, cfg.obstacle_speed_margin_m_s)
 
 
 def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
@@ -254,10 +263,8 @@ def _geofence(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None, 
               fired: list[str]) -> np.ndarray:
     lo = np.asarray(cfg.fence_min_ned) + cfg.fence_margin_m
     hi = np.asarray(cfg.fence_max_ned) - cfg.fence_margin_m
-    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
-        nxt = pos + vel * cfg.horizon_s
-    else:
-        nxt = reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)[0][-1]
+    path = _braking_path(pos, vel, vehicle_vel, cfg)
+    nxt = pos + vel * cfg.horizon_s if path is None else path[0][-1]  # the stop point
     leaving = ((nxt < lo) & (vel < 0)) | ((nxt > hi) & (vel > 0))
     if leaving.any():
         fired.append("geofence")
