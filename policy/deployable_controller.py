@@ -6,7 +6,8 @@ One decision per (world, UAV) per step through the contract's ``act``, each UAV 
 recurrent state (zeros at every ``reset``); sampled actions draw from a Generator re-seeded
 from ``seed`` at every ``reset``, so sampled evaluations repeat. A policy whose contract names an
 ``advisor`` flies with it beside it, as the ``.npz`` policies do
-(:class:`policy.policy_controller.RuntimeController`). Torch-free.
+(:class:`policy.policy_controller.RuntimeController`), and one whose contract says
+``peer_pool`` reads the pooled peers before it (:mod:`sim.peer_pool`). Torch-free.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from policy.advice import Advice, advice_for
 from policy.runtime.contract import DeployablePolicy
 from sim.env import SearchEnv
+from sim.peer_pool import with_peer_pool
 
 
 class DeployableController:
@@ -42,6 +44,8 @@ class DeployableController:
         if self._state is None:
             self.reset(env)
         assert self._state is not None
+        if self.policy.contract.peer_pool:
+            obs = with_peer_pool(env, obs)
         if self._advice is not None:
             obs = self._advice.augment(env, obs)
         n_envs, n_uav = obs.shape[:2]

@@ -12,7 +12,8 @@ the next.
 
 A policy trained with an advisor (``runtime.advisor``, :mod:`policy.advice`) flies with that
 baseline beside it: reset with the env, stepped once per decision, its actions appended to the
-observation before the policy reads it.
+observation before the policy reads it; one trained with the peer pool (``contract.peer_pool``)
+reads the team pooled over every received peer before the advice (:mod:`sim.peer_pool`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from policy.advice import Advice, advice_for
 from policy.runtime.numpy_runtime import PolicyRuntime
 from sim.env import SearchEnv
+from sim.peer_pool import with_peer_pool
 from sim.scenario import Scenario
 
 
@@ -62,6 +64,8 @@ class RuntimeController:
         return self._state
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
+        if self.runtime.contract.peer_pool:
+            obs = with_peer_pool(env, obs)
         if self._advice is not None:
             obs = self._advice.augment(env, obs)
         if self.runtime.state_dim == 0:

@@ -187,6 +187,18 @@ class SearchEnv:
         truncated &= ~terminated
         return reward.astype(np.float32), terminated, truncated, active_before
 
+    def peer_view(self) -> tuple[np.ndarray, np.ndarray]:
+        """The peers each UAV receives now, as its observation's team parts do: peer_pos
+        (E, U, U, 3) world units (row u, column p: where u places p) and peer_valid (E, U, U)
+        bool (never a UAV itself). Without a radio every other active UAV where it is; with one
+        (``[comm]``) the peers u heard, where it heard them (:class:`sim.comm.TeamRadio`)."""
+        E, U = self.n_envs, self.n_uav
+        not_self = ~np.eye(U, dtype=bool)
+        st = self.state
+        if self.radio is None:
+            return np.broadcast_to(st.uav_pos[:, None], (E, U, U, 3)), st.uav_active[:, None, :] & not_self
+        return self.radio.peer_pos, self.radio.peer_present & not_self
+
     def observe(self) -> np.ndarray:
         """Observations of the current state, (E, U, D) float32 (radar is sampled here)."""
         if self._compiled is not None:

@@ -11,7 +11,8 @@ Contents (no pickles; ``numpy.load(allow_pickle=False)`` reads it):
   recurrent state per UAV, 0 for memoryless networks), ``recommended_mode`` (``greedy`` or
   ``sampled``, the mode its evaluation found best; files from before it read as ``greedy``),
   ``advisor`` (the scripted baseline whose action ends its observation, :mod:`policy.advice`;
-  absent or null: none), and
+  absent or null: none), ``peer_pool`` (true: the team pooled over every received peer follows
+  the observation, before any advice, :mod:`sim.peer_pool`; absent: false), and
   ``arrays_sha256``, a digest over every array (name, dtype, shape, bytes),
 * ``__header_sha256__``: the digest of the header bytes.
 
@@ -36,6 +37,7 @@ import numpy as np
 from policy.advice import ADVISORS, advice_size
 from policy.atomic import atomic_write
 from policy.runtime.spec import NetworkSpec
+from sim.peer_pool import PEER_POOL_SIZE
 
 FORMAT = "swarmsearch-policy"
 FORMAT_VERSION = 1
@@ -94,6 +96,11 @@ class PolicyArtifact:
         value = self.header.get("advisor")
         return None if value is None else str(value)
 
+    @property
+    def peer_pool(self) -> bool:
+        """Whether the team pooled over every received peer follows its observation (:mod:`sim.peer_pool`)."""
+        return self.header.get("peer_pool") is True
+
 
 def action_set_to_dict(action_set: Any) -> dict:
     """An ``ActionSet`` (name, n, directions) or a dict of those as JSON-ready data."""
@@ -122,13 +129,14 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
                   layout_version: int, obs_names: list[str] | None, action_set: Any,
                   scenario_name: str, scenario_sha256: str, training: dict,
                   evaluation: dict | None = None, recommended_mode: str = "greedy",
-                  advisor: str | None = None) -> Path:
+                  advisor: str | None = None, peer_pool: bool = False) -> Path:
     """Write a policy artifact atomically; returns the path.
 
     training: JSON-ready facts about the run (algo, command, seed, episodes, uav_steps, ...).
     evaluation: JSON-ready evaluation figures (success rate, collisions, ...).
     recommended_mode: ``greedy`` or ``sampled``, the deployment mode the evaluation found best.
     advisor: the baseline whose action ends the observation (:mod:`policy.advice`), or None.
+    peer_pool: whether the pooled peers (:mod:`sim.peer_pool`) follow the observation.
     """
     if recommended_mode not in ("greedy", "sampled"):
         raise ArtifactError(f"recommended_mode must be 'greedy' or 'sampled', got {recommended_mode!r}")
@@ -154,6 +162,7 @@ def save_artifact(path: str | Path, *, spec: NetworkSpec, weights: dict[str, np.
         "state_dim": spec.state_dim,
         "recommended_mode": recommended_mode,
         **({"advisor": advisor} if advisor is not None else {}),
+        **({"peer_pool": True} if peer_pool else {}),
         "arrays_sha256": arrays_digest(arrays),
     }
     header_bytes = json.dumps(header, sort_keys=True).encode()
@@ -212,9 +221,14 @@ def _build(source: str, header: dict, arrays: dict[str, np.ndarray]) -> PolicyAr
     if advisor is not None and advisor not in ADVISORS:
         raise ArtifactError(f"{source}: policy header names advisor {advisor!r}; this swarmsearch knows "
                             f"{', '.join(ADVISORS)}")
-    if advisor is not None and spec.obs_dim <= advice_size(spec.n_actions):
+    pool = header.get("peer_pool", False)
+    if pool not in (True, False):
+        raise ArtifactError(f"{source}: policy header's peer_pool must be true or false, got {pool!r}")
+    appended = (advice_size(spec.n_actions) if advisor is not None else 0) + (PEER_POOL_SIZE if pool else 0)
+    if appended and spec.obs_dim <= appended:
+        parts = [*(["the peer pool"] if pool else []), *([f"{advisor}'s advice"] if advisor is not None else [])]
         raise ArtifactError(f"{source}: an observation of {spec.obs_dim} values cannot end with "
-                            f"{advice_size(spec.n_actions)} values of {advisor}'s advice")
+                            f"{appended} values of {' and '.join(parts)}")
     directions = None if dirs is None else np.asarray(dirs, dtype=np.float64)
     return PolicyArtifact(path=source, header=header, spec=spec, weights=weights, obs_mean=mean,
                           obs_std=std, obs_clip=obs_clip, action_directions=directions)

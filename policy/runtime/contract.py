@@ -14,7 +14,9 @@ One decision of one UAV::
   builds (layout ``layout_version``), in world units; never pre-normalised by the caller. A
   policy with an ``advisor`` (:mod:`policy.advice`) reads that observation followed by the
   advisor's action for the same UAV (one-hot, or a velocity / speed): its ``obs_dim`` counts both,
-  and whoever flies it runs the advisor beside it (the agent, ``swarmsearch eval``).
+  and whoever flies it runs the advisor beside it (the agent, ``swarmsearch eval``). A policy with
+  ``peer_pool`` reads, between the two, the team pooled over every received peer
+  (:mod:`sim.peer_pool`), which whoever flies it appends.
 - ``state`` (state_dim,) float32: the recurrent state the policy returned last time (or
   :meth:`DeployablePolicy.initial_state` at episode start / after a restart). Memoryless
   policies take and return an empty array.
@@ -36,6 +38,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from policy.advice import ADVISORS, advice_size
+from sim.peer_pool import PEER_POOL_SIZE
 
 #: The modes a policy may recommend for deployment (the agent's default unless overridden).
 DEPLOY_MODES = ("greedy", "sampled")
@@ -52,9 +55,13 @@ CONTRACT_FIELDS: dict[str, str] = {
     "recommended_mode": "greedy (the default) or sampled",
     "advisor": "name (default none): the scripted baseline whose action follows the observation "
                "(policy.advice: lawnmower, greedy-frontier or bayes-search)",
+    "peer_pool": f"true or false (the default): the observation is followed by the {PEER_POOL_SIZE} values "
+                 "of the team pooled over every received peer (sim.peer_pool), before any advice",
 }
 #: The fields without a default: a model must carry them or be given them.
 REQUIRED_FIELDS = ("layout_version", "obs_dim", "action_set", "n_actions")
+#: How a boolean field may be written (``--policy-meta``, ONNX metadata), lower-cased.
+_BOOL_TEXT = {"true": True, "false": False, "1": True, "0": False}
 METADATA_PREFIX = "swarmsearch."
 
 
@@ -109,6 +116,10 @@ def _checked_field_value(flag: str, key: str, value: str) -> str:
         if number < (0 if key == "state_dim" else 1):
             raise bad(">= 0" if key == "state_dim" else ">= 1")
         return str(number)
+    if key == "peer_pool":
+        if value.lower() not in _BOOL_TEXT:
+            raise bad("true or false")
+        return str(_BOOL_TEXT[value.lower()])
     if key == "recommended_mode" and value not in DEPLOY_MODES:
         raise bad(" or ".join(DEPLOY_MODES))
     if key == "advisor":
@@ -133,6 +144,8 @@ class PolicyContract:
     recommended_mode: ``greedy`` or ``sampled``, the mode its evaluation found best.
     advisor: the scripted baseline whose action its observation ends with (:mod:`policy.advice`),
     or None: ``obs_dim`` is then the layout's size plus the advice's.
+    peer_pool: whether the observation is followed (before any advice) by the team pooled over
+    every received peer (:mod:`sim.peer_pool`, :data:`~sim.peer_pool.PEER_POOL_SIZE` values).
     source: where it came from, for messages (``npz``, ``onnx``, ``python``).
     """
 
@@ -144,6 +157,7 @@ class PolicyContract:
     state_dim: int = 0
     recommended_mode: str = "greedy"
     advisor: str | None = None
+    peer_pool: bool = False
     source: str = "npz"
 
     def __post_init__(self) -> None:
@@ -168,8 +182,10 @@ class PolicyContract:
             raise PolicyContractError(f"{what} reads observation layout {self.layout_version}, "
                                       f"this version builds layout {layout_version}")
         advice = advice_size(n_actions) if self.advisor is not None else 0
-        if self.obs_dim != obs_dim + advice:
-            given = f"{obs_dim} + {advice} of {self.advisor}'s advice" if advice else f"{obs_dim}"
+        pool = PEER_POOL_SIZE if self.peer_pool else 0
+        if self.obs_dim != obs_dim + pool + advice:
+            given = " + ".join([f"{obs_dim}", *([f"{pool} of the peer pool"] if pool else []),
+                                *([f"{advice} of {self.advisor}'s advice"] if advice else [])])
             raise PolicyContractError(f"{what} expects observations of {self.obs_dim} values, "
                                       f"the scenario gives {given}")
         if self.action_set != action_set:
@@ -198,6 +214,12 @@ class PolicyContract:
         def opt_int(key: str, text: str) -> int | None:
             return None if text == "" else req_int(key, text)
 
+        def req_bool(key: str, text: str) -> bool:
+            if text.lower() not in _BOOL_TEXT:
+                raise PolicyContractError(f"{what}: metadata key 'swarmsearch.{key}' must be true or false, "
+                                          f"got {text!r}")
+            return _BOOL_TEXT[text.lower()]
+
         def req_int(key: str, text: str) -> int:
             try:
                 return int(text)
@@ -213,6 +235,7 @@ class PolicyContract:
                    state_dim=req_int("state_dim", get("state_dim", required=False, default="0")),
                    recommended_mode=get("recommended_mode", required=False, default="greedy"),
                    advisor=get("advisor", required=False) or None,
+                   peer_pool=req_bool("peer_pool", get("peer_pool", required=False, default="False")),
                    source=get("source", required=False, default="onnx"))
 
 

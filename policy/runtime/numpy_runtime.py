@@ -115,7 +115,7 @@ class PolicyRuntime:
                               action_set=self.artifact.action_set_name, n_actions=self.spec.n_actions,
                               n_agents=None if self.spec.team_size_independent else self.n_agents,
                               state_dim=self.state_dim, recommended_mode=self.artifact.recommended_mode,
-                              advisor=self.artifact.advisor, source="npz")
+                              advisor=self.artifact.advisor, peer_pool=self.artifact.peer_pool, source="npz")
 
     def initial_state(self, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
         """(*batch_shape, state_dim) float32 zeros: the state at episode start."""

@@ -22,6 +22,7 @@ from policy.advice import AdvisedEnv
 from policy.runtime.spec import NetworkSpec
 from policy.train.phases import PhaseTimes
 from sim.env import SearchEnv
+from sim.peer_pool import PeerPooledEnv
 
 
 @dataclass
@@ -114,8 +115,9 @@ class BatchedTrainer:
     given, is trained in instead of the scenario's :class:`SearchEnv` (anything with its batched
     interface: ``n_envs``, ``n_uav``, ``obs_dim``, ``action_set``, ``layout``, ``reset``, ``step``,
     ``state.uav_active``; the tests' synthetic tasks); the scenario still gives the discount and
-    the run's identity. A config with an ``advisor`` wraps the env in a
-    :class:`policy.advice.AdvisedEnv` (its observations carry the advisor's actions).
+    the run's identity. A config with ``peer_pool`` wraps the env in a
+    :class:`sim.peer_pool.PeerPooledEnv` (its observations carry the pooled peers), then one with
+    an ``advisor`` in a :class:`policy.advice.AdvisedEnv` (the advisor's actions after them).
     """
 
     algo = "abstract"
@@ -129,6 +131,8 @@ class BatchedTrainer:
         self.gamma = scenario.training.gamma if config.gamma is None else config.gamma
         self.env = env if env is not None else SearchEnv(scenario, n_envs=config.n_envs, seed=seed,
                                                          ablate_avoidance=config.ablate_avoidance)
+        if getattr(config, "peer_pool", False):  # the team pooled over every received peer joins it
+            self.env = PeerPooledEnv(self.env)
         if getattr(config, "advisor", None) is not None:  # the advisor's actions join the observation
             self.env = AdvisedEnv(self.env, config.advisor, seed)
         self.spec = NetworkSpec(obs_dim=self.env.obs_dim, n_agents=self.env.n_uav, n_actions=self.env.action_set.n,

@@ -29,7 +29,7 @@ DEFAULT_UAV_STEPS = {"paper": None, "ppo": 20_000_000}
 #: Hyper-parameters only one algorithm reads (giving one to the other is an error).
 PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "anneal_uav_steps",
             "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps",
-            "advisor", "advice_coef", "advice_coef_final", "agent_index")
+            "advisor", "advice_coef", "advice_coef_final", "agent_index", "peer_pool")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
 IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
@@ -125,6 +125,8 @@ class TrainConfig:
     the weight of the cross-entropy to the advisor's actions in PPO's loss, annealed to
     ``advice_coef_final`` over ``anneal_uav_steps`` when both are given. ``agent_index``
     (PPO, memoryless): False trains a policy without the one-hot agent index (any team size).
+    ``peer_pool`` (PPO): the observation is followed by the team pooled over every received peer
+    (:mod:`sim.peer_pool`), in training and wherever the policy flies after.
     ``device``: where the learner runs (``auto``: CUDA when torch
     sees a GPU; the envs always run on the CPU). ``ray`` (PPO): None trains in this process;
     otherwise rollout workers run as Ray actors (:mod:`policy.train.ray_rollout`) on the cluster
@@ -167,6 +169,7 @@ class TrainConfig:
     advice_coef: float | None = None
     advice_coef_final: float | None = None
     agent_index: bool | None = None
+    peer_pool: bool = False
     # Algorithm 1 only
     epsilon_decay_episodes: float | None = None
     stop_threshold: float | None = None
@@ -254,6 +257,8 @@ def _validate(config: TrainConfig) -> None:
         raise ValueError("--advice-coef-final needs --advice-coef > 0 (the prior's weight to start from)")
     if config.advisor is not None and config.ray is not None:
         raise ValueError("--advisor runs in this process: it cannot be combined with --ray")
+    if config.peer_pool and config.ray is not None:
+        raise ValueError("--peer-pool is built in this process: it cannot be combined with --ray")
     if config.agent_index is False and config.memory == "gru":
         raise ValueError("--no-agent-index is for the memoryless policy: --memory gru never reads an agent index")
     if config.memory is not None and config.memory not in MEMORY_CHOICES:

@@ -196,7 +196,8 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
               "layout_version": env.layout.version, "obs_names": _obs_names(env),
               "action_set": env.action_set, "scenario_name": setup.scenario.name,
               "scenario_sha256": setup.scenario.sha256, "training": training,
-              "advisor": getattr(trainer.config, "advisor", None)}
+              "advisor": getattr(trainer.config, "advisor", None),
+              "peer_pool": bool(getattr(trainer.config, "peer_pool", False))}
     path = run_dir / "policy.npz"
     save_artifact(path, **common)
     evaluation: dict = {}

@@ -138,6 +138,10 @@ class PPOConfig:
     agent_index: the memoryless policy reads a one-hot agent index (True, the default: it is
     then built for the training team size); False: no index, so the artifact flies any team
     size (the peers enter as the observation's nearest slots; the critic keeps its index).
+
+    peer_pool: the observation is followed (before any advice) by the team pooled over every
+    received peer (:mod:`sim.peer_pool`: where the peers are, by sector, for any team size);
+    False (the default): the nearest slots alone.
     """
 
     n_envs: int = 64
@@ -167,6 +171,7 @@ class PPOConfig:
     advice_coef: float = 0.0
     advice_coef_final: float | None = None
     agent_index: bool = True
+    peer_pool: bool = False
 
     def __post_init__(self) -> None:
         check_advisor(self.advisor)
@@ -265,6 +270,8 @@ class PPOTrainer(BatchedTrainer):
             del config["advice_coef_final"]
         if config["agent_index"]:
             del config["agent_index"]
+        if not config["peer_pool"]:  # and runs without the pool, from before it existed
+            del config["peer_pool"]
         return {"scenario_sha256": self.scenario.sha256, "seed": self.seed, "config": config}
 
     def state_dict(self) -> dict:

@@ -39,6 +39,7 @@ from policy.runtime.loading import as_deployable
 from sim.actions import action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import ObservationInputs, build_observations
+from sim.peer_pool import peer_pool_features
 from sim.scenario import Scenario
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig, apply_safety
 from sitl_bridge.agent.team import HeardPeers
@@ -131,7 +132,9 @@ class DecisionMaker:
         self._step_s = scenario.space.step_s
 
     def observation(self, inp: DecisionInputs) -> np.ndarray:
-        """The policy's observation (D,) float32 for these inputs."""
+        """The policy's observation (D,) float32 for these inputs: the layout's, followed by the
+        pooled peers for a policy whose contract asks for them (the advice, if any, the policy's
+        advisor appends)."""
         mpu, step_s = self._mpu, self._step_s
         own = ned_m_to_world(inp.pos_ned_m, mpu)[None]
         vel = ned_m_to_world(inp.vel_ned_m_s, mpu)[None] * step_s
@@ -149,7 +152,11 @@ class DecisionMaker:
             found_fraction=np.array([inp.found_targets / max(self.scenario.n_targets, 1)], float),
             step=np.array([float(inp.step)]),
         )
-        return build_observations(self.scenario, inputs)[0]
+        obs = build_observations(self.scenario, inputs)[0]
+        if self.policy.contract.peer_pool:  # every peer heard, pooled (sim.peer_pool), before any advice
+            pooled = peer_pool_features(self.scenario, own[0], peers, np.ones(len(inp.peers), bool))
+            obs = np.concatenate([obs, pooled])
+        return obs
 
     def decide(self, inp: DecisionInputs) -> Decision:
         """Observation -> policy (guarded, module docstring) -> NED velocity -> safety layer."""

@@ -136,6 +136,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     hyper("--no-agent-index", action="store_const", const=False, dest="agent_index",
           help="ppo, memoryless: no one-hot agent index in the policy's input, so the artifact flies any team "
           "size (default: the index, tied to the training team size)")
+    hyper("--peer-pool", action="store_true",
+          help="ppo: append the team pooled over every received peer (sim/peer_pool.py: the share of the peers "
+          "in each of 8 directions, near and far, their mean offset and their number) to each UAV's "
+          "observation, in training and wherever the policy flies after: a view of the whole team, the "
+          "same for any team size and any order of the peers (default: the 3 nearest peers only)")
     hyper("--epsilon-decay-episodes", type=float, help="paper: epsilon decay constant (5000)")
     hyper("--stop-threshold", type=float, help="paper: variance threshold of the stopping rule (25)")
     hyper("--stop-window", type=int, help="paper: 100-episode blocks in the variance window (10)")
