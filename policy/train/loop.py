@@ -221,14 +221,37 @@ def _finish(trainer: Any, setup: RunSetup, state: _LoopState, stopped: str, cloc
     return summary
 
 
-def recommended_mode(greedy: dict, sampled: dict) -> str:
-    """The deployment mode whose evaluation is best: the higher success rate, then the fewer
-    collisions per episode, then the fewer mean steps to find all; ties go to ``greedy``."""
-    def key(figures: dict) -> tuple[float, float, float]:
-        steps = figures.get("mean_steps_to_find_all")
-        return (-figures["success_rate"], figures["collisions_per_episode"], math.inf if steps is None else steps)
+#: How many standard errors a difference between the greedy and the sampled evaluation must
+#: exceed before it decides the recommended mode (about a 95 % two-sided bar).
+MODE_MARGIN_SE = 2.0
 
-    return "sampled" if key(sampled) < key(greedy) else "greedy"
+
+def recommended_mode(greedy: dict, sampled: dict) -> str:
+    """The deployment mode the evaluations support: ``sampled`` only where it is better by more
+    than the evaluations' noise, else ``greedy`` (deterministic flights repeat, and a small
+    evaluation's lucky draw must not decide: a GRU policy's 200 training episodes once
+    recommended sampled, which 1000 showed 3 points worse).
+
+    In order: the success rate (the difference against ``MODE_MARGIN_SE`` times its standard
+    error, ``sqrt(p_g (1 - p_g) / n_g + p_s (1 - p_s) / n_s)``, with p at least 1 / (2 n) so a
+    0 % or 100 % rate still has some noise), then the collisions (counts over the episodes,
+    Poisson: the difference against ``MODE_MARGIN_SE * sqrt(c_g + c_s)``, at least 1 collision);
+    mean steps do not decide. ``greedy`` and ``sampled`` are evaluation summaries with
+    ``episodes``, ``success_rate`` and ``collisions_per_episode``."""
+    def success_se(figures: dict) -> float:
+        n = max(int(figures["episodes"]), 1)
+        p = min(max(float(figures["success_rate"]), 0.5 / n), 1.0 - 0.5 / n)
+        return p * (1.0 - p) / n
+
+    lead = float(sampled["success_rate"]) - float(greedy["success_rate"])
+    bar = MODE_MARGIN_SE * math.sqrt(success_se(greedy) + success_se(sampled))
+    if abs(lead) > bar:
+        return "sampled" if lead > 0 else "greedy"
+    counts = [float(f["collisions_per_episode"]) * max(int(f["episodes"]), 1) for f in (greedy, sampled)]
+    fewer = counts[0] - counts[1]
+    if fewer > MODE_MARGIN_SE * math.sqrt(max(counts[0] + counts[1], 1.0)):
+        return "sampled"
+    return "greedy"
 
 
 def _obs_names(env: Any) -> list[str]:
