@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.appending_env import AppendingEnv
 from sim.observation import ObservationLayout
 
 #: The baselines a policy may be advised by: deterministic, and flown by the deployed agent too
@@ -111,31 +112,18 @@ def advice_for(advisor: str | None, env: Any, seed: int = 0) -> Advice | None:
     return advice
 
 
-class AdvisedEnv:
-    """A batched env whose observations carry an advisor's actions (module docstring).
-
-    Everything but ``reset``, ``step``, ``layout`` and ``obs_dim`` is the wrapped env's (its
-    ``state``, ``scenario``, ``action_set``, ...), so the trainers and the baselines read it as
-    they read a :class:`sim.env.SearchEnv`. It pickles with the advisor's plan (checkpoints
-    resume exactly).
-    """
+class AdvisedEnv(AppendingEnv):
+    """A batched env whose observations carry an advisor's actions (module docstring), after
+    the env's own (:class:`sim.appending_env.AppendingEnv`: trainers and baselines read it as
+    a :class:`sim.env.SearchEnv`). It pickles with the advisor's plan (checkpoints resume
+    exactly)."""
 
     def __init__(self, env: Any, advisor: str, seed: int = 0) -> None:
-        self.env = env
         self.advice = Advice(advisor, env.scenario, seed)
-        self.layout = advised_layout(env.layout, env.action_set.n)
-        self.obs_dim = self.layout.dim
+        super().__init__(env, advised_layout(env.layout, env.action_set.n))
 
-    def __getattr__(self, name: str) -> Any:
-        if name == "env":  # not set yet (unpickling): no recursion
-            raise AttributeError(name)
-        return getattr(self.env, name)
-
-    def reset(self) -> np.ndarray:
-        obs = self.env.reset()
+    def after_reset(self) -> None:
         self.advice.reset(self.env)
-        return self.advice.augment(self.env, obs)
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, Any, Any, Any, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(actions)
-        return self.advice.augment(self.env, obs), reward, terminated, truncated, info
+    def extend(self, obs: np.ndarray) -> np.ndarray:
+        return self.advice.augment(self.env, obs)

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from sim.appending_env import AppendingEnv
 from sim.observation import ObservationLayout
 from sim.scenario import Scenario
 
@@ -93,25 +94,13 @@ def with_peer_pool(env: Any, obs: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(obs, np.float32), pooled], axis=-1)
 
 
-class PeerPooledEnv:
+class PeerPooledEnv(AppendingEnv):
     """A batched env whose observations carry the pooled part (module docstring) after the
-    env's own: ``(E, U, D + PEER_POOL_SIZE)``. Everything but ``reset``, ``step``, ``layout``
-    and ``obs_dim`` is the wrapped env's, so trainers, baselines and an
-    :class:`policy.advice.AdvisedEnv` around it read it as a :class:`sim.env.SearchEnv`."""
+    env's own: ``(E, U, D + PEER_POOL_SIZE)``; an :class:`policy.advice.AdvisedEnv` around it
+    appends the advice after that."""
 
     def __init__(self, env: Any) -> None:
-        self.env = env
-        self.layout = pooled_layout(env.layout)
-        self.obs_dim = self.layout.dim
+        super().__init__(env, pooled_layout(env.layout))
 
-    def __getattr__(self, name: str) -> Any:
-        if name == "env":  # not set yet (unpickling): no recursion
-            raise AttributeError(name)
-        return getattr(self.env, name)
-
-    def reset(self) -> np.ndarray:
-        return with_peer_pool(self.env, self.env.reset())
-
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, Any, Any, Any, dict]:
-        obs, reward, terminated, truncated, info = self.env.step(actions)
-        return with_peer_pool(self.env, obs), reward, terminated, truncated, info
+    def extend(self, obs: np.ndarray) -> np.ndarray:
+        return with_peer_pool(self.env, obs)
