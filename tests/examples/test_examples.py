@@ -111,6 +111,7 @@ def test_evaluate_policy_prints_a_success_rate_for_the_episodes_asked() -> None:
     assert results["paper"]["collisions_per_episode"] == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(450)
 def test_train_sb3_onnx_trains_exports_and_flies(tmp_path: Path) -> None:
     """Stable-Baselines3 PPO (a small seeded budget) -> ONNX -> one agent of ``swarmsearch swarm``

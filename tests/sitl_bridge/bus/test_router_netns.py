@@ -26,7 +26,7 @@ from tests.harness.netns import ip, netns_unavailable
 from tests.harness.swarm_harness import REPO, kill_tree, paper_policy, start, swarm_cli
 from tests.harness.waiting import wait_until
 
-pytestmark = [pytest.mark.network, pytest.mark.timeout(300)]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(300)]
 CLIENT_CONFIG = str(REPO / "sitl_bridge" / "configs" / "agent-via-router.json5")
 HUB_ADDR = {"a": "10.200.0.1", "b": "10.200.0.5"}
 HOST_ADDR = {"a": "10.200.0.2", "b": "10.200.0.6"}

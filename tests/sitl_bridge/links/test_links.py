@@ -109,7 +109,7 @@ def fly_and_check_velocity(link: AutopilotLink) -> None:
     assert now.flight_mode == "OFFBOARD", "offboard was lost while the link streamed setpoints"
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", ["mavsdk", pytest.param("pymavlink", marks=pytest.mark.slow)])
 def test_fly_hold_reconnect_airborne_land(backend: str, sitl: Sitl, links: list[AutopilotLink]) -> None:
     port = free_udp_port()
     sitl.start(port)

@@ -70,6 +70,7 @@ def height_m(server: SitlServer) -> float:
     return float(-server.fleet.batch.pos_ned_m[0, 2])
 
 
+@pytest.mark.slow  # the ArduCopter personality: the PX4 one flies in the default suite
 def test_mavproxy_flies_the_arducopter_personality(console_factory) -> None:  # type: ignore[no-untyped-def]
     port = free_udp_port()
     with running_sitl([port], speed=2.0, autopilot="ardupilot") as server:
@@ -157,6 +158,7 @@ def test_mavproxy_loads_a_mission_and_the_px4_personality_flies_it(console_facto
         assert server.vehicles[0].sent_by_msgid[42] > 0  # MISSION_CURRENT
 
 
+@pytest.mark.slow
 def test_mavproxy_loads_a_mission_and_the_arducopter_personality_flies_it_in_auto(console_factory,  # type: ignore[no-untyped-def]
                                                                                      tmp_path: Path) -> None:
     """ArduCopter's way: ``wp load`` (item 0 home, then takeoff, two waypoints, land), take off
@@ -191,7 +193,7 @@ def test_mavproxy_loads_a_mission_and_the_arducopter_personality_flies_it_in_aut
         assert ap.mission_run.reached == 4 and server.vehicles[0].sent_by_msgid[46] >= 4  # MISSION_ITEM_REACHED
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("autopilot", ["px4", pytest.param("ardupilot", marks=pytest.mark.slow)])
 def test_mavproxy_uploads_a_fence_polygon(console_factory, tmp_path: Path, autopilot: str) -> None:  # type: ignore[no-untyped-def]
     """``fence load`` of a 4-vertex inclusion polygon (QGC WPL 110): it becomes the vehicle's
     geofence (inside allowed, outside a breach), and downloads back with ``fence list``."""
@@ -213,7 +215,7 @@ def test_mavproxy_uploads_a_fence_polygon(console_factory, tmp_path: Path, autop
         mp.run("fence list", "Requesting 4 fence items")
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("autopilot", ["px4", pytest.param("ardupilot", marks=pytest.mark.slow)])
 def test_mavproxy_routes_between_a_vehicle_and_an_agent(console_factory, autopilot: str) -> None:  # type: ignore[no-untyped-def]
     """The companion-computer topology: the vehicle talks to MAVProxy, which forwards to the
     agent's link (``--out``); the agent's flight still completes."""

@@ -50,8 +50,9 @@ def test_the_pty_paces_bytes_at_the_baud_rate_and_cuts_the_stream_into_frames():
         link.close()
 
 
-@pytest.mark.parametrize("baud", [57600, 921600])
-@pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
+@pytest.mark.parametrize(("backend", "baud"), [  # the default suite flies the narrow line with MAVSDK
+    ("mavsdk", 57600), pytest.param("pymavlink", 57600, marks=pytest.mark.slow),
+    pytest.param("mavsdk", 921600, marks=pytest.mark.slow), pytest.param("pymavlink", 921600, marks=pytest.mark.slow)])
 def test_the_links_fly_over_the_serial_line_within_its_bandwidth(backend: str, baud: int):
     port = free_udp_port()
     with running_sitl([port], speed=1.0, serial_baud=baud) as server:  # real time: bytes/s as on hardware

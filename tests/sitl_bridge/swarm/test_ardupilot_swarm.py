@@ -14,7 +14,7 @@ import pytest
 from sitl_bridge.swarm.tlogs import read_tlog
 from tests.harness.swarm_harness import REPO, paper_policy, swarm_cli
 
-pytestmark = [pytest.mark.network, pytest.mark.timeout(600)]
+pytestmark = [pytest.mark.network, pytest.mark.slow, pytest.mark.timeout(600)]
 SPEED = 2.0  # the paper mission in ~75 wall seconds, with margin for a loaded machine
 
 

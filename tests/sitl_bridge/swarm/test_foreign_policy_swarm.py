@@ -15,6 +15,7 @@ pytest.importorskip("onnxruntime")
 pytestmark = [pytest.mark.network, pytest.mark.timeout(400)]
 
 
+@pytest.mark.slow
 def test_an_exported_onnx_model_flies_the_paper_mission(tmp_path) -> None:
     pytest.importorskip("torch")
     from policy.runtime.numpy_runtime import PolicyRuntime
@@ -33,6 +34,7 @@ def test_an_exported_onnx_model_flies_the_paper_mission(tmp_path) -> None:
     assert start["source"] == "onnx" and start["mode"] == "greedy"
 
 
+@pytest.mark.slow
 def test_a_python_policy_that_raises_holds_and_is_counted_never_crashes(tmp_path) -> None:
     rc, report = run_paper_swarm(tmp_path / "run", "--vehicles", "1", "--policy",
                         "python:tests.harness.python_policies:make_raising_act")

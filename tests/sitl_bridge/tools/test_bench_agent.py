@@ -57,6 +57,7 @@ def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_on
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_the_gap_bench_sets_real_missions_against_the_same_policy_in_the_environment(tmp_path: Path) -> None:
     """``bench agent --gap-runs``: one real paper mission (server, 4 agents over MAVSDK and zenoh)
     and the environment's figures for the same policy; the gap fields agree with each other."""

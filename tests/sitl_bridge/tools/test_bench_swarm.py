@@ -85,6 +85,7 @@ def _deciding(events: Path) -> bool:
     return events.exists() and any(r["kind"] == "decision" for r in read_events(events))
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_whole_bench_and_keeps_the_sizes_done(tmp_path: Path) -> None:
     """SIGINT while the first of two sizes flies: that swarm stops in order, the second never
     starts, the result (stdout and ``--out``'s bench_swarm.json) says interrupted, exit 130."""

@@ -57,6 +57,7 @@ def test_short_fuzz_of_the_server_no_crash_rejects_counted_and_it_still_flies() 
 
 
 @pytest.mark.network
+@pytest.mark.slow
 def test_short_fuzz_of_an_agent_link_no_crash_rejects_counted_and_it_still_flies() -> None:
     report = run_fuzz(FuzzOptions(target="agent", datagrams=5000, seed=4, rate_hz=2500.0, baseline_s=2.0))
     assert report.datagrams_sent == 5000
