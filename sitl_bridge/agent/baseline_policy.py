@@ -25,6 +25,13 @@ sweep for each of its team messages merged in that step, at the position the mes
 (:class:`HeardBayesSearch` answers :meth:`policy.baselines.bayes_search.BayesSearch.sweeps_heard`,
 the baseline's hook for this): with the scenario's limited radio
 (:mod:`sitl_bridge.agent.radio`) the map sees only the sweeps that were heard, late ones late.
+Cells the team map gains that no sweep of the step explains (none of the swept UAVs is in
+them: the visits of a lost message repaired by a later one, a peer's full map merged after a
+partition) count as one sweep each from the cell's centre, in the step they arrive
+(:meth:`KnownTeamWorld.unexplained_cells`): the ground the other side of a partition searched is
+not searched again. The map has predicted the targets' motion since those sweeps happened, so
+it takes them as fresher than they are: a late sweep removes mass the targets may have carried
+back in.
 
 Where this differs from ``swarmsearch eval``: the peers' goals are not on the wire, so each
 UAV's deconfliction works from its own picture of them (the team's plan when every map is the
@@ -46,6 +53,7 @@ from policy.baselines.greedy_frontier import GreedyFrontier
 from sim.env import SearchEnv
 from sim.geo import ned_m_to_world
 from sim.scenario import Scenario
+from sim.world import cell_index
 from sitl_bridge.agent.config import AGENT_BASELINES
 from sitl_bridge.agent.decision import DecisionInputs
 from sitl_bridge.agent.sweep_policy import SWEEP_POLICY_NAMES, LaneSweepPolicy
@@ -61,10 +69,20 @@ class HeardBayesSearch(BayesSearch):
     def __init__(self) -> None:
         super().__init__()
         self.heard: np.ndarray | None = None
+        #: (1, K, 3) world units: centres of the team-map cells no heard sweep explains, swept
+        #: once at the next map update (:meth:`KnownTeamWorld.unexplained_cells`)
+        self.late_sweeps = np.zeros((1, 0, 3))
 
     def sweeps_heard(self, env: SearchEnv) -> np.ndarray:
         """(1,U) bool: the own sweep and the peers whose team message was merged this step."""
         return self.heard if self.heard is not None else np.zeros((env.n_envs, env.n_uav), bool)
+
+    def _update_map(self, env: SearchEnv, fresh: np.ndarray) -> None:
+        """The baseline's update, then the late sweeps (negative information at each centre)."""
+        super()._update_map(env, fresh)
+        if self.late_sweeps.shape[1]:
+            self.belief.observe(self.late_sweeps, np.ones(self.late_sweeps.shape[:2], bool))
+            self.late_sweeps = np.zeros((1, 0, 3))
 
     def _exclude_static_obstacles(self, env: SearchEnv, fresh: np.ndarray) -> None:
         """Left out in deployment (module docstring)."""
@@ -86,6 +104,7 @@ class KnownTeamWorld:
         st.uav_failed[...] = False
         st.step[...] = 0
         self._mpu, self._step_s = scenario.space.meters_per_unit, scenario.space.step_s
+        self._explored = np.zeros(scenario.space.grid_shape, bool)  # the team map's cells at the last call
 
     def _world(self, ned: np.ndarray) -> np.ndarray:
         return ned_m_to_world(np.asarray(ned, float).reshape(-1, 3), self._mpu)
@@ -119,6 +138,20 @@ class KnownTeamWorld:
         return swept
 
 
+    def unexplained_cells(self, visits: np.ndarray, swept: np.ndarray) -> np.ndarray:
+        """(1, K, 3) world units: the centres of the cells the team map ``visits`` (gx, gy, gz)
+        explores that it did not at the last call and that hold none of the UAVs whose sweep
+        ``swept`` (1, U) reaches the map this step (call after :meth:`update`)."""
+        explored = np.asarray(visits) > 0
+        new = explored & ~self._explored
+        self._explored = explored
+        space = self.scenario.space
+        for ix, iy, iz in cell_index(self.env.state.uav_pos[0, np.flatnonzero(swept[0])], space.cell_size,
+                                     space.grid_shape):
+            new[ix, iy, iz] = False
+        return ((np.argwhere(new) + 0.5) * space.cell_size)[None]
+
+
 class TeamBaselinePolicy:
     """A simulator baseline ``controller`` flown by UAV ``uav`` from its team picture; an
     ordinary agent :data:`~sitl_bridge.agent.decision.Policy` (``act(obs, greedy, rng,
@@ -134,8 +167,10 @@ class TeamBaselinePolicy:
     def see_team(self, inp: DecisionInputs) -> None:
         """This step's knowledge (called by the decision maker just before :meth:`act`)."""
         swept = self.world.update(inp)
+        late = self.world.unexplained_cells(inp.visits, swept)
         if isinstance(self.controller, HeardBayesSearch):
             self.controller.heard = swept
+            self.controller.late_sweeps = late
         self._seen = True
 
     def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,

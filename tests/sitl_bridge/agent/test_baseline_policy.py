@@ -154,3 +154,31 @@ def test_the_agent_baselines_load_no_torch() -> None:
             "print('torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip() == "False"
+
+
+def _visits_with(*worlds: np.ndarray) -> np.ndarray:
+    visits = np.zeros(SCENARIO.space.grid_shape, np.int64)
+    for world in worlds:
+        visits[tuple(np.floor(np.asarray(world) / SCENARIO.space.cell_size).astype(int))] = 1
+    return visits
+
+
+def test_team_map_cells_no_heard_sweep_explains_count_as_late_sweeps_once() -> None:
+    """A full map merged after a partition (or a lost message's visits repaired): the ground the
+    other side searched loses its mass, once, and cells a heard sweep explains are not counted
+    twice."""
+    _, merged = _maker()
+    bayes = _two_peaks(merged)
+    merged.see_team(_inputs(step=1, visits=_visits_with(OWN_WORLD, NORTH_PEAK)))  # nobody is at the north peak
+    merged.act(np.zeros(1))
+    once = _mass_near(bayes, NORTH_PEAK)
+    assert once == pytest.approx(0.055 / (0.055 + 0.45), abs=0.02)  # as a heard sweep there
+    merged.see_team(_inputs(step=2, visits=_visits_with(OWN_WORLD, NORTH_PEAK)))  # the same map: nothing new
+    merged.act(np.zeros(1))
+    assert _mass_near(bayes, NORTH_PEAK) == pytest.approx(once, rel=0.05)
+    _, explained = _maker()
+    swept = _two_peaks(explained)
+    explained.see_team(_inputs(step=1, peers={0: NORTH_PEAK}, swept=frozenset({0}),
+                               visits=_visits_with(OWN_WORLD, NORTH_PEAK)))  # its message brought the cell
+    explained.act(np.zeros(1))
+    assert _mass_near(swept, NORTH_PEAK) == pytest.approx(once, abs=1e-3)  # one sweep (two would leave ~0.012)
