@@ -75,6 +75,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start the agents N at a time, each wave once the one before has connected to its "
                         "vehicles (0: all at once; default: all at once up to 16 UAVs, else 8 at a time, so that "
                         "a large team's start-up does not starve the simulated vehicles)")
+    from sitl_bridge.swarm.bus_topology import BUS_HELP, BUS_TOPOLOGIES
+
+    parser.add_argument("--bus", choices=BUS_TOPOLOGIES, default="peer", help=BUS_HELP)
     parser.add_argument("--no-plots", action="store_true", help="do not draw the trajectory pictures")
     parser.add_argument("--web", action="store_true",
                         help="also serve the live 3D page (swarmsearch web) on loopback and print its address")
@@ -102,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                          px4_ports=args.px4_ports, on_complete=args.on_complete, world_hz=args.world_hz,
                          plots=not args.no_plots, agent_verbose=max(1, args.verbose),
                          sampled=args.sampled, greedy=args.greedy, web_port=args.port if args.web else None,
-                         comm_model=args.comm_model, agent_wave=args.agent_wave)
+                         comm_model=args.comm_model, agent_wave=args.agent_wave, bus=args.bus)
     report = run_swarm(config)
     found, total = report["targets_found"], report["targets_total"]
     t_all = report["time_to_find_all_s"]

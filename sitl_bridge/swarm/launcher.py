@@ -5,7 +5,9 @@
 id, one clock epoch and one zenoh hub: the launcher's own watcher session listens on a free
 loopback TCP port and every child connects to it with multicast scouting off, so concurrent
 runs on one machine never meet; zenoh's gossip then links the children to each other
-directly (peer to peer), so the hub carries no agent-to-agent traffic and may go first.
+directly (peer to peer), so the hub carries no agent-to-agent traffic and may go first. With
+``bus="router"`` (``--bus router``) a zenoh router child is the hub instead and every process
+is its client (:mod:`.bus_topology`); it is stopped last.
 
 End of a run: when every agent has exited (each leaves once the team has found every
 target, or at its mission time limit), on ``timeout_s``, on Ctrl-C / SIGTERM, or when the
@@ -40,13 +42,13 @@ from typing import Any
 from sim.scenario import Scenario, load_scenario
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.agent.exit_codes import EXIT_MISSION_UNFINISHED, EXIT_VEHICLE_FAILED
-from sitl_bridge.bus.config import BusError, zenoh_config
 from sitl_bridge.sitl.personalities import horizontal_accel_m_s2
 from sitl_bridge.swarm import report as rep
 from sitl_bridge.swarm.agent_waves import start_in_waves, wave_size
 from sitl_bridge.swarm.argv import ZenohArgs, agent_argv, policy_meta_args, sitl_argv
+from sitl_bridge.swarm.bus_topology import SwarmBusSetup, check_topology, open_swarm_bus
 from sitl_bridge.swarm.plots import plots_available, save_trajectory_plots
-from sitl_bridge.swarm.ports import free_tcp_port, free_udp_block
+from sitl_bridge.swarm.ports import free_udp_block
 from sitl_bridge.swarm.preflight import check_open_files, check_team_size
 from sitl_bridge.swarm.proc_sampler import ProcessSampler
 from sitl_bridge.swarm.processes import Child, ProcessGroupSet, python_module_argv
@@ -98,6 +100,8 @@ class SwarmConfig:
     comm_model: str | None = None
     #: agents started per wave (:mod:`.agent_waves`; 0: all at once, None: its default)
     agent_wave: int | None = None
+    #: how the children meet on zenoh (:mod:`.bus_topology`): ``peer`` (the default) or ``router``
+    bus: str = "peer"
 
 
 @dataclass
@@ -137,35 +141,23 @@ def _check_policy(config: SwarmConfig, scenario: Scenario) -> str:
     return spec
 
 
-def _open_hub(swarm_id: str, recorder: WorldRecorder, attempts: int = 3) -> tuple[SwarmWatcher, str]:
-    last: Exception | None = None
-    for _ in range(attempts):
-        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-        conf = zenoh_config(listen=[endpoint], multicast_scouting=False)
-        try:
-            return SwarmWatcher(swarm_id, config=conf, on_world=recorder).open(), endpoint
-        except BusError as exc:  # the port was taken in between: try another
-            last = exc
-    raise BusError(f"cannot open the swarm's zenoh hub: {last}")
-
-
-def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epoch: float, hub: str,
+def _server_argv(config: SwarmConfig, n: int, base_port: int, swarm_id: str, epoch: float, zenoh: ZenohArgs,
                  out: Path) -> list[str]:
     return python_module_argv(sitl_argv(
         scenario=config.scenario, vehicles=n, speed=config.speed, base_port=base_port,
         bind_base_port=PX4_BIND_BASE_PORT if config.px4_ports else 0, gcs_bind_base_port=0, swarm_id=swarm_id,
         clock_epoch=epoch, tlog_dir=out / "tlogs", stats_json=out / "stats.json", seed=config.seed,
         world_hz=config.world_hz, autopilot=None if config.autopilot == "px4" else config.autopilot,
-        zenoh=ZenohArgs.via_hub(hub)), verbose=1)
+        zenoh=zenoh), verbose=1)
 
 
 def _agent_argv(config: SwarmConfig, uav: int, policy_path: str, port: int, swarm_id: str, epoch: float,
-                hub: str, out: Path) -> list[str]:
+                zenoh: ZenohArgs, out: Path) -> list[str]:
     host = "0.0.0.0" if config.px4_ports else "127.0.0.1"
     return python_module_argv(agent_argv(
         uav=uav, scenario=config.scenario, policy=policy_path, connect=f"udpin://{host}:{port}",
         backend=config.backend, swarm_id=swarm_id, speed=config.speed, clock_epoch=epoch,
-        on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=ZenohArgs.via_hub(hub),
+        on_complete=config.on_complete, log=out / f"agent{uav}.jsonl", zenoh=zenoh,
         sample_seed=config.seed if config.sampled else None, comm_model=config.comm_model, comm_seed=config.seed,
         brake_accel_m_s2=horizontal_accel_m_s2(config.autopilot),
         extra=(*_mode_args(config), *policy_meta_args(dict(config.policy_meta)), *config.agent_extra_args)),
@@ -309,6 +301,7 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     check_team_size(n, scenario.n_uav, scenario.name)
     check_open_files(n)
     wave = wave_size(config.agent_wave, n)
+    check_topology(config.bus)
     policy_path = _check_policy(config, scenario)
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -321,42 +314,48 @@ def run_swarm(config: SwarmConfig) -> dict[str, Any]:
     timeout_s = config.timeout_s if config.timeout_s is not None else default_timeout_s(scenario, config.speed)
     recorder = WorldRecorder(out / "world.jsonl")
     wall0 = time.monotonic()
-    watcher, hub = _open_hub(swarm_id, recorder)
-    epoch = time.time()
-    run_info: dict[str, Any] = {"swarm_id": swarm_id, "clock_epoch_unix_s": epoch, "speed": config.speed,
-                                "seed": config.seed, "policy": policy_path, "backend": config.backend,
-                                "base_port": base_port, "zenoh_hub": hub, "timeout_s": timeout_s,
-                                "out_dir": str(out)}
-    log.info("swarm %s: %d UAVs of '%s' at speed %g; zenoh hub %s", swarm_id, n, scenario.name, config.speed, hub)
-    print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id {swarm_id}; "  # noqa: T201
-          f"watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub} --scenario {config.scenario}",
-          flush=True)
-    if page is not None:
-        page.start(watcher, box_m=scenario_box_m(config.scenario), clock_origin_s=epoch, endpoints=hub)
-        print(f"swarmsearch swarm: watch in a browser: {page.url}", flush=True)  # noqa: T201
+    bus: SwarmBusSetup | None = None
     try:
         with ProcessGroupSet() as children, _StopFlag() as stop:
-            server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, hub, out),
+            bus = open_swarm_bus(config.bus, swarm_id, recorder, children, out)
+            hub, zenoh = bus.hub, bus.child_zenoh
+            epoch = time.time()
+            run_info: dict[str, Any] = {"swarm_id": swarm_id, "clock_epoch_unix_s": epoch, "speed": config.speed,
+                                        "seed": config.seed, "policy": policy_path, "backend": config.backend,
+                                        "base_port": base_port, "zenoh_hub": hub, "bus": config.bus,
+                                        "timeout_s": timeout_s, "out_dir": str(out)}
+            log.info("swarm %s: %d UAVs of '%s' at speed %g; zenoh %s %s", swarm_id, n, scenario.name, config.speed,
+                     "router" if bus.router is not None else "hub", hub)
+            print(f"swarmsearch swarm: {n} UAVs of '{scenario.name}' at speed {config.speed:g}, swarm id "  # noqa: T201
+                  f"{swarm_id}; watch with: swarmsearch view --swarm-id {swarm_id} --zenoh-connect {hub} "
+                  f"--scenario {config.scenario}", flush=True)
+            if page is not None:
+                page.start(bus.watcher, box_m=scenario_box_m(config.scenario), clock_origin_s=epoch, endpoints=hub)
+                print(f"swarmsearch swarm: watch in a browser: {page.url}", flush=True)  # noqa: T201
+            server = children.start("server", _server_argv(config, n, base_port, swarm_id, epoch, zenoh, out),
                                     out / "sitl.out")
             if wave < n:
                 log.info("starting the %d agents in waves of %d", n, wave)
             agents = start_in_waves(
                 n, wave,
                 lambda i: children.start(f"agent{i}", _agent_argv(config, i, policy_path, base_port + i, swarm_id,
-                                                                  epoch, hub, out), out / f"agent{i}.out",
+                                                                  epoch, zenoh, out), out / f"agent{i}.out",
                                          nice=config.agent_nice),
                 lambda i: out / f"agent{i}.jsonl",
                 lambda: server.poll() is None and not stop.event.is_set())
             state = _RunState(children, server, agents)
             with ProcessSampler(lambda: {c.name: c.pid for c in children.children if c.poll() is None}) as sampler:
-                _supervise(state, watcher, ProgressDisplay(n, tty=config.progress_tty), stop, timeout_s, n)
+                _supervise(state, bus.watcher, ProgressDisplay(n, tty=config.progress_tty), stop, timeout_s, n)
             log.info("stopping: %s", state.stop_reason)
             children.stop([a for a in agents if a.poll() is None], grace_s=config.stop_grace_s)
             children.stop([server], grace_s=config.stop_grace_s)
+            if bus.router is not None:  # last: the others leave the bus through it
+                children.stop([bus.router], grace_s=config.stop_grace_s)
     finally:
         if page is not None:
             page.close()
-        watcher.close()
+        if bus is not None:
+            bus.watcher.close()
         recorder.close()
     run_info.update(stop_reason=state.stop_reason, wall_s_total=time.monotonic() - wall0,
                     wall_s_to_all_found=state.all_found_wall_s,

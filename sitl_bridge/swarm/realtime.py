@@ -96,6 +96,8 @@ def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates
                                    [p.get("rss_mb_max") for p in agent_proc]),
         "server_cpu_fraction": (processes.get("server") or {}).get("cpu_fraction"),
         "server_rss_mb_max": (processes.get("server") or {}).get("rss_mb_max"),
+        # the zenoh router's share (--bus router; None: peer to peer)
+        "router_cpu_fraction": (processes.get("router") or {}).get("cpu_fraction"),
         "bus_latency_ms_p50_worst": _scaled(_worst([b.get("latency_ms_p50") for b in bus]), wall),
         "bus_latency_ms_p99_worst": _scaled(_worst([b.get("latency_ms_p99") for b in bus]), wall),
         "bus_max_gap_ms": _scaled(_worst([b.get("max_gap_ms") for b in bus]), wall),

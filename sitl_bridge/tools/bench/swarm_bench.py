@@ -55,6 +55,7 @@ examples:
   swarmsearch bench swarm --policy large-teams --uavs 8,16,32   # the learned policy for any team size
   swarmsearch bench swarm --scenario swarm32-64uav --uavs 64 --seconds 30   # swarm32 laid out for 64
   swarmsearch bench swarm --uavs 16,32 --agent-nice 5   # the simulated vehicles before the agents
+  swarmsearch bench swarm --uavs 16,32 --bus router   # every agent one zenoh link, to a local router
   swarmsearch bench swarm --uavs 4,8,16,32 --out runs/bench-swarm   # runs/bench-swarm/bench_swarm.json
 
 With --out, DIR/bench_swarm.json holds the result so far after every size, and each size's run
@@ -90,6 +91,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the agents' MAVLink client (default mavsdk)")
     parser.add_argument("--agent-nice", type=int, default=0, metavar="N",
                         help="run the agents N nice steps below the server (0-19; default 0: the same priority)")
+    from sitl_bridge.swarm.bus_topology import BUS_HELP, BUS_TOPOLOGIES
+
+    parser.add_argument("--bus", choices=BUS_TOPOLOGIES, default="peer", help=BUS_HELP)
     parser.add_argument("--agent-wave", type=int, default=None, metavar="N",
                         help="start each size's agents N at a time (0: all at once; default: all at once up to 16 "
                         "UAVs, else 8 at a time: sitl_bridge/swarm/agent_waves.py)")
@@ -133,6 +137,7 @@ def run_size(n: int, args: argparse.Namespace, out: Path) -> dict[str, Any]:
     report = run_swarm(SwarmConfig(
         scenario=scenario, vehicles=n, policy=args.policy, speed=1.0, out_dir=out, backend=args.backend,
         plots=False, progress_tty=False, agent_verbose=1, agent_nice=args.agent_nice, agent_wave=args.agent_wave,
+        bus=args.bus,
         timeout_s=args.seconds + STARTUP_ALLOWANCE_S + STARTUP_S_PER_UAV * n,
         agent_extra_args=("--max-mission-s", f"{args.seconds:g}")))
     rt = report["real_time"]
