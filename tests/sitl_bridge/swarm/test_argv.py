@@ -61,6 +61,6 @@ def test_the_comm_model_and_its_seed_reach_the_agent_from_the_swarm(tmp_path: Pa
     defaults = agent_config_from_args(build_parser().parse_args(["agent", "--uav", "1"])).flight
     assert (defaults.comm_model, defaults.comm_seed) == ("scenario", 0)
     launched = _agent_argv(SwarmConfig(scenario="attrition", seed=9, policy="bayes-search"), 3, "bayes-search", 14543,
-                           "s", 0.0, HUB, tmp_path)
+                           "s", 0.0, ZenohArgs.via_hub(HUB), tmp_path)
     args = build_parser().parse_args(launched[launched.index("agent"):])
     assert (args.comm_model, args.comm_seed, args.policy) == ("scenario", 9, "bayes-search")

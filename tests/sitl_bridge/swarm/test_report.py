@@ -128,12 +128,13 @@ def test_tlog_reader_splits_own_texts_from_client_commands(tmp_path: Path) -> No
 
 def test_swarm_sampled_reaches_every_agent_command_line_with_the_swarm_seed(tmp_path) -> None:
     from sitl_bridge.cli import build_parser
+    from sitl_bridge.swarm.argv import ZenohArgs
     from sitl_bridge.swarm.launcher import SwarmConfig, _agent_argv
 
     config = SwarmConfig(scenario="paper", seed=5, sampled=True)
-    argv = _agent_argv(config, 2, "paper", 14540, "s", 0.0, "tcp/127.0.0.1:7447", tmp_path)
+    hub = ZenohArgs.via_hub("tcp/127.0.0.1:7447")
+    argv = _agent_argv(config, 2, "paper", 14540, "s", 0.0, hub, tmp_path)
     agent_args = build_parser().parse_args(argv[argv.index("agent"):])
     assert agent_args.sampled and agent_args.sample_seed == 5 and agent_args.uav == 2
-    greedy = _agent_argv(SwarmConfig(scenario="paper", seed=5), 2, "paper", 14540, "s", 0.0,
-                         "tcp/127.0.0.1:7447", tmp_path)
+    greedy = _agent_argv(SwarmConfig(scenario="paper", seed=5), 2, "paper", 14540, "s", 0.0, hub, tmp_path)
     assert not build_parser().parse_args(greedy[greedy.index("agent"):]).sampled
