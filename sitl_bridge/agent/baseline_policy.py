@@ -137,7 +137,6 @@ class KnownTeamWorld:
                                              obstacle_radius=radius)
         return swept
 
-
     def unexplained_cells(self, visits: np.ndarray, swept: np.ndarray) -> np.ndarray:
         """(1, K, 3) world units: the centres of the cells the team map ``visits`` (gx, gy, gz)
         explores that it did not at the last call and that hold none of the UAVs whose sweep
