@@ -63,16 +63,22 @@ def measure(policy: str | None, backend: str, scenario_name: str = "paper") -> d
     _stage_memory(stages, "tracker")
     import sitl_bridge.agent.runner
     import sitl_bridge.commands.agent
-    from policy.runtime.loading import as_deployable
-    from sim.observation import observation_layout
+    from sim.geo import world_to_ned_m
     from sim.scenario import load_scenario
     from sitl_bridge.agent.advised_policy import load_agent_policy
+    from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker
 
     _stage_memory(stages, "agent code")
     scenario = load_scenario(scenario_name)
-    deployable = as_deployable(load_agent_policy(policy, scenario, 0), scenario)  # with its advisor, if any
-    obs = np.zeros(observation_layout(scenario).dim, np.float32)
-    deployable.act(obs, deployable.initial_state(), agent_index=0)
+    # one decision through the agent's own path: the policy with its advisor (and that advisor's
+    # team picture) and whatever its contract appends to the observation
+    maker = DecisionMaker(scenario, load_agent_policy(policy, scenario, 0), 0)
+    start = world_to_ned_m(np.asarray(scenario.uav.starts[0], float), scenario.space.meters_per_unit)
+    decision = maker.decide(DecisionInputs(pos_ned_m=start, vel_ned_m_s=np.zeros(3), obstacles=[], peers=[],
+                                           visits=np.zeros(scenario.space.grid_shape, np.int64),
+                                           found_targets=0, step=0))
+    if decision.refusal is not None:
+        raise RuntimeError(f"the policy's first decision was refused: {decision.refusal}")
     _stage_memory(stages, "policy")
     import zenoh
 

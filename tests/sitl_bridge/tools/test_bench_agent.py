@@ -56,6 +56,18 @@ def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_on
     assert not npz["onnxruntime_imported"] and onnx["onnxruntime_imported"]
 
 
+@pytest.mark.parametrize(("policy", "scenario"), [("moving-targets", "moving-targets"), ("large-teams", "large")])
+def test_memory_breakdown_decides_as_the_agent_does_for_team_advisors_and_the_peer_pool(policy: str,
+                                                                                        scenario: str) -> None:
+    """The policy stage makes its decision through the agent's decision maker: a bayes-search
+    advisor gets its team picture first and a pooled policy its pooled peers (both failed when
+    the stage called the policy with the bare observation)."""
+    from sitl_bridge.tools.bench.agent_memory import STAGES, measure_in_subprocess
+
+    result = measure_in_subprocess(policy, "pymavlink", scenario)
+    assert [s["stage"] for s in result["stages"]] == list(STAGES) and not result["torch_imported"]
+
+
 @pytest.mark.network
 @pytest.mark.slow
 def test_the_gap_bench_sets_real_missions_against_the_same_policy_in_the_environment(tmp_path: Path) -> None:
