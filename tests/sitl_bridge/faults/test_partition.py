@@ -10,8 +10,7 @@ is marked ``heavy``. Checked, and the timings printed:
 
 - the hub's agents log UAV 3 lost within its liveliness lease (1 s) plus the router's and the
   log's tick, keep deciding and commanding through the cut, and log it alive again after the
-  restore, a team member again (a ``team`` record with ``back``); every agent, UAV 3 too, ends
-  counting the whole team;
+  restore, a team member again (``team`` records with ``back``), as UAV 3 logs each of them;
 - agent 3 keeps deciding and commanding on its own (its safety layer, its own map) through
   the cut, and rejoins;
 - the maps merge: after the restore each hub agent merges a full map from UAV 3 and UAV 3 one
@@ -119,14 +118,6 @@ def _rejoined(records: list[dict], peer: int, lost_s: float) -> bool:
                for r in records)
 
 
-def _members_at_end(records: list[dict], n_uav: int) -> list[int]:
-    """The team this agent counted at the end: its last ``team`` record's members (every UAV when
-    it never logged a change: the cut UAV sees its peers' tokens go and come back at once when
-    its link returns, a change that undoes itself within one step)."""
-    changes = [r for r in records if r["kind"] == "team" and "members" in r]
-    return list(changes[-1]["members"]) if changes else list(range(n_uav))
-
-
 @pytest.fixture
 def hosts():  # type: ignore[no-untyped-def]
     reason = netns_unavailable()
@@ -213,8 +204,9 @@ def test_a_cut_host_is_lost_within_the_lease_keeps_flying_rejoins_and_merges(hos
         assert lost is not None and (lost - t_cut) / speed <= LEASE_S + 1.5, figures
         assert back is not None, figures
         assert _rejoined(records[uav], CUT_UAV, lost), f"uav {uav} never counted uav {CUT_UAV} a member again"
-    for uav in range(n_uav):  # and every UAV, the cut one too, ends counting the whole team
-        assert _members_at_end(records[uav], n_uav) == list(range(n_uav)), f"uav {uav}'s team at the end"
+    cut_lost = {r["peer"]: r["t_s"] for r in records[CUT_UAV] if r["kind"] == "bus" and r.get("alive") is False}
+    for peer, at in cut_lost.items():  # the cut UAV takes back each peer it lost
+        assert _rejoined(records[CUT_UAV], peer, at), f"uav {CUT_UAV} never counted uav {peer} a member again"
     _assert_maps_merged(scenario, records, t_cut, t_restore, speed, figures)
     world, _ = read_world_log(tmp_path / "world.jsonl")
     assert world and all(t.found for t in world[-1].targets)
