@@ -29,9 +29,7 @@ outcome ``vehicle failed`` (:mod:`sitl_bridge.agent.exit_codes`: the command exi
 Peers lost (:class:`~sitl_bridge.agent.team_losses.TeamLosses`: status ``failsafe`` or their
 liveliness gone): a policy that plans over its team
 (:class:`~sitl_bridge.agent.sweep_policy.TeamAwarePolicy`, the deployed lawnmower) is told the
-members left and where they are, and plans its lanes again over them; a peer whose token comes
-back without having failed (a healed partition, a restarted agent) is a member again, and the
-lanes are planned again with it.
+members left and where they are, and plans its lanes again over them.
 
 A lost autopilot link stops commanding until the link is back and has stayed up for
 ``relink_settle_wall_s`` (so the telemetry read is the vehicle's present state, not the last
@@ -490,8 +488,7 @@ class AgentRunner:
                                   confirmed_ids=report.confirmed_ids,
                                   confirmed=self.obstacles.confirmed())
         if self.losses.lost != lost_before:
-            self._team_changed(now, telemetry, sorted(self.losses.lost - lost_before),
-                               sorted(lost_before - self.losses.lost))
+            self._team_lost_peers(now, telemetry, sorted(self.losses.lost - lost_before))
 
     def _merge_team(self, now: float, msg: TeamMessage, heard: float) -> None:
         """Merge one delivered team message; log a refusal (other than a repeat) and a full map."""
@@ -504,20 +501,13 @@ class AgentRunner:
             self.events.write("map", now, peer=msg.uav, seq=msg.seq, new_cells=result.map_cells,
                               explored=self.team.explored_cells)
 
-    def _team_changed(self, now: float, telemetry: VehicleTelemetry, newly_lost: list[int],
-                      returned: list[int]) -> None:
-        """Peers were lost or came back: log it, and let a team-aware policy plan over the
-        members (positions: own telemetry, peers' last team messages, the scenario start if
-        never heard)."""
-        members = np.flatnonzero(self.losses.members()).tolist()
-        if newly_lost:
-            log.warning("uav %d: lost peer(s) %s; the team searches on with UAVs %s", self.options.uav, newly_lost,
-                        members)
-        if returned:
-            log.info("uav %d: peer(s) %s back; the team searches on with UAVs %s", self.options.uav, returned,
-                     members)
-        self.events.write("team", now, members=members, **({"lost": newly_lost} if newly_lost else {}),
-                          **({"back": returned} if returned else {}))
+    def _team_lost_peers(self, now: float, telemetry: VehicleTelemetry, newly_lost: list[int]) -> None:
+        """Peers were lost: log it, and let a team-aware policy plan over the members left
+        (positions: own telemetry, peers' last team messages, the scenario start if never heard)."""
+        members = self.losses.members()
+        log.warning("uav %d: lost peer(s) %s; the team searches on with UAVs %s", self.options.uav, newly_lost,
+                    np.flatnonzero(members).tolist())
+        self.events.write("team", now, lost=newly_lost, members=np.flatnonzero(members).tolist())
         if self._team_policy is None:
             return
         positions = np.asarray(self.scenario.uav.starts, float).copy()
@@ -525,7 +515,7 @@ class AgentRunner:
             positions[peer.uav] = ned_m_to_world(peer.pos_ned_m, self._mpu)
         if telemetry.has_position:
             positions[self.options.uav] = ned_m_to_world(np.asarray(telemetry.position_ned_m, float), self._mpu)
-        self._team_policy.plan_over(self.losses.members(), positions)
+        self._team_policy.plan_over(members, positions)
 
     def _publish(self, status: str) -> None:
         telemetry = self.link.telemetry()

@@ -32,19 +32,15 @@ REPO = Path(__file__).resolve().parents[3]
 SMALL = REPO / "tests" / "scenarios" / "attrition-small.toml"
 
 
-def test_a_peer_is_lost_for_good_by_its_failsafe_status_and_until_heard_again_by_its_liveliness() -> None:
+def test_a_peer_is_lost_for_good_by_its_failsafe_status_or_its_liveliness_going() -> None:
     losses = TeamLosses(4, own_uav=0)
     assert losses.members().tolist() == [True] * 4
     assert not losses.note_status(1, "searching") and not losses.note_liveliness(1, True)
     assert losses.note_status(2, FAILED_STATUS) and not losses.note_status(2, FAILED_STATUS)  # once
-    assert not losses.note_liveliness(2, False) and not losses.note_liveliness(2, True)  # failed: for good
-    assert losses.note_liveliness(3, False) and not losses.note_liveliness(3, False)
+    assert losses.note_liveliness(3, False)
+    assert not losses.note_liveliness(3, True)  # a token back (a restarted agent) does not undo it
     assert not losses.note_liveliness(0, False) and not losses.note_status(7, FAILED_STATUS)  # self, no such UAV
     assert losses.lost == {2, 3} and losses.members().tolist() == [True, True, False, False]
-    assert losses.note_liveliness(3, True)  # its token back (a healed partition, a restarted agent): a member
-    assert losses.lost == {2} and losses.members().tolist() == [True, True, False, True]
-    assert losses.note_liveliness(1, False) and not losses.note_status(1, FAILED_STATUS)  # unheard, then failed
-    assert not losses.note_liveliness(1, True) and losses.lost == {1, 2}
     with pytest.raises(ValueError):
         TeamLosses(3, own_uav=3)
 

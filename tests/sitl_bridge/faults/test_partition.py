@@ -10,7 +10,7 @@ is marked ``heavy``. Checked, and the timings printed:
 
 - the hub's agents log UAV 3 lost within its liveliness lease (1 s) plus the router's and the
   log's tick, keep deciding and commanding through the cut, and log it alive again after the
-  restore, a team member again (``team`` records with ``back``), as UAV 3 logs each of them;
+  restore;
 - agent 3 keeps deciding and commanding on its own (its safety layer, its own map) through
   the cut, and rejoins;
 - the maps merge: after the restore each hub agent merges a full map from UAV 3 and UAV 3 one
@@ -112,12 +112,6 @@ def _first_map_from(records: list[dict], peer: int, after_s: float) -> float | N
                 None)
 
 
-def _rejoined(records: list[dict], peer: int, lost_s: float) -> bool:
-    """Whether this agent's log says ``peer`` is a team member again (``back``) after it was lost."""
-    return any(r["kind"] == "team" and peer in r.get("back", []) and peer in r["members"] and r["t_s"] >= lost_s
-               for r in records)
-
-
 @pytest.fixture
 def hosts():  # type: ignore[no-untyped-def]
     reason = netns_unavailable()
@@ -203,10 +197,6 @@ def test_a_cut_host_is_lost_within_the_lease_keeps_flying_rejoins_and_merges(hos
         figures[f"uav{uav}_back_after_restore_wall_s"] = None if back is None else (back - t_restore) / speed
         assert lost is not None and (lost - t_cut) / speed <= LEASE_S + 1.5, figures
         assert back is not None, figures
-        assert _rejoined(records[uav], CUT_UAV, lost), f"uav {uav} never counted uav {CUT_UAV} a member again"
-    cut_lost = {r["peer"]: r["t_s"] for r in records[CUT_UAV] if r["kind"] == "bus" and r.get("alive") is False}
-    for peer, at in cut_lost.items():  # the cut UAV takes back each peer it lost
-        assert _rejoined(records[CUT_UAV], peer, at), f"uav {CUT_UAV} never counted uav {peer} a member again"
     _assert_maps_merged(scenario, records, t_cut, t_restore, speed, figures)
     world, _ = read_world_log(tmp_path / "world.jsonl")
     assert world and all(t.found for t in world[-1].targets)
