@@ -9,7 +9,12 @@ A peer is lost, for good, when
 
 As in the simulator, where a failed or crashed UAV never comes back
 (:func:`policy.baselines.base.lost_uavs`), a lost peer stays lost: a token that appears again (a
-restarted agent) does not make it a member again. Every other UAV of the scenario, heard yet or
+restarted agent) does not make it a member again. Taking a returned peer back, with the lanes
+planned again over the whole team, was tried and flew two UAVs head-on down one lane in the
+60 s partition test (``tests/sitl_bridge/faults/test_partition.py``, ``cut-60s``): each agent
+planned at the moment it saw the token return, the cut one from positions of its peers a
+minute old, and they split the strips differently. A rejoin needs the members to agree on the
+positions they plan from first. Every other UAV of the scenario, heard yet or
 not, counts as a member. Pure: no zenoh, no clock.
 """
 
