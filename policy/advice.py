@@ -35,6 +35,7 @@ import numpy as np
 
 from sim.appending_env import AppendingEnv
 from sim.observation import ObservationLayout
+from sim.peer_pool import with_peer_pool
 
 #: The baselines a policy may be advised by: deterministic, and flown by the deployed agent too
 #: (:data:`sitl_bridge.agent.config.AGENT_BASELINES`).
@@ -100,6 +101,15 @@ class Advice:
         actions = np.asarray(self.controller.act(env, obs))
         self.last_actions = actions
         return advised(obs, actions, env.action_set.n, env.scenario.uav.speed)
+
+
+def flown_observation(env: Any, obs: np.ndarray, peer_pool: bool, advice: Advice | None) -> np.ndarray:
+    """obs (E, U, D) of a batched env as a policy reads it: the pooled peers
+    (:mod:`sim.peer_pool`) appended when ``peer_pool``, then the advice when ``advice`` is given
+    (stepping the advisor), the order :class:`policy.train.base.BatchedTrainer` trains in."""
+    if peer_pool:
+        obs = with_peer_pool(env, obs)
+    return obs if advice is None else advice.augment(env, obs)
 
 
 def advice_for(advisor: str | None, env: Any, seed: int = 0) -> Advice | None:

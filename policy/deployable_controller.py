@@ -14,10 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from policy.advice import Advice, advice_for
+from policy.advice import Advice, advice_for, flown_observation
 from policy.runtime.contract import DeployablePolicy
 from sim.env import SearchEnv
-from sim.peer_pool import with_peer_pool
 
 
 class DeployableController:
@@ -44,10 +43,7 @@ class DeployableController:
         if self._state is None:
             self.reset(env)
         assert self._state is not None
-        if self.policy.contract.peer_pool:
-            obs = with_peer_pool(env, obs)
-        if self._advice is not None:
-            obs = self._advice.augment(env, obs)
+        obs = flown_observation(env, obs, self.policy.contract.peer_pool, self._advice)
         n_envs, n_uav = obs.shape[:2]
         actions = []
         for e in range(n_envs):

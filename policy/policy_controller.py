@@ -22,10 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.advice import Advice, advice_for
+from policy.advice import Advice, advice_for, flown_observation
 from policy.runtime.numpy_runtime import PolicyRuntime
 from sim.env import SearchEnv
-from sim.peer_pool import with_peer_pool
 from sim.scenario import Scenario
 
 
@@ -64,10 +63,7 @@ class RuntimeController:
         return self._state
 
     def act(self, env: SearchEnv, obs: np.ndarray) -> np.ndarray:
-        if self.runtime.contract.peer_pool:
-            obs = with_peer_pool(env, obs)
-        if self._advice is not None:
-            obs = self._advice.augment(env, obs)
+        obs = flown_observation(env, obs, self.runtime.contract.peer_pool, self._advice)
         if self.runtime.state_dim == 0:
             return self.runtime.act(obs, greedy=self.greedy, rng=self._rng)
         return self.act_obs(obs, env.state.step == 0)

@@ -166,10 +166,9 @@ class TeamBaselinePolicy:
     def see_team(self, inp: DecisionInputs) -> None:
         """This step's knowledge (called by the decision maker just before :meth:`act`)."""
         swept = self.world.update(inp)
-        late = self.world.unexplained_cells(inp.visits, swept)
-        if isinstance(self.controller, HeardBayesSearch):
+        if isinstance(self.controller, HeardBayesSearch):  # the only baseline with a map of sweeps
             self.controller.heard = swept
-            self.controller.late_sweeps = late
+            self.controller.late_sweeps = self.world.unexplained_cells(inp.visits, swept)
         self._seen = True
 
     def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,
