@@ -165,13 +165,20 @@ class BayesSearch:
         coarse = np.stack(np.unravel_index(np.arange(len(self.centres)), self.coarse_shape), axis=-1)
         anchor = coarse * k + self.look_base + self.pad
         strides = np.array([self.padded_shape[1] * self.padded_shape[2], self.padded_shape[2], 1])
-        self.look_index = (anchor[:, None, :] + self.look_offsets[None]) @ strides  # (G,W) into the padded map
-        # Visit cells whose footprints can overlap cell g's: neighbours (G, Nn), clipped into the grid.
+        # (G,W) into the padded map; the flat index is linear in the offset, so no (G,W,3) table
+        self.look_index = (anchor @ strides)[:, None] + (self.look_offsets @ strides)[None]
+        # Shifts (Nn, 3) to the visit cells whose footprints can overlap a cell's (:meth:`_neighbours`).
         span = np.minimum(np.ceil(2 * self.pad / k).astype(np.int64), np.asarray(self.coarse_shape) - 1)
         axes = [np.arange(-a, a + 1) for a in span]
-        shifts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        near = np.clip(coarse[:, None, :] + shifts[None], 0, np.asarray(self.coarse_shape) - 1)
-        self.neighbours = near @ self.strides
+        self.neighbour_shifts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+    def _neighbours(self, cells: np.ndarray) -> np.ndarray:
+        """(m, Nn) flat visit cells whose footprints can overlap those of ``cells`` (m,), clipped
+        into the grid (repeats at the walls). Computed for the few goals that need it: a table
+        for every cell was (G, Nn), 15.5 MB on ``swarm32`` and 47 MB while it was built."""
+        coarse = np.stack(np.unravel_index(cells, self.coarse_shape), axis=-1)  # (m,3)
+        near = np.clip(coarse[:, None, :] + self.neighbour_shifts[None], 0, np.asarray(self.coarse_shape) - 1)
+        return near @ self.strides
 
     def _padded(self, p: np.ndarray) -> np.ndarray:
         """The map p (E, nx, ny, nz) zero-padded by the footprint reach, worlds last and flat:
@@ -255,7 +262,7 @@ class BayesSearch:
             if later.any():  # the later pickers see this goal's claim: revalue the cells around it
                 s, g = sel[later], goal[later]
                 self._claim(claimed, s, g)
-                near = self.neighbours[g]  # (m, Nn)
+                near = self._neighbours(g)  # (m, Nn)
                 value[s[:, None], near] = claimed[self.look_index[near], s[:, None, None]] @ self.look_weight
 
     # ----------------------------------------------------------------- act

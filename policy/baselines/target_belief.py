@@ -76,14 +76,23 @@ def _cell_samples(cell: float, samples: int) -> np.ndarray:
 def region_fraction(grid: BeliefGrid, lo: np.ndarray, hi: np.ndarray, exclude_centres: np.ndarray | None = None,
                     exclude_radius: float = 0.0, samples: int = CELL_SAMPLES) -> np.ndarray:
     """(nx, ny, nz): fraction of each cell inside the box [lo, hi] (3,) and farther than
-    ``exclude_radius`` from every point of ``exclude_centres`` (K, 3), by sampling."""
-    points = (np.floor(grid.centres() / grid.cell)[..., None, :] * grid.cell
-              + _cell_samples(grid.cell, samples))  # (nx,ny,nz,S,3)
-    inside = ((points >= lo) & (points <= hi)).all(axis=-1)
-    if exclude_centres is not None and len(exclude_centres) and exclude_radius > 0:
-        for centre in np.asarray(exclude_centres, float):
-            inside &= np.sum((points - centre) ** 2, axis=-1) >= exclude_radius ** 2
-    return inside.mean(axis=-1)
+    ``exclude_radius`` from every point of ``exclude_centres`` (K, 3), by sampling.
+
+    One x-slab of cells at a time: the sample points of the whole grid at once were
+    ``nx ny nz S^3 3`` floats (134 MB on ``swarm32``'s 80 x 80 x 6 grid), the peak of a deployed
+    agent's memory while its bayes-search set up; a slab is ``1/nx`` of that."""
+    offsets = _cell_samples(grid.cell, samples)  # (S,3)
+    centres = exclude_centres is not None and len(exclude_centres) and exclude_radius > 0
+    corners = np.floor(grid.centres() / grid.cell) * grid.cell  # (nx,ny,nz,3): each cell's low corner
+    out = np.empty(grid.shape)
+    for i in range(grid.shape[0]):
+        points = corners[i][..., None, :] + offsets  # (ny,nz,S,3)
+        inside = ((points >= lo) & (points <= hi)).all(axis=-1)
+        if centres:
+            for centre in np.asarray(exclude_centres, float):
+                inside &= np.sum((points - centre) ** 2, axis=-1) >= exclude_radius ** 2
+        out[i] = inside.mean(axis=-1)
+    return out
 
 
 def ball_complement(grid: BeliefGrid, centre: np.ndarray, radius: float, samples: int = 2

@@ -4,6 +4,7 @@ random walk, seeding, deconfliction, and a short evaluation on paper-random."""
 from __future__ import annotations
 
 import copy
+import tracemalloc
 
 import numpy as np
 import pytest
@@ -13,9 +14,12 @@ from policy.baselines.bayes_search import BayesSearch
 from policy.baselines.target_belief import (
     BeliefGrid,
     TargetBelief,
+    _cell_samples,
     apply_misses,
+    belief_grid,
     diffuse,
     random_walk_variance,
+    region_fraction,
     target_motion_model,
 )
 from policy.evaluate import evaluate
@@ -119,6 +123,52 @@ def test_prior_is_uniform_where_targets_are_placed() -> None:
     assert np.all(p[near_start] == 0.0)  # and its clearance around the UAV starts
     inner = p[(~outside) & (p > 0)]
     assert inner.max() == pytest.approx(np.median(inner))
+
+
+def test_region_fraction_by_slabs_equals_the_whole_grid_at_once() -> None:
+    """The slab-by-slab prior equals the fraction computed over every cell's samples at once."""
+    scenario = load_scenario("paper-random")
+    grid = belief_grid(scenario)
+    lo, hi = np.array([0.5, 0.25, 0.5]), np.array([9.0, 12.5, 2.0])
+    starts = np.asarray(scenario.uav.starts, float)
+    points = (np.floor(grid.centres() / grid.cell)[..., None, :] * grid.cell + _cell_samples(grid.cell, 4))
+    inside = ((points >= lo) & (points <= hi)).all(axis=-1)
+    for centre in starts:
+        inside &= np.sum((points - centre) ** 2, axis=-1) >= 1.5 ** 2
+    assert np.array_equal(region_fraction(grid, lo, hi, starts, 1.5), inside.mean(axis=-1))
+    assert 0 < inside.mean() < 1
+
+
+def test_set_up_memory_stays_small_on_the_largest_shipped_grid() -> None:
+    """A deployed agent sets its bayes-search up in its own process: on ``swarm32`` (80 x 80 x 6
+    fine cells) the set-up allocated 141 MB at its peak (the prior's sample points and a
+    neighbour table for every cell); the map itself and its look tables are about 8 MB."""
+    scenario = load_scenario("swarm32")
+    env = SearchEnv(scenario, n_envs=1, seed=0)
+    env.reset()
+    controller = BayesSearch()
+    tracemalloc.start()
+    try:
+        controller.reset(env)
+        controller.act(env, np.zeros(0, np.float32))
+        _, peak_bytes = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak_bytes < 24 * 2 ** 20, f"bayes-search set-up and first decision peaked at {peak_bytes / 2**20:.1f} MB"
+
+
+def test_neighbours_are_the_cells_whose_footprints_can_overlap() -> None:
+    """Every visit cell whose look footprint shares a fine cell with that of goal g is among
+    :meth:`BayesSearch._neighbours` of g (the cells a claim at g can change the value of)."""
+    scenario = load_scenario("moving-targets")
+    env = SearchEnv(scenario, n_envs=1, seed=0)
+    env.reset()
+    controller = BayesSearch()
+    controller.reset(env)
+    for g in (0, 617, len(controller.centres) - 1):
+        overlapping = np.flatnonzero(np.isin(controller.look_index, controller.look_index[g]).any(axis=1))
+        assert set(overlapping) <= set(controller._neighbours(np.array([g]))[0].tolist())
+        assert g in overlapping
 
 
 def test_bayes_search_is_deterministic_under_a_seed() -> None:
