@@ -3,9 +3,13 @@
 Lifecycle (:meth:`AgentRunner.run`):
 
 1. connect to the autopilot and wait until it is healthy;
-2. get airborne at the UAV's start altitude — a vehicle already in the air (an agent restarted
-   mid-mission) is never re-armed or taken off again — and enter OFFBOARD after streaming a
-   zero-velocity setpoint (``--dry-run`` skips all of this: nothing is armed or sent);
+2. get airborne at the UAV's start altitude through the guarded take-off
+   (:mod:`sitl_bridge.agent.takeoff_guard`: the tracker and the team run from the pad on, the
+   vehicle holds on the pad while the climb would meet a tracked obstacle or a peer, and the
+   agent takes the climb over in OFFBOARD when the safety layer has to change it) — a vehicle
+   already in the air (an agent restarted mid-mission) is never re-armed or taken off again —
+   and enter OFFBOARD after streaming a zero-velocity setpoint (``--dry-run`` skips all of
+   this: nothing is armed or sent);
 3. every decision step (the scenario's ``step_s`` of swarm time): read telemetry, feed the
    radar into the tracker (targets seen become found targets of the team), merge peers' team
    messages (through the scenario's limited radio unless ``--comm-model off``:
@@ -66,18 +70,28 @@ from sitl_bridge.agent.radio import TeamIntake
 from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig
 from sitl_bridge.agent.swarm_clock import SwarmClock, decision_phase_s
 from sitl_bridge.agent.sweep_policy import TeamAwarePolicy
+from sitl_bridge.agent.takeoff_guard import DONE, GUIDE, HAND_OVER, HOLD, TAKE_OFF, TakeoffGuard, TakeoffStep
 from sitl_bridge.agent.team import TeamKnowledge
 from sitl_bridge.agent.team_losses import FAILED_STATUS, TeamLosses
 from sitl_bridge.agent.thread_pools import blas_thread_counts
 from sitl_bridge.bus.messages import TeamMessage
 from sitl_bridge.bus.session import SwarmBus
-from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry
-from sitl_bridge.links.sequences import ensure_airborne
+from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry, takeoff_done
 from sitl_bridge.tracking.protocol import Tracker
 
 log = logging.getLogger(__name__)
 
 __all__ = ["ON_COMPLETE", "AgentOptions", "AgentRunner", "AgentSummary"]
+
+#: Seconds the autopilot may take to arm.
+ARM_TIMEOUT_S = 10.0
+#: Swarm seconds a climb may take at least before the take-off counts as failed (more for a climb
+#: longer than a third of it at the guard's climb rate).
+TAKEOFF_TIMEOUT_S = 60.0
+#: Decision steps on the pad before the guarded take-off judges the climb: the tracker confirms a
+#: track after 3 hits in its 4-scan window (:class:`sitl_bridge.tracking.config.TrackerConfig`),
+#: and the server's radar scans once a step.
+TRACKER_SETTLE_STEPS = 4
 
 
 def reflex_context(fired: list[str], obstacles: list[ObstacleEstimate]) -> dict[str, Any]:
@@ -105,6 +119,10 @@ class AgentSummary:
     latency_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
     relaunches: int = 0
+    #: swarm seconds the last take-off held on the pad for a blocked climb; whether the agent
+    #: took the climb over (:mod:`sitl_bridge.agent.takeoff_guard`)
+    takeoff_hold_s: float = 0.0
+    takeoff_guided: bool = False
     #: decisions the policy failed (raised, NaN, bad action, too slow): each one a hold
     policy_refusals: int = 0
     #: process CPU seconds and wall seconds from the first decision to the end (search only)
@@ -125,6 +143,7 @@ class AgentSummary:
                 "took_off": self.took_off, "link_losses": self.link_losses,
                 "safety_counts": self.safety_counts, "watchdog_stops": self.watchdog_stops,
                 "relaunches": self.relaunches, "policy_refusals": self.policy_refusals,
+                "takeoff_hold_s": self.takeoff_hold_s, "takeoff_guided": self.takeoff_guided,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
                 "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                 "torch_imported": "torch" in sys.modules,
@@ -228,6 +247,9 @@ class AgentRunner:
             return False
         if self._vehicle_failed_now():
             return False
+        if self.stop_event.is_set():  # stopped during the take-off
+            self.summary.outcome = "interrupted"
+            return False
         self._log_policy_start()
         self._log_comm_start()
         self.summary.outcome = "searching"
@@ -243,9 +265,84 @@ class AgentRunner:
         if self.options.dry_run:
             log.warning("dry run: not arming, not taking off, not sending setpoints")
         else:
-            self.summary.took_off = ensure_airborne(self.link, self.start_altitude_m())
+            self.summary.took_off = self._take_off()
+            if self.stop_event.is_set():
+                return
             self._enter_offboard()
             self._commanding = True
+
+    def _peer_estimates(self, now: float) -> list[PeerEstimate]:
+        """The heard peers at swarm time ``now`` for the safety layer."""
+        return [PeerEstimate(p.pos_ned_m, p.vel_ned_m_s) for p in self.team.peers(now)]
+
+    def _take_off(self) -> bool:
+        """Get up to the start altitude through the guarded take-off (module docstring, 2.), one
+        :class:`TakeoffGuard` step per decision period, the bus drained and the own state
+        published ("starting") each step. False, and nothing done, for a vehicle already in the
+        air; True once up (or when stopped after the take-off began). Raises LinkError when the
+        climb does not reach the altitude in time or the vehicle fails meanwhile."""
+        if self.link.is_airborne():
+            snapshot = self.link.telemetry()
+            log.info("vehicle already airborne (mode %s, %.1f m up): not arming or taking off",
+                     snapshot.flight_mode, -float(snapshot.position_ned_m[2]))
+            return False
+        altitude_m = self.start_altitude_m()
+        guard = TakeoffGuard(self.maker.safety, altitude_m, settle_s=TRACKER_SETTLE_STEPS * self.scenario.space.step_s)
+        climb_limit_s = max(TAKEOFF_TIMEOUT_S, 3.0 * altitude_m / guard.climb_m_s)
+        period_wall_s = self.clock.wall_seconds(self.scenario.space.step_s)
+        started_s: float | None = None
+        last: tuple[str, str] | None = None
+        while not self.stop_event.is_set():
+            now = self.clock.now()
+            telemetry = self.link.telemetry()
+            if telemetry.link_alive and telemetry.in_emergency:
+                raise LinkError("the vehicle failed during its take-off")
+            self._ingest_bus(now, telemetry)
+            step = guard.step(now, np.asarray(telemetry.position_ned_m, float),
+                              np.asarray(telemetry.velocity_ned_m_s, float), takeoff_done(telemetry, altitude_m),
+                              self.obstacles.estimates(now), self._peer_estimates(now))
+            if (step.action, step.reason) != last or step.action == HAND_OVER:
+                self._log_takeoff(now, step, guard, telemetry)
+            last = (step.action, step.reason)
+            if step.action == TAKE_OFF:
+                self.link.arm(ARM_TIMEOUT_S)
+                self.link.takeoff(altitude_m, wait=False)
+                started_s = now
+            elif step.action in (HAND_OVER, GUIDE):
+                if step.action == HAND_OVER:
+                    self._enter_offboard(tuple(step.vel_ned_m_s.tolist()))
+                    self._commanding = True
+                else:
+                    self.link.set_velocity_ned(*step.vel_ned_m_s.tolist())
+                self._last_command_wall_s = time.monotonic()
+            elif step.action == DONE:
+                break
+            if started_s is not None and now - started_s > climb_limit_s:
+                raise LinkError(f"take-off to {altitude_m:g} m not reached in {climb_limit_s:.0f} s of climb")
+            self._publish("starting")
+            self.stop_event.wait(period_wall_s)
+        self.summary.takeoff_hold_s = guard.held_s
+        self.summary.takeoff_guided = guard.guided
+        return started_s is not None
+
+    def _log_takeoff(self, now: float, step: TakeoffStep, guard: TakeoffGuard, telemetry: VehicleTelemetry) -> None:
+        """A take-off record: what the guard answered (a change of answer, and every hand-over)."""
+        clearance = step.clearance_m if math.isfinite(step.clearance_m) else None
+        if step.action == HOLD and step.reason == "settling":
+            log.info("uav %d: on the pad for %.1f s while the tracker settles", self.options.uav, guard.settle_s)
+        elif step.action == TAKE_OFF:
+            log.info("uav %d: taking off after %.1f s on the pad (%s)", self.options.uav, guard.held_s, step.reason)
+        elif step.action == HOLD:
+            log.warning("uav %d: holding on the pad: the climb would meet a track or a peer (%s, clearance %s m)",
+                        self.options.uav, ", ".join(step.fired) or "obstacle ahead of the climb",
+                        "-" if clearance is None else f"{clearance:.1f}")
+        elif step.action == HAND_OVER:
+            log.warning("uav %d: taking the climb over at %.1f m up (%s)", self.options.uav,
+                        -float(telemetry.position_ned_m[2]), ", ".join(step.fired))
+        self.events.write("takeoff", now, action=step.action, reason=step.reason, phase=guard.phase,
+                          fired=list(step.fired),
+                          clearance_m=clearance, pos_ned_m=telemetry.position_ned_m,
+                          vel_ned_m_s=step.vel_ned_m_s, held_s=guard.held_s)
 
     def _vehicle_failed_now(self) -> bool:
         """If the vehicle says it is lost (MAV_STATE_EMERGENCY on a live link), end the run as
@@ -262,13 +359,15 @@ class AgentRunner:
         self._publish(FAILED_STATUS)
         return True
 
-    def _enter_offboard(self, attempts: int = 4, retry_wall_s: float = 0.5) -> None:
-        """Stream a zero velocity and switch to OFFBOARD, retried on a refusal: a vehicle refuses
+    def _enter_offboard(self, initial_vel_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                        attempts: int = 4, retry_wall_s: float = 0.5) -> None:
+        """Stream ``initial_vel_ned_m_s`` (m/s NED; a hover by default) and switch to OFFBOARD,
+        retried on a refusal: a vehicle refuses
         OFFBOARD until setpoints reach it, and on a lossy or reordering link the mode command
         can overtake the first ones (the link keeps streaming them in between)."""
         for attempt in range(1, attempts + 1):
             try:
-                self.link.start_offboard((0.0, 0.0, 0.0))
+                self.link.start_offboard(initial_vel_ned_m_s)
                 return
             except CommandRejectedError as exc:
                 if attempt == attempts:
@@ -356,8 +455,7 @@ class AgentRunner:
         self.team.record_own_position(pos)
         inputs = DecisionInputs(
             pos_ned_m=pos, vel_ned_m_s=np.asarray(telemetry.velocity_ned_m_s, float),
-            obstacles=self.obstacles.estimates(now), peers=[PeerEstimate(p.pos_ned_m, p.vel_ned_m_s)
-                                                   for p in self.team.peers(now)],
+            obstacles=self.obstacles.estimates(now), peers=self._peer_estimates(now),
             visits=self.team.visits, found_targets=len(self.team.found_targets), step=self.summary.steps,
             heard=self.team.take_heard(now))
         complete = self.team.all_found(self.scenario.n_targets)
@@ -447,7 +545,7 @@ class AgentRunner:
             return False
         if not self.options.dry_run:
             self.link.wait_healthy(self.options.connect_timeout_s)
-            if ensure_airborne(self.link, self.start_altitude_m()):
+            if self._take_off():
                 self.summary.relaunches += 1
                 self._log_link("link back: vehicle was disarmed on the ground (autopilot restarted): took off again")
             self._log_link("link back: re-entering offboard")

@@ -141,8 +141,10 @@ class AutopilotLink(abc.ABC):
         """Arm, and wait until the HEARTBEAT says armed."""
 
     @abc.abstractmethod
-    def takeoff(self, altitude_m: float, timeout_s: float = 60.0) -> None:
-        """Climb to ``altitude_m`` above home and wait until within tolerance of it."""
+    def takeoff(self, altitude_m: float, timeout_s: float = 60.0, *, wait: bool = True) -> None:
+        """Climb to ``altitude_m`` above home and wait until within tolerance of it
+        (:func:`takeoff_done`); ``wait=False`` returns once the command is accepted (the agent's
+        guarded take-off watches the climb itself, :mod:`sitl_bridge.agent.takeoff_guard`)."""
 
     @abc.abstractmethod
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),

@@ -254,12 +254,13 @@ class MavsdkLink(AutopilotLink):
         self._call("arm", self._action and self._action.arm)
         self._store.wait_for(lambda t: t.armed, timeout_s, "armed")
 
-    def takeoff(self, altitude_m: float, timeout_s: float = 60.0) -> None:
+    def takeoff(self, altitude_m: float, timeout_s: float = 60.0, *, wait: bool = True) -> None:
         if not math.isfinite(altitude_m) or altitude_m <= 0:
             raise LinkError(f"mavsdk link: takeoff altitude must be a positive number of metres, got {altitude_m}")
         self._call("set takeoff altitude", self._action and self._action.set_takeoff_altitude, float(altitude_m))
         self._call("takeoff", self._action and self._action.takeoff)
-        self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
+        if wait:
+            self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:

@@ -255,7 +255,7 @@ class PymavlinkLink(AutopilotLink):
         self._require_commands().command("arm", mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         self._store.wait_for(lambda t: t.armed, timeout_s, "armed")
 
-    def takeoff(self, altitude_m: float, timeout_s: float = 60.0) -> None:
+    def takeoff(self, altitude_m: float, timeout_s: float = 60.0, *, wait: bool = True) -> None:
         if not math.isfinite(altitude_m) or altitude_m <= 0:
             raise LinkError(f"pymavlink link: takeoff altitude must be a positive number of metres, got {altitude_m}")
         commands = self._require_commands()
@@ -266,7 +266,8 @@ class PymavlinkLink(AutopilotLink):
             takeoff_alt = self._dialect.param(ParamRole.TAKEOFF_ALTITUDE)
             commands.set_param_float(takeoff_alt.name, takeoff_alt.from_si(float(altitude_m)))
             commands.command("takeoff", mavlink.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan)
-        self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
+        if wait:
+            self._store.wait_for(lambda t: takeoff_done(t, altitude_m), timeout_s, f"takeoff to {altitude_m:g} m")
 
     def start_offboard(self, initial_velocity_ned_m_s: Sequence[float] = (0.0, 0.0, 0.0),
                        yaw_deg: float | None = None, timeout_s: float = 10.0) -> None:
