@@ -67,7 +67,7 @@ class SafetyConfig:
     #: the vehicle's acceleration (m/s^2) for :func:`reach_path`; None: velocity changes at once
     brake_accel_m_s2: float | None = None
     #: with the braking model: how fast (m/s) a moving obstacle may stray from its tracked
-    #: velocity; it grows by this much per second along the path (:func:`_path_clearance`)
+    #: velocity; it grows by this much per second along the path (:func:`path_clearance`)
     obstacle_speed_margin_m_s: float = 1.0
 
     def __post_init__(self) -> None:
@@ -146,8 +146,8 @@ def reach_path(pos: np.ndarray, vehicle_vel: np.ndarray, cmd_vel: np.ndarray, ho
 MOVING_OBSTACLE_M_S = 0.3
 
 
-def _path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[ObstacleEstimate],
-                    speed_margin_m_s: float) -> float:
+def path_clearance(points: np.ndarray, times_s: np.ndarray, obstacles: list[ObstacleEstimate],
+                   speed_margin_m_s: float) -> float:
     """The least distance (m) from the path ``points`` (K, 3) to any obstacle's surface, each
     obstacle predicted to each point's time ``times_s`` (K,) at its tracked velocity, a moving one
     (tracked speed >= :data:`MOVING_OBSTACLE_M_S`) grown by ``speed_margin_m_s`` per second: a
@@ -171,25 +171,25 @@ def _braking_path(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | No
     return reach_path(pos, vehicle_vel, vel, cfg.horizon_s, cfg.brake_accel_m_s2)
 
 
-def _reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
-                       obstacles: list[ObstacleEstimate], cfg: SafetyConfig) -> float:
+def reached_clearance(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
+                      obstacles: list[ObstacleEstimate], cfg: SafetyConfig) -> float:
     """The clearance (m) the rule tests for command ``vel``: at the position reached after the
     horizon (the world's rule), or along :func:`reach_path` with the braking model."""
     path = _braking_path(pos, vel, vehicle_vel, cfg)
     if path is None:
         return float(_surface_clearance(pos + vel * cfg.horizon_s, obstacles, cfg.horizon_s).min())
-    return _path_clearance(*path, obstacles, cfg.obstacle_speed_margin_m_s)
+    return path_clearance(*path, obstacles, cfg.obstacle_speed_margin_m_s)
 
 
 def _obstacle_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None,
                      obstacles: list[ObstacleEstimate], cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
     if not obstacles or not vel.any():
         return vel
-    if _reached_clearance(pos, vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
+    if reached_clearance(pos, vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
         return vel
     fired.append("obstacle_reflex")
     reversed_vel = -vel
-    if _reached_clearance(pos, reversed_vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
+    if reached_clearance(pos, reversed_vel, vehicle_vel, obstacles, cfg) > cfg.avoid_distance_m:
         return reversed_vel
     fired.append("obstacle_escape")
     return _escape(pos, vel, obstacles, cfg.horizon_s)
@@ -212,40 +212,82 @@ _REACH_SLACK_M = 1e-6
 
 
 def _peers_within_reach(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], reach_m: float,
-                        horizon_s: float) -> list[PeerEstimate]:
+                        horizon_s: float, bound: tuple[float, float] | None = None) -> list[PeerEstimate]:
     """The peers (in their order) whose predicted position lies within ``reach_m`` plus this
     step's travel ``|vel| * horizon_s`` of ``pos``: the only ones a rule that looks at the
     position reached (within ``reach_m`` of it) can act on, whatever ``vel`` of at most this
     speed it is given (the triangle inequality). One vectorised pass instead of a norm per
-    peer for a team of 32 far-away peers; the rules then run unchanged on the few left."""
+    peer for a team of 32 far-away peers; the rules then run unchanged on the few left. With
+    the braking model, ``bound`` (:func:`_braking_bound`: how far and how long any braking path
+    of a command no faster than ``vel`` runs) replaces this step's travel, and each peer's own
+    travel over that time is added, from the peer's position now."""
     if len(peers) <= 1:
         return peers
-    nxt = np.array([p.pos_ned_m for p in peers]) + np.array([p.vel_ned_m_s for p in peers]) * horizon_s
-    reach = reach_m + float(np.linalg.norm(vel)) * horizon_s + _REACH_SLACK_M
-    near = np.linalg.norm(nxt - pos, axis=1) <= reach
+    peer_pos = np.array([p.pos_ned_m for p in peers])
+    peer_vel = np.array([p.vel_ned_m_s for p in peers])
+    if bound is None:
+        nxt = peer_pos + peer_vel * horizon_s
+        reach = reach_m + float(np.linalg.norm(vel)) * horizon_s + _REACH_SLACK_M
+        near = np.linalg.norm(nxt - pos, axis=1) <= reach
+    else:
+        extent_m, duration_s = bound
+        reach_each = reach_m + extent_m + np.linalg.norm(peer_vel, axis=1) * duration_s + _REACH_SLACK_M
+        near = np.linalg.norm(peer_pos - pos, axis=1) <= reach_each
     return [peer for peer, keep in zip(peers, near, strict=True) if keep]
 
 
-def _peer_reflex(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate], cfg: SafetyConfig,
-                 fired: list[str]) -> np.ndarray:
+def _peer_gap(pos: np.ndarray, vel: np.ndarray, peer: PeerEstimate, horizon_s: float,
+              path: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float]:
+    """(after, now) m for the peer rules. The world's rule (``path`` None): the distance from the
+    position reached after the horizon to the peer's predicted position then, and from the
+    position now to that same point. With the braking model: the closest approach along the
+    ``path`` of :func:`reach_path` to the peer predicted (at its velocity) to each point's time,
+    and the distance between the two now: two UAVs closing head-on at 4 m/s each cover 8 m a
+    second and each overshoots a reversal by ``v^2 / 2a`` (2.7 m at 3 m/s^2), so the world's
+    one-step look fired too late for them (the partition test of 2026-12-18: two UAVs met
+    head-on in one lane although both agents' peer reflex fired)."""
+    if path is None:
+        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * horizon_s
+        return float(np.linalg.norm(pos + vel * horizon_s - peer_next)), float(np.linalg.norm(pos - peer_next))
+    points, times = path
+    predicted = peer.pos_ned_m + peer.vel_ned_m_s * times[:, None]
+    return float(np.linalg.norm(points - predicted, axis=1).min()), float(np.linalg.norm(pos - peer.pos_ned_m))
+
+
+def _braking_bound(vel: np.ndarray, vehicle_vel: np.ndarray | None, cfg: SafetyConfig) -> tuple[float, float] | None:
+    """(extent m, duration s) bounding every :func:`reach_path` from ``vehicle_vel`` for a command
+    no faster than ``vel``: no point of it is farther from the start, nor later, (None: the
+    world's rule). Its speed never exceeds the larger of the two speeds ``s``, and it stops
+    within ``s / a`` after the horizon."""
+    if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
+        return None
+    speed = max(float(np.linalg.norm(vel)), float(np.linalg.norm(vehicle_vel)))
+    duration_s = cfg.horizon_s + speed / cfg.brake_accel_m_s2
+    return speed * duration_s, duration_s
+
+
+def _peer_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None, peers: list[PeerEstimate],
+                 cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
     if cfg.peer_reflex_m is None or not peers or not vel.any() or "obstacle_reflex" in fired:
         return vel
-    reached = pos + vel * cfg.horizon_s
-    for peer in _peers_within_reach(pos, vel, peers, cfg.peer_reflex_m, cfg.horizon_s):
-        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
-        after = np.linalg.norm(reached - peer_next)
-        if after <= cfg.peer_reflex_m and after < np.linalg.norm(pos - peer_next):
+    path = _braking_path(pos, vel, vehicle_vel, cfg)
+    bound = _braking_bound(vel, vehicle_vel, cfg)
+    for peer in _peers_within_reach(pos, vel, peers, cfg.peer_reflex_m, cfg.horizon_s, bound):
+        after, now = _peer_gap(pos, vel, peer, cfg.horizon_s, path)
+        if after <= cfg.peer_reflex_m and after < now:
             fired.append("peer_reflex")
             return -vel
     return vel
 
 
-def _peer_separation(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstimate],
+def _peer_separation(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None, peers: list[PeerEstimate],
                      cfg: SafetyConfig, fired: list[str]) -> np.ndarray:
     # each change below only takes a component off vel, so its speed never grows in the loop
-    for peer in _peers_within_reach(pos, vel, peers, cfg.separation_m, cfg.horizon_s):
+    bound = _braking_bound(vel, vehicle_vel, cfg)
+    for peer in _peers_within_reach(pos, vel, peers, cfg.separation_m, cfg.horizon_s, bound):
         peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
-        if np.linalg.norm(pos + vel * cfg.horizon_s - peer_next) > cfg.separation_m:
+        path = _braking_path(pos, vel, vehicle_vel, cfg)  # for vel as the peers before left it
+        if _peer_gap(pos, vel, peer, cfg.horizon_s, path)[0] > cfg.separation_m:
             continue
         toward = peer_next - pos
         norm = np.linalg.norm(toward)
@@ -289,7 +331,7 @@ def apply_safety(pos_ned_m: np.ndarray, vel_cmd_ned_m_s: np.ndarray, obstacles: 
         vel = vel * (cfg.max_speed_m_s / speed)
         fired.append("speed_limit")
     vel = _obstacle_reflex(pos, vel, vehicle_vel, obstacles, cfg, fired)
-    vel = _peer_reflex(pos, vel, peers, cfg, fired)
-    vel = _peer_separation(pos, vel, peers, cfg, fired)
+    vel = _peer_reflex(pos, vel, vehicle_vel, peers, cfg, fired)
+    vel = _peer_separation(pos, vel, vehicle_vel, peers, cfg, fired)
     vel = _geofence(pos, vel, vehicle_vel, cfg, fired)
     return SafetyResult(vel_ned_m_s=vel, fired=fired)

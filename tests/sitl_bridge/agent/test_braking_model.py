@@ -15,7 +15,7 @@ import pytest
 
 from sim.vehicle import MulticopterBatch, MulticopterLimits
 from sitl_bridge.agent.config import AgentOptions
-from sitl_bridge.agent.safety import ObstacleEstimate, SafetyConfig, apply_safety, reach_path
+from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate, SafetyConfig, apply_safety, reach_path
 from sitl_bridge.sitl.personalities import horizontal_accel_m_s2
 
 INSTANT = SafetyConfig(max_speed_m_s=4.0, avoid_distance_m=2.0, separation_m=3.0,
@@ -99,6 +99,43 @@ def test_a_moving_obstacle_grows_by_the_speed_margin_so_a_lagging_track_does_not
     assert min(_closest_to_a_closing_obstacle_m(braking, s, 1.0) for s in starts) >= braking.avoid_distance_m
     with pytest.raises(ValueError, match="obstacle_speed_margin_m_s"):
         dataclasses.replace(braking, obstacle_speed_margin_m_s=-1.0)
+
+
+def _closest_head_on_m(cfg: SafetyConfig, gap_m: float, offset_east_m: float, accel_m_s2: float) -> float:
+    """Two UAVs in one lane fly at each other at 4 m/s each for 20 s, both policies always asking
+    to go on, both agents' safety layers seeing the other's true state at each decision (taken at
+    the same instant, the worst case): the least distance (m) between them."""
+    start = np.array([[0.0, 0.0, -20.0], [gap_m, offset_east_m, -20.0]])
+    vehicles = MulticopterBatch(start)
+    asked = np.array([NORTH, -NORTH])
+    vehicles.vel_ned_m_s[:] = asked
+    limits = MulticopterLimits(accel_xy_m_s2=np.full(2, accel_m_s2))
+    peer_cfg = dataclasses.replace(cfg, peer_reflex_m=4.0)
+    closest = np.inf
+    for _ in range(40):
+        pos, vel = vehicles.pos_ned_m.copy(), vehicles.vel_ned_m_s.copy()
+        safe = np.array([apply_safety(pos[i], asked[i], [], [PeerEstimate(pos[1 - i], vel[1 - i])], peer_cfg,
+                                      vel[i]).vel_ned_m_s for i in range(2)])
+        for _ in range(SUBSTEPS):
+            vehicles.step(safe, np.full(2, np.nan), np.zeros(2), np.ones(2, bool), limits=limits,
+                          dt_s=cfg.horizon_s / SUBSTEPS)
+            closest = min(closest, float(np.linalg.norm(vehicles.pos_ned_m[0] - vehicles.pos_ned_m[1])))
+    return closest
+
+
+# every phase of the decision grid (4 m of closing per decision), in line and 1 m apart
+HEAD_ON = [(40.0 + k * 0.2, east) for k in range(21) for east in (0.0, 1.0)]
+
+
+def test_two_peers_closing_head_on_keep_apart_with_the_braking_model() -> None:
+    """The partition test's collision (2026-12-18) in closed loop: with the world's one-step peer
+    rules an accelerating vehicle pair meets (the simulator's collision distance is 2 m in the
+    shipped worlds); with the braking model both reverse in time and stay beyond it."""
+    assert min(_closest_head_on_m(INSTANT, gap, east, 3.0) for gap, east in HEAD_ON) < 2.0
+    braking = dataclasses.replace(INSTANT, brake_accel_m_s2=3.0)
+    assert min(_closest_head_on_m(braking, gap, east, 3.0) for gap, east in HEAD_ON) > 2.0
+    assumed_lower = dataclasses.replace(INSTANT, brake_accel_m_s2=2.5)  # the agent's default, a PX4 vehicle
+    assert min(_closest_head_on_m(assumed_lower, gap, east, 3.0) for gap, east in HEAD_ON) > 2.0
 
 
 def test_reach_path_overshoots_a_reversal_by_v_squared_over_2a() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sim.env import SearchEnv
 from sim.geo import world_to_ned_m
@@ -135,13 +136,17 @@ def test_sampled_decisions_repeat_per_seed_and_uav_and_differ_between_uavs() -> 
     assert not np.allclose(first, second)
 
 
-def test_the_peer_rules_give_the_same_command_with_and_without_their_reach_filter(monkeypatch) -> None:
+@pytest.mark.parametrize("brake_accel_m_s2", [None, 3.0])
+def test_the_peer_rules_give_the_same_command_with_and_without_their_reach_filter(monkeypatch,
+                                                                                   brake_accel_m_s2) -> None:
     """``_peers_within_reach`` only skips peers the peer rules cannot act on: random crowds of
-    peers near and far, every rule run on all of them instead, give the very same result."""
+    peers near and far, every rule run on all of them instead, give the very same result (the
+    world's one-step rule, and the braking model's paths from the vehicle's velocity)."""
     from sitl_bridge.agent import safety
 
     cfg = SafetyConfig(max_speed_m_s=4.0, avoid_distance_m=2.0, separation_m=3.0, fence_min_ned=(-500.0, -500.0, -60.0),
-                       fence_max_ned=(500.0, 500.0, 0.0), horizon_s=0.5, peer_reflex_m=4.0)
+                       fence_max_ned=(500.0, 500.0, 0.0), horizon_s=0.5, peer_reflex_m=4.0,
+                       brake_accel_m_s2=brake_accel_m_s2)
     rng = np.random.default_rng(7)
     cases = []
     for _ in range(400):
@@ -149,10 +154,10 @@ def test_the_peer_rules_give_the_same_command_with_and_without_their_reach_filte
         vel = rng.normal(0.0, 3.0, 3)
         peers = [PeerEstimate(pos + rng.normal(0.0, rng.choice([1.5, 4.0, 30.0]), 3), rng.normal(0.0, 2.0, 3))
                  for _ in range(int(rng.integers(0, 32)))]
-        cases.append((pos, vel, peers))
-    filtered = [apply_safety(pos, vel, [], peers, cfg) for pos, vel, peers in cases]
-    monkeypatch.setattr(safety, "_peers_within_reach", lambda pos, vel, peers, reach_m, horizon_s: peers)
-    everyone = [apply_safety(pos, vel, [], peers, cfg) for pos, vel, peers in cases]
+        cases.append((pos, vel, peers, rng.normal(0.0, 2.5, 3)))
+    filtered = [apply_safety(pos, vel, [], peers, cfg, vehicle) for pos, vel, peers, vehicle in cases]
+    monkeypatch.setattr(safety, "_peers_within_reach", lambda pos, vel, peers, *_: peers)
+    everyone = [apply_safety(pos, vel, [], peers, cfg, vehicle) for pos, vel, peers, vehicle in cases]
     fired = sum(bool(r.fired) for r in everyone)
     assert fired > 40  # the crowds do make the peer rules fire
     for a, b in zip(filtered, everyone, strict=True):
