@@ -119,8 +119,8 @@ class AgentSummary:
     latency_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
     relaunches: int = 0
-    #: swarm seconds the last take-off held on the pad for a blocked climb; whether the agent
-    #: took the climb over (:mod:`sitl_bridge.agent.takeoff_guard`)
+    #: swarm seconds the last take-off waited on the pad (the tracker's settling included);
+    #: whether the agent took the climb over (:mod:`sitl_bridge.agent.takeoff_guard`)
     takeoff_hold_s: float = 0.0
     takeoff_guided: bool = False
     #: decisions the policy failed (raised, NaN, bad action, too slow): each one a hold
@@ -280,7 +280,9 @@ class AgentRunner:
         :class:`TakeoffGuard` step per decision period, the bus drained and the own state
         published ("starting") each step. False, and nothing done, for a vehicle already in the
         air; True once up (or when stopped after the take-off began). Raises LinkError when the
-        climb does not reach the altitude in time or the vehicle fails meanwhile."""
+        climb does not reach the altitude in time, the link is lost or the vehicle fails meanwhile
+        (at start the agent then ends with that error, as the autopilot's own take-off timing out
+        did; on a relink the next step tries again)."""
         if self.link.is_airborne():
             snapshot = self.link.telemetry()
             log.info("vehicle already airborne (mode %s, %.1f m up): not arming or taking off",
@@ -295,7 +297,9 @@ class AgentRunner:
         while not self.stop_event.is_set():
             now = self.clock.now()
             telemetry = self.link.telemetry()
-            if telemetry.link_alive and telemetry.in_emergency:
+            if not telemetry.link_alive:
+                raise LinkError("the autopilot link was lost during the take-off")
+            if telemetry.in_emergency:
                 raise LinkError("the vehicle failed during its take-off")
             self._ingest_bus(now, telemetry)
             step = guard.step(now, np.asarray(telemetry.position_ned_m, float),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import signal
 import time
 
 HELP = "live 3D view of a swarm in the browser (world truth and team messages over zenoh)"
@@ -46,13 +47,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+def _stop_on_sigterm(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def serve_until_stopped(url: str, duration_s: float | None) -> None:
-    """Print the page's address and wait for Ctrl-C or ``duration_s``."""
+    """Print the page's address and wait for Ctrl-C, SIGTERM (what a service manager or
+    ``kill`` sends; the caller's ``with`` blocks then close the page and the zenoh session as
+    on Ctrl-C) or ``duration_s``. The previous SIGTERM handler is restored afterwards."""
     print(f"swarmsearch: watch in a browser: {url}", flush=True)  # noqa: T201
     end = time.monotonic() + duration_s if duration_s is not None else None
-    with contextlib.suppress(KeyboardInterrupt):
-        while end is None or time.monotonic() < end:
-            time.sleep(0.2 if end is None else max(0.0, min(0.2, end - time.monotonic())))
+    previous = signal.signal(signal.SIGTERM, _stop_on_sigterm)
+    try:
+        with contextlib.suppress(KeyboardInterrupt):
+            while end is None or time.monotonic() < end:
+                time.sleep(0.2 if end is None else max(0.0, min(0.2, end - time.monotonic())))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run(args: argparse.Namespace) -> int:

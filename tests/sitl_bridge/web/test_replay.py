@@ -56,3 +56,27 @@ def test_a_folder_without_a_recording_is_refused(tmp_path: Path, capsys: pytest.
     out, err = capsys.readouterr()
     assert "swarmsearch replay: error:" in err and "no recorded world truth" in err
     assert "watch in a browser" not in out
+
+
+@pytest.mark.timeout(120)
+def test_sigterm_stops_the_replay_page_cleanly(tmp_path: Path) -> None:
+    """``kill`` (SIGTERM) ends a page command as Ctrl-C does: the page closes and it exits 0."""
+    import signal
+    import subprocess
+    import sys
+
+    from tests.harness.waiting import wait_until
+
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "replay", str(_run_dir(tmp_path)), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline() for _ in range(2)]  # the torn line's warning, then the address
+        assert "watch in a browser: http://" in lines[-1], lines  # printed once the page is up
+        proc.send_signal(signal.SIGTERM)
+        wait_until(lambda: proc.poll() is not None, timeout_s=30.0, what="the replay command to exit")
+        assert proc.returncode == 0, proc.stdout.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
