@@ -77,6 +77,7 @@ from sitl_bridge.agent.thread_pools import blas_thread_counts
 from sitl_bridge.bus.messages import TeamMessage
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry, takeoff_done
+from sitl_bridge.procfs import own_peak_rss_mb
 from sitl_bridge.tracking.protocol import Tracker
 
 log = logging.getLogger(__name__)
@@ -145,7 +146,7 @@ class AgentSummary:
                 "relaunches": self.relaunches, "policy_refusals": self.policy_refusals,
                 "takeoff_hold_s": self.takeoff_hold_s, "takeoff_guided": self.takeoff_guided,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
-                "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                "rss_peak_mb": own_peak_rss_mb(),
                 "torch_imported": "torch" in sys.modules,
                 "search_cpu_fraction": self.search_cpu_s / self.search_wall_s if self.search_wall_s > 0 else None,
                 "search_wall_s": self.search_wall_s, "blas_threads": blas_thread_counts(),

@@ -10,35 +10,12 @@ samples nothing and the figures are empty.
 
 from __future__ import annotations
 
-import os
 import threading
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-_TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-
-def process_cpu_s(pid: int) -> float | None:
-    """CPU seconds (user + system) of process ``pid`` so far; None when it is gone."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    fields = stat[stat.rindex(")") + 2:].split()  # after "pid (comm) ": state is field 3
-    return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
-
-
-def process_rss_mb(pid: int) -> float | None:
-    """Resident memory of ``pid`` in MB (VmRSS); None when it is gone."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
+from sitl_bridge.procfs import process_cpu_s, process_rss_mb
 
 
 class ProcessSampler:

@@ -6,7 +6,8 @@ Three parts, each a real run (no mocks):
    UAV 0 (through :func:`sitl_bridge.swarm.launcher.run_swarm`), flown in real time for
    ``--seconds`` of search. UAV 0 alone cannot find the whole team's targets, so it searches
    until the limit. From the agent's summary record: decision latency (radar and team input to
-   setpoint out) p50/p99, peak resident memory (``rss_mb``, the agent's own ``ru_maxrss``),
+   setpoint out) p50/p99, peak resident memory (``rss_mb``, the agent's own ``VmHWM``,
+   :func:`sitl_bridge.procfs.own_peak_rss_mb`),
    whether torch was imported, and ``search_cpu_fraction`` (the agent's CPU time over wall time
    while it searched, 1.0 = one core). The bench also samples the agent process from outside once a
    second (psutil): its peak RSS, USS (pages no other process maps) and PSS (shared pages
