@@ -69,12 +69,18 @@ class SafetyConfig:
     #: with the braking model: how fast (m/s) a moving obstacle may stray from its tracked
     #: velocity; it grows by this much per second along the path (:func:`path_clearance`)
     obstacle_speed_margin_m_s: float = 1.0
+    #: with the braking model: how fast (m/s) a peer may stray from the velocity its last team
+    #: message gave; its predicted position grows by this much per second along the path
+    #: (:func:`_peer_gap`)
+    peer_speed_margin_m_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.brake_accel_m_s2 is not None and not self.brake_accel_m_s2 > 0:
             raise ValueError(f"brake_accel_m_s2 must be > 0 m/s^2 (or None), got {self.brake_accel_m_s2!r}")
         if not self.obstacle_speed_margin_m_s >= 0:
             raise ValueError(f"obstacle_speed_margin_m_s must be >= 0 m/s, got {self.obstacle_speed_margin_m_s!r}")
+        if not self.peer_speed_margin_m_s >= 0:
+            raise ValueError(f"peer_speed_margin_m_s must be >= 0 m/s, got {self.peer_speed_margin_m_s!r}")
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,7 @@ def _peers_within_reach(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstima
     return [peer for peer, keep in zip(peers, near, strict=True) if keep]
 
 
-def _peer_gap(pos: np.ndarray, vel: np.ndarray, peer: PeerEstimate, horizon_s: float,
+def _peer_gap(pos: np.ndarray, vel: np.ndarray, peer: PeerEstimate, cfg: SafetyConfig,
               path: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float]:
     """(after, now) m for the peer rules. The world's rule (``path`` None): the distance from the
     position reached after the horizon to the peer's predicted position then, and from the
@@ -245,25 +251,33 @@ def _peer_gap(pos: np.ndarray, vel: np.ndarray, peer: PeerEstimate, horizon_s: f
     and the distance between the two now: two UAVs closing head-on at 4 m/s each cover 8 m a
     second and each overshoots a reversal by ``v^2 / 2a`` (2.7 m at 3 m/s^2), so the world's
     one-step look fired too late for them (the partition test of 2026-12-18: two UAVs met
-    head-on in one lane although both agents' peer reflex fired)."""
+    head-on in one lane although both agents' peer reflex fired). Along the path the peer's
+    predicted position grows by ``cfg.peer_speed_margin_m_s`` per second: what the agent knows
+    of a peer is its last team message (up to a decision step old, plus the bus's latency),
+    extrapolated at the velocity it had then, and peers turn and accelerate in between; with
+    0.4 s old messages two UAVs crossing each other's path met in 48 of 225 closed-loop
+    crossings without the margin and in none with it (the gap benchmark of 2026-12-18: two
+    bayes-search UAVs crossing at right angles collided)."""
     if path is None:
-        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * horizon_s
-        return float(np.linalg.norm(pos + vel * horizon_s - peer_next)), float(np.linalg.norm(pos - peer_next))
+        peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
+        return float(np.linalg.norm(pos + vel * cfg.horizon_s - peer_next)), float(np.linalg.norm(pos - peer_next))
     points, times = path
     predicted = peer.pos_ned_m + peer.vel_ned_m_s * times[:, None]
-    return float(np.linalg.norm(points - predicted, axis=1).min()), float(np.linalg.norm(pos - peer.pos_ned_m))
+    gaps = np.linalg.norm(points - predicted, axis=1) - cfg.peer_speed_margin_m_s * times
+    return float(gaps.min()), float(np.linalg.norm(pos - peer.pos_ned_m))
 
 
 def _braking_bound(vel: np.ndarray, vehicle_vel: np.ndarray | None, cfg: SafetyConfig) -> tuple[float, float] | None:
     """(extent m, duration s) bounding every :func:`reach_path` from ``vehicle_vel`` for a command
-    no faster than ``vel``: no point of it is farther from the start, nor later, (None: the
+    no faster than ``vel``: no point of it is farther from the start, nor later (None: the
     world's rule). Its speed never exceeds the larger of the two speeds ``s``, and it stops
-    within ``s / a`` after the horizon."""
+    within ``s / a`` after the horizon. The extent also holds the peers' speed margin over that
+    time (:func:`_peer_gap`)."""
     if cfg.brake_accel_m_s2 is None or vehicle_vel is None:
         return None
     speed = max(float(np.linalg.norm(vel)), float(np.linalg.norm(vehicle_vel)))
     duration_s = cfg.horizon_s + speed / cfg.brake_accel_m_s2
-    return speed * duration_s, duration_s
+    return (speed + cfg.peer_speed_margin_m_s) * duration_s, duration_s
 
 
 def _peer_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | None, peers: list[PeerEstimate],
@@ -273,7 +287,7 @@ def _peer_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | Non
     path = _braking_path(pos, vel, vehicle_vel, cfg)
     bound = _braking_bound(vel, vehicle_vel, cfg)
     for peer in _peers_within_reach(pos, vel, peers, cfg.peer_reflex_m, cfg.horizon_s, bound):
-        after, now = _peer_gap(pos, vel, peer, cfg.horizon_s, path)
+        after, now = _peer_gap(pos, vel, peer, cfg, path)
         if after <= cfg.peer_reflex_m and after < now:
             fired.append("peer_reflex")
             return -vel
@@ -287,7 +301,7 @@ def _peer_separation(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray |
     for peer in _peers_within_reach(pos, vel, peers, cfg.separation_m, cfg.horizon_s, bound):
         peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
         path = _braking_path(pos, vel, vehicle_vel, cfg)  # for vel as the peers before left it
-        if _peer_gap(pos, vel, peer, cfg.horizon_s, path)[0] > cfg.separation_m:
+        if _peer_gap(pos, vel, peer, cfg, path)[0] > cfg.separation_m:
             continue
         toward = peer_next - pos
         norm = np.linalg.norm(toward)

@@ -133,9 +133,61 @@ def test_two_peers_closing_head_on_keep_apart_with_the_braking_model() -> None:
     shipped worlds); with the braking model both reverse in time and stay beyond it."""
     assert min(_closest_head_on_m(INSTANT, gap, east, 3.0) for gap, east in HEAD_ON) < 2.0
     braking = dataclasses.replace(INSTANT, brake_accel_m_s2=3.0)
-    assert min(_closest_head_on_m(braking, gap, east, 3.0) for gap, east in HEAD_ON) > 2.0
+    assert min(_closest_head_on_m(braking, gap, east, 3.0) for gap, east in HEAD_ON) > INSTANT.separation_m
     assumed_lower = dataclasses.replace(INSTANT, brake_accel_m_s2=2.5)  # the agent's default, a PX4 vehicle
-    assert min(_closest_head_on_m(assumed_lower, gap, east, 3.0) for gap, east in HEAD_ON) > 2.0
+    assert min(_closest_head_on_m(assumed_lower, gap, east, 3.0) for gap, east in HEAD_ON) > INSTANT.separation_m
+
+
+def _crossing_m(cfg: SafetyConfig, angle_deg: float, phase_s: float, offset_m: float, delay_s: float) -> float:
+    """Two UAVs whose goals lie across each other's path (UAV 1's line at ``angle_deg`` to UAV 0's,
+    shifted ``offset_m``), each flying the axis move toward its goal (a discrete policy's,
+    which switches axis as the goal's bearing turns), deciding at its own phase of the 0.5 s
+    grid (UAV 1 ``phase_s`` after UAV 0) and knowing the other from its last team message at
+    least ``delay_s`` old, extrapolated at its velocity then (the bus): the least distance (m)."""
+    ang = np.radians(angle_deg)
+    start = np.array([[-30.0, 0.0, -20.0], [-30.0 * np.cos(ang) + offset_m, -30.0 * np.sin(ang), -20.0]])
+    goals = np.array([[60.0, 0.0, -20.0], [-2.0 * start[1, 0], -2.0 * start[1, 1], -20.0]])
+    vehicles = MulticopterBatch(start.copy())
+    limits = MulticopterLimits(accel_xy_m_s2=np.full(2, 3.0))
+    dt = cfg.horizon_s / SUBSTEPS
+    sent = [[(0.0, start[i].copy(), np.zeros(3))] for i in range(2)]  # (stamp s, pos, vel) per UAV
+    cmd, closest = np.zeros((2, 3)), np.inf
+    for k in range(int(40.0 / dt)):
+        t = k * dt
+        for i, phase in enumerate((0.0, phase_s)):
+            grid = (t - phase) / cfg.horizon_s
+            if t < phase - 1e-9 or abs(grid - round(grid)) > 1e-6:
+                continue
+            stamp, pos, vel = ([m for m in sent[1 - i] if m[0] <= t - delay_s + 1e-9] or sent[1 - i][:1])[-1]
+            to_goal = goals[i] - vehicles.pos_ned_m[i]
+            axis = int(np.argmax(np.abs(to_goal[:2])))
+            asked = np.zeros(3)
+            asked[axis] = 4.0 * np.sign(to_goal[axis])
+            peer = PeerEstimate(pos + vel * (t - stamp), vel)
+            safe = apply_safety(vehicles.pos_ned_m[i], asked, [], [peer], cfg, vehicles.vel_ned_m_s[i].copy())
+            cmd[i] = safe.vel_ned_m_s
+            sent[i].append((t, vehicles.pos_ned_m[i].copy(), vehicles.vel_ned_m_s[i].copy()))
+        vehicles.step(cmd, np.full(2, np.nan), np.zeros(2), np.ones(2, bool), limits=limits, dt_s=dt)
+        closest = min(closest, float(np.linalg.norm(vehicles.pos_ned_m[0] - vehicles.pos_ned_m[1])))
+    return closest
+
+
+CROSSINGS = [(angle, phase, offset) for angle in (90.0, 135.0, 60.0, 30.0) for phase in (0.0, 0.2, 0.4)
+             for offset in (0.0, 1.5, 3.0)]
+
+
+def test_peers_crossing_paths_on_late_team_messages_keep_apart_with_the_peer_speed_margin() -> None:
+    """The gap benchmark's collision (2026-12-18) in closed loop: two UAVs crossing each other's
+    path, each knowing the other from team messages 0.4 s old. Extrapolated at the velocity of
+    the message alone, the peer's turns and acceleration catch the rule out; grown by the peer
+    speed margin along the path, the two stay beyond the 2 m collision distance."""
+    braking = dataclasses.replace(INSTANT, brake_accel_m_s2=3.0, peer_reflex_m=4.0)
+    no_margin = dataclasses.replace(braking, peer_speed_margin_m_s=0.0)
+    assert min(_crossing_m(no_margin, a, p, o, 0.4) for a, p, o in CROSSINGS) < 2.0
+    assert min(_crossing_m(braking, a, p, o, 0.4) for a, p, o in CROSSINGS) > 2.0
+    assert min(_crossing_m(braking, a, p, o, 0.0) for a, p, o in CROSSINGS) > INSTANT.separation_m
+    with pytest.raises(ValueError, match="peer_speed_margin_m_s"):
+        dataclasses.replace(braking, peer_speed_margin_m_s=-0.5)
 
 
 def test_reach_path_overshoots_a_reversal_by_v_squared_over_2a() -> None:
