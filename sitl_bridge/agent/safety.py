@@ -243,28 +243,35 @@ def _peers_within_reach(pos: np.ndarray, vel: np.ndarray, peers: list[PeerEstima
 
 
 def _peer_gap(pos: np.ndarray, vel: np.ndarray, peer: PeerEstimate, cfg: SafetyConfig,
-              path: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float]:
-    """(after, now) m for the peer rules. The world's rule (``path`` None): the distance from the
-    position reached after the horizon to the peer's predicted position then, and from the
-    position now to that same point. With the braking model: the closest approach along the
-    ``path`` of :func:`reach_path` to the peer predicted (at its velocity) to each point's time,
-    and the distance between the two now: two UAVs closing head-on at 4 m/s each cover 8 m a
-    second and each overshoots a reversal by ``v^2 / 2a`` (2.7 m at 3 m/s^2), so the world's
-    one-step look fired too late for them (the partition test of 2026-12-18: two UAVs met
-    head-on in one lane although both agents' peer reflex fired). Along the path the peer's
-    predicted position grows by ``cfg.peer_speed_margin_m_s`` per second: what the agent knows
-    of a peer is its last team message (up to a decision step old, plus the bus's latency),
-    extrapolated at the velocity it had then, and peers turn and accelerate in between; with
-    0.4 s old messages two UAVs crossing each other's path met in 48 of 225 closed-loop
-    crossings without the margin and in none with it (the gap benchmark of 2026-12-18: two
-    bayes-search UAVs crossing at right angles collided)."""
+              path: tuple[np.ndarray, np.ndarray] | None) -> tuple[float, float, float]:
+    """(reach, after, now) m for the peer rules: ``reach`` is what the rules compare with their
+    distances, ``after < now`` says the command closes on the peer. The world's rule (``path``
+    None): the distance from the position reached after the horizon to the peer's predicted
+    position then (``reach`` and ``after``), and from the position now to that same point.
+
+    With the braking model: the closest approach along the ``path`` of :func:`reach_path` to the
+    peer predicted (at its velocity) to each point's time (``after``), and the distance between
+    the two now. Two UAVs closing head-on at 4 m/s each cover 8 m a second and each overshoots a
+    reversal by ``v^2 / 2a`` (2.7 m at 3 m/s^2), so the world's one-step look fired too late for
+    them (the partition test of 2026-12-18: two UAVs met head-on in one lane although both
+    agents' peer reflex fired). For ``reach`` the peer's predicted position also grows by
+    ``cfg.peer_speed_margin_m_s`` per second along the path: what the agent knows of a peer is
+    its last team message (up to a decision step old, plus the bus's latency), extrapolated at
+    the velocity it had then, and peers turn and accelerate in between; with 0.4 s old messages
+    two UAVs crossing each other's path met in closed loop without the margin and not with it
+    (the gap benchmark of 2026-12-18: two bayes-search UAVs crossing at right angles
+    collided). ``after`` leaves the margin out: a peer flying beside the UAV, neither closing
+    on the other, is no reason for the reflex to turn back (the separation rule, on ``reach``,
+    bends a command beside a peer within about 7 m away from it instead)."""
     if path is None:
         peer_next = peer.pos_ned_m + peer.vel_ned_m_s * cfg.horizon_s
-        return float(np.linalg.norm(pos + vel * cfg.horizon_s - peer_next)), float(np.linalg.norm(pos - peer_next))
+        after = float(np.linalg.norm(pos + vel * cfg.horizon_s - peer_next))
+        return after, after, float(np.linalg.norm(pos - peer_next))
     points, times = path
     predicted = peer.pos_ned_m + peer.vel_ned_m_s * times[:, None]
-    gaps = np.linalg.norm(points - predicted, axis=1) - cfg.peer_speed_margin_m_s * times
-    return float(gaps.min()), float(np.linalg.norm(pos - peer.pos_ned_m))
+    gaps = np.linalg.norm(points - predicted, axis=1)
+    reach = float((gaps - cfg.peer_speed_margin_m_s * times).min())
+    return reach, float(gaps.min()), float(np.linalg.norm(pos - peer.pos_ned_m))
 
 
 def _braking_bound(vel: np.ndarray, vehicle_vel: np.ndarray | None, cfg: SafetyConfig) -> tuple[float, float] | None:
@@ -287,8 +294,8 @@ def _peer_reflex(pos: np.ndarray, vel: np.ndarray, vehicle_vel: np.ndarray | Non
     path = _braking_path(pos, vel, vehicle_vel, cfg)
     bound = _braking_bound(vel, vehicle_vel, cfg)
     for peer in _peers_within_reach(pos, vel, peers, cfg.peer_reflex_m, cfg.horizon_s, bound):
-        after, now = _peer_gap(pos, vel, peer, cfg, path)
-        if after <= cfg.peer_reflex_m and after < now:
+        reach, after, now = _peer_gap(pos, vel, peer, cfg, path)
+        if reach <= cfg.peer_reflex_m and after < now:
             fired.append("peer_reflex")
             return -vel
     return vel
