@@ -23,6 +23,10 @@ Three parts, each a real run (no mocks):
    the environment (:data:`ENV_REFERENCE_EPISODES` seeded episodes): success rate (the
    missions' with its Wilson 95 % interval, the environment's, and the gap in points) and mean
    time to find every target (their ratio).
+
+Ctrl-C or SIGTERM stops the whole bench (each mission's launcher stops its swarm in order): the
+result then holds what was measured before, says ``"interrupted": true`` (the gap's own figures
+over the missions completed, without the environment's reference), and the exit status is 130.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from sitl_bridge.swarm.proc_sampler import ProcessSampler
+from sitl_bridge.tools.bench.swarm_bench import EXIT_INTERRUPTED
 
 HELP = "agent figures: decision latency, memory, setpoint stream, tracking, sim-to-SITL gap"
 DESCRIPTION = """Measure the deployed agent: one real agent process against the simulated autopilot
@@ -140,7 +145,9 @@ def _stream_run(args: argparse.Namespace, out: Path) -> dict[str, Any]:
                          backend=args.backend, plots=False, progress_tty=False, timeout_s=args.seconds + 120.0,
                          agent_extra_args=("--max-mission-s", f"{args.seconds:g}"))
     with AgentMemorySampler() as sampler:
-        run_swarm(config)
+        report = run_swarm(config)
+    if _interrupted(report):
+        return {"interrupted": True, "stop_reason": report["run"]["stop_reason"]}
     summary = next(r for r in reversed(read_events(out / "agent0.jsonl")) if r.get("kind") == "summary")
     return {"latency_ms_p50": summary["latency_ms_p50"], "latency_ms_p99": summary["latency_ms_p99"],
             "rss_mb": summary["rss_peak_mb"], "sampled_peak_rss_mb": round(sampler.peak_mb["rss"], 1),
@@ -176,13 +183,26 @@ def _env_reference(scenario_name: str, policy: str | None, episodes: int) -> dic
             "time_to_find_all_s": float("nan") if steps is None else float(steps) * scenario.space.step_s}
 
 
+def _interrupted(report: dict[str, Any]) -> bool:
+    """Whether ``run_swarm`` stopped on Ctrl-C / SIGTERM (its handler ends the mission, not the bench)."""
+    return str(report.get("run", {}).get("stop_reason", "")).startswith("interrupted")
+
+
 def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The gap missions, seed 0, 1, ...; Ctrl-C / SIGTERM during one ends the loop there: the
+    figures are over the missions completed before it, and say ``"interrupted": true``."""
     from sitl_bridge.swarm.launcher import SwarmConfig, run_swarm
 
     times, successes, collisions, latencies = [], [], [], []
+    interrupted = False
     for seed in range(args.gap_runs):
         report = run_swarm(SwarmConfig(scenario=args.scenario, policy=args.policy, speed=args.speed, seed=seed,
                                        out_dir=out / f"gap{seed}", plots=False, progress_tty=False))
+        if _interrupted(report):
+            interrupted = True
+            log.warning("bench agent interrupted during gap mission %d: %d missions not flown", seed,
+                        args.gap_runs - seed - 1)
+            break
         successes.append(bool(report["success"]))
         collisions.append(int(report["collisions"]))
         if report.get("search_time_to_find_all_s") is not None:
@@ -192,10 +212,13 @@ def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:
         log.info("gap run %d: success=%s time=%s", seed, report["success"], report.get("search_time_to_find_all_s"))
     from policy.evaluate import wilson_interval
 
-    env = _env_reference(args.scenario, args.policy, episodes=ENV_REFERENCE_EPISODES)
     sitl_s = float(np.mean(times)) if times else float("nan")
-    success = float(np.mean(successes))
-    return {"runs": args.gap_runs, "success_rate": success,
+    success = float(np.mean(successes)) if successes else float("nan")
+    if interrupted:  # stop at once: the environment's 1000 episodes take minutes for some policies
+        return {"runs": len(successes), "interrupted": True, "success_rate": success,
+                "collisions": int(sum(collisions)), "sitl_mean_time_to_find_all_s": sitl_s}
+    env = _env_reference(args.scenario, args.policy, episodes=ENV_REFERENCE_EPISODES)
+    return {"runs": len(successes), "interrupted": False, "success_rate": success,
             "success_ci95": list(wilson_interval(int(sum(successes)), len(successes))),
             "env_success_rate": env["success_rate"], "env_episodes": ENV_REFERENCE_EPISODES,
             "success_gap_points": 100.0 * (success - env["success_rate"]), "collisions": int(sum(collisions)),
@@ -214,14 +237,16 @@ def run(args: argparse.Namespace) -> int:
         result: dict[str, Any] = {"scenario": args.scenario, "policy": args.policy, "backend": args.backend,
                                   "stream_seconds_requested": args.seconds}
         result.update(_stream_run(args, out / "stream"))
-        result["memory_breakdown"] = measure_in_subprocess(args.policy, args.backend, args.scenario)
-        if args.tracking_runs > 0:
-            result["tracking"] = tracking_bench(args.scenario, n_runs=args.tracking_runs, seed=0)
-        if args.gap_runs > 0:
-            result["gap"] = _gap_runs(args, out)
+        if not result.get("interrupted"):
+            result["memory_breakdown"] = measure_in_subprocess(args.policy, args.backend, args.scenario)
+            if args.tracking_runs > 0:
+                result["tracking"] = tracking_bench(args.scenario, n_runs=args.tracking_runs, seed=0)
+            if args.gap_runs > 0:
+                result["gap"] = _gap_runs(args, out)
+                result["interrupted"] = result["gap"]["interrupted"]
     if args.json:
         print(json.dumps(result, default=float))  # noqa: T201
     else:
         for key, value in result.items():
             print(f"{key:28s} {value}")  # noqa: T201
-    return 0
+    return EXIT_INTERRUPTED if result.get("interrupted") else 0

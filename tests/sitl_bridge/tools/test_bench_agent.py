@@ -87,3 +87,36 @@ def test_the_gap_bench_sets_real_missions_against_the_same_policy_in_the_environ
         ratio = gap["sitl_mean_time_to_find_all_s"] / gap["env_mean_time_to_find_all_s"]
         assert gap["time_ratio"] == pytest.approx(ratio)
     assert (tmp_path / "gap0" / "report.json").exists()
+
+
+@pytest.mark.network
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_ctrl_c_during_a_gap_mission_stops_the_whole_bench(tmp_path: Path) -> None:
+    """SIGINT while the first of three gap missions flies: that swarm stops, the other two never
+    start (each mission's launcher used to take the signal as the end of its own mission only,
+    and the bench went on to the next), the result says interrupted over 0 missions, exit 130."""
+    import signal
+
+    from sitl_bridge.agent.eventlog import read_events
+    from tests.harness.waiting import wait_until
+
+    def deciding(events: Path) -> bool:
+        return events.exists() and any(r["kind"] == "decision" for r in read_events(events))
+
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "bench", "agent", "--scenario", "paper", "--seconds",
+                             "3", "--tracking-runs", "0", "--gap-runs", "3", "--speed", "4", "--json", "--out",
+                             str(tmp_path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_until(lambda: deciding(tmp_path / "gap0" / "agent0.jsonl"), 400, "gap mission 0 to decide")
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, stderr[-3000:]
+    result = json.loads(stdout.strip().splitlines()[-1])
+    assert result["interrupted"] is True and result["gap"]["interrupted"] is True and result["gap"]["runs"] == 0
+    assert result["latency_ms_p99"] > 0  # the stream measured before the gap is kept
+    assert not (tmp_path / "gap1").exists() and "2 missions not flown" in stderr
