@@ -30,6 +30,10 @@ All quantities are local NED: positions in metres, velocities in m/s. Each decis
    reversed.
 3. Peer separation: a command that would bring the UAV within ``separation_m`` of a peer's
    predicted position loses its component toward that peer.
+
+   With the braking model both peer rules look along :func:`reach_path` instead, against the
+   peer predicted to each point's time and grown by ``peer_speed_margin_m_s`` per second
+   (:func:`_peer_gap`: head-on and crossing peers, team messages up to a step old).
 4. Geofence: a command that would leave the box ``[fence_min_ned, fence_max_ned]`` (shrunk
    by ``fence_margin_m``) has the offending components zeroed; with ``brake_accel_m_s2`` the
    box is tested at the stop point of :func:`reach_path`, per axis.
