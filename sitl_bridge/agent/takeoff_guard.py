@@ -2,11 +2,10 @@
 the tracked obstacles and the heard peers at every decision step.
 
 Why: the autopilot's own take-off climbs straight up and knows nothing of the swarm's obstacles.
-PX4's Takeoff mode ascends vertically at ``MPC_TKO_SPEED`` (default 1.5 m/s) to the take-off
-altitude (``src/modules/navigator/takeoff.cpp``, the speed in
-``src/modules/mc_pos_control/multicopter_autonomous_params.yaml``; the simulator's
-``sitl_bridge/autopilot/flight_logic.py: _takeoff``); ArduCopter's GUIDED user take-off climbs at
-``WPNAV_SPEED_UP`` (``ArduCopter/takeoff.cpp``, ``Mode::do_user_takeoff``). A 30 m start
+PX4's Takeoff mode ascends vertically at ``MPC_TKO_SPEED`` (``Takeoff climb rate``, default
+1.5 m/s, ``src/modules/mc_pos_control/multicopter_takeoff_land_params.yaml``; the simulator's
+``sitl_bridge/autopilot/flight_logic.py: _takeoff``); ArduCopter's GUIDED user take-off climbs in
+its ``TakeOff`` sub-mode (``ArduCopter/mode_guided.cpp: ModeGuided::takeoff_run``). A 30 m start
 altitude at 1.5 m/s is 20 s of climb, long enough for a moving obstacle to cross the column:
 before this guard the agent handed the take-off to the autopilot and started its tracker and
 safety layer only once up, and in the gap benchmark of 2026-12-18 one vehicle climbed into a
@@ -32,8 +31,11 @@ Phases (one :meth:`TakeoffGuard.step` per decision step; the runner does what it
     up at the faster of ``climb_m_s`` and the measured climb rate, with the braking model from
     the measured velocity); when an avoidance rule changes it (:data:`AVOIDANCE_RULES`) the
     agent takes over: :data:`HAND_OVER`, OFFBOARD (GUIDED) with the safe velocity; PX4 leaves
-    Takeoff for Offboard on the mode command, ArduCopter's GUIDED take-off ends when a velocity
-    target arrives (``ModeGuided::set_velocity``), and so do the simulated ones.
+    Takeoff for Offboard on the mode command once setpoints stream, and ArduCopter's GUIDED
+    take-off ends when a velocity target arrives (``ModeGuided::set_velocity`` ->
+    ``set_velaccel``: a sub-mode other than ``VelAccel``, TakeOff included, starts velocity
+    control, ``ArduCopter/mode_guided.cpp``); the simulated autopilots do the same
+    (``sitl_bridge/autopilot/arducopter.py``: "the takeoff ends when a client takes over").
 ``guided``
     In OFFBOARD: :data:`GUIDE`, the safe velocity of a climb command every step (the
     reflex reverses it; an escape leaves straight away from the obstacle at the vehicle's full
