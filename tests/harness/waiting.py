@@ -28,3 +28,23 @@ def wait_until(predicate: Callable[[], T], timeout_s: float = 10.0, what: str | 
             text = what() if callable(what) else what
             raise AssertionError(f"timed out after {timeout_s:g} s waiting for {text}")
         time.sleep(interval_s)
+
+
+def interrupt_when_ready(argv: list[str], ready: Callable[[], object], what: str, *, cwd: str | None = None,
+                         ready_timeout_s: float = 240.0, exit_timeout_s: float = 120.0) -> tuple[int, str, str]:
+    """Start ``argv``, wait (``ready_timeout_s``) until ``ready()`` holds, send it SIGINT (Ctrl-C)
+    and wait for it to exit: (return code, stdout, stderr). The process is killed if it is still
+    running when this returns or raises."""
+    import signal
+    import subprocess
+
+    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_until(ready, ready_timeout_s, what)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=exit_timeout_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, stdout, stderr

@@ -96,26 +96,18 @@ def test_ctrl_c_during_a_gap_mission_stops_the_whole_bench(tmp_path: Path) -> No
     """SIGINT while the first of three gap missions flies: that swarm stops, the other two never
     start (each mission's launcher used to take the signal as the end of its own mission only,
     and the bench went on to the next), the result says interrupted over 0 missions, exit 130."""
-    import signal
-
     from sitl_bridge.agent.eventlog import read_events
-    from tests.harness.waiting import wait_until
+    from tests.harness.waiting import interrupt_when_ready
 
     def deciding(events: Path) -> bool:
         return events.exists() and any(r["kind"] == "decision" for r in read_events(events))
 
-    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "bench", "agent", "--scenario", "paper", "--seconds",
-                             "3", "--tracking-runs", "0", "--gap-runs", "3", "--speed", "4", "--json", "--out",
-                             str(tmp_path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_until(lambda: deciding(tmp_path / "gap0" / "agent0.jsonl"), 400, "gap mission 0 to decide")
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, stderr[-3000:]
+    returncode, stdout, stderr = interrupt_when_ready(
+        [sys.executable, "-m", "sitl_bridge", "bench", "agent", "--scenario", "paper", "--seconds", "3",
+         "--tracking-runs", "0", "--gap-runs", "3", "--speed", "4", "--json", "--out", str(tmp_path)],
+        lambda: deciding(tmp_path / "gap0" / "agent0.jsonl"), "gap mission 0 to decide", cwd=str(REPO),
+        ready_timeout_s=400.0)
+    assert returncode == 130, stderr[-3000:]
     result = json.loads(stdout.strip().splitlines()[-1])
     assert result["interrupted"] is True and result["gap"]["interrupted"] is True and result["gap"]["runs"] == 0
     assert result["latency_ms_p99"] > 0  # the stream measured before the gap is kept

@@ -12,7 +12,6 @@ consistent, and prints the figures, rather than asserting the machine is idle.
 from __future__ import annotations
 
 import json
-import signal
 import subprocess
 import sys
 from collections import Counter
@@ -24,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_bridge.agent.eventlog import read_events
 from sitl_bridge.swarm.tlogs import iter_frames
 from tests.harness.swarm_harness import REPO
-from tests.harness.waiting import wait_until
+from tests.harness.waiting import interrupt_when_ready
 
 pytestmark = [pytest.mark.network]
 
@@ -89,18 +88,11 @@ def _deciding(events: Path) -> bool:
 def test_ctrl_c_stops_the_whole_bench_and_keeps_the_sizes_done(tmp_path: Path) -> None:
     """SIGINT while the first of two sizes flies: that swarm stops in order, the second never
     starts, the result (stdout and ``--out``'s bench_swarm.json) says interrupted, exit 130."""
-    proc = subprocess.Popen([sys.executable, "-m", "sitl_bridge", "bench", "swarm", "--uavs", "2,4", "--seconds",
-                             "120", "--json", "--out", str(tmp_path)], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        wait_until(lambda: _deciding(tmp_path / "uavs2" / "agent1.jsonl"), 240, "agent 1 of 2 to decide")
-        proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, stderr[-3000:]
+    returncode, stdout, stderr = interrupt_when_ready(
+        [sys.executable, "-m", "sitl_bridge", "bench", "swarm", "--uavs", "2,4", "--seconds", "120", "--json",
+         "--out", str(tmp_path)], lambda: _deciding(tmp_path / "uavs2" / "agent1.jsonl"), "agent 1 of 2 to decide",
+        cwd=str(REPO))
+    assert returncode == 130, stderr[-3000:]
     result = json.loads(stdout.strip().splitlines()[-1])
     assert result["interrupted"] is True and [r["uavs"] for r in result["sizes"]] == [2]
     assert result["sizes"][0]["stop_reason"] == "interrupted (SIGINT)"
