@@ -77,6 +77,7 @@ from sitl_bridge.agent.thread_pools import blas_thread_counts
 from sitl_bridge.bus.messages import TeamMessage
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry, takeoff_done
+from sitl_bridge.links.sequences import ARM_TIMEOUT_S, already_airborne
 from sitl_bridge.procfs import own_peak_rss_mb
 from sitl_bridge.tracking.protocol import Tracker
 
@@ -84,8 +85,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["ON_COMPLETE", "AgentOptions", "AgentRunner", "AgentSummary"]
 
-#: Seconds the autopilot may take to arm.
-ARM_TIMEOUT_S = 10.0
 #: Swarm seconds a climb may take at least before the take-off counts as failed (more for a climb
 #: longer than a third of it at the guard's climb rate).
 TAKEOFF_TIMEOUT_S = 60.0
@@ -284,10 +283,7 @@ class AgentRunner:
         climb does not reach the altitude in time, the link is lost or the vehicle fails meanwhile
         (at start the agent then ends with that error, as the autopilot's own take-off timing out
         did; on a relink the next step tries again)."""
-        if self.link.is_airborne():
-            snapshot = self.link.telemetry()
-            log.info("vehicle already airborne (mode %s, %.1f m up): not arming or taking off",
-                     snapshot.flight_mode, -float(snapshot.position_ned_m[2]))
+        if already_airborne(self.link):
             return False
         altitude_m = self.start_altitude_m()
         guard = TakeoffGuard(self.maker.safety, altitude_m, settle_s=TRACKER_SETTLE_STEPS * self.scenario.space.step_s)

@@ -115,6 +115,17 @@ class _RunState:
     all_found_wall_s: float | None = None
 
 
+#: How a run's ``stop_reason`` begins when Ctrl-C / SIGTERM stopped it (:func:`was_interrupted`).
+INTERRUPTED = "interrupted"
+
+
+def was_interrupted(stop_reason: str) -> bool:
+    """Whether a run's ``stop_reason`` (``report["run"]["stop_reason"]``) says a signal stopped it:
+    the launcher ends its own run on Ctrl-C / SIGTERM, so a caller that runs several (the
+    benches) learns from this that it should stop too."""
+    return stop_reason.startswith(INTERRUPTED)
+
+
 def default_timeout_s(scenario: Scenario, speed: float) -> float:
     """The agents' mission limit (episode.max_steps steps) in wall seconds plus start-up."""
     return scenario.episode.max_steps * scenario.space.step_s / speed + STARTUP_ALLOWANCE_S
@@ -241,7 +252,7 @@ def _supervise(state: _RunState, watcher: SwarmWatcher, progress: ProgressDispla
         elif state.server.poll() is not None:
             state.stop_reason = f"the server ended ({state.server.describe_exit()}; see {state.server.output_path})"
         elif stop.event.is_set():
-            state.stop_reason = f"interrupted ({stop.signal_name})"
+            state.stop_reason = f"{INTERRUPTED} ({stop.signal_name})"
         elif elapsed > timeout_s:
             state.stop_reason = f"timeout after {timeout_s:.0f} s"
         if state.stop_reason:

@@ -185,7 +185,9 @@ def _env_reference(scenario_name: str, policy: str | None, episodes: int) -> dic
 
 def _interrupted(report: dict[str, Any]) -> bool:
     """Whether ``run_swarm`` stopped on Ctrl-C / SIGTERM (its handler ends the mission, not the bench)."""
-    return str(report.get("run", {}).get("stop_reason", "")).startswith("interrupted")
+    from sitl_bridge.swarm.launcher import was_interrupted
+
+    return was_interrupted(str(report["run"]["stop_reason"]))
 
 
 def _gap_runs(args: argparse.Namespace, out: Path) -> dict[str, Any]:

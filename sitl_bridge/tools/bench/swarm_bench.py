@@ -163,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
     wave_size(args.agent_wave, max(sizes))  # a bad --agent-wave: its error before any run
     preflight(args.scenario, sizes)
     from policy.atomic import atomic_write
+    from sitl_bridge.swarm.launcher import was_interrupted
 
     runs: list[dict[str, Any]] = []
     interrupted = False
@@ -173,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
             runs.append(run_size(n, args, root / f"uavs{n}"))
             log.info("%d UAVs: holds_real_time=%s p99=%s", n, runs[-1]["holds_real_time"],
                      runs[-1]["decision_ms_p99_worst"])
-            interrupted = runs[-1]["stop_reason"].startswith("interrupted")
+            interrupted = was_interrupted(runs[-1]["stop_reason"])
             if args.out is not None:
                 data = json.dumps(_result(args, runs, interrupted), default=float, indent=1).encode()
                 atomic_write(args.out / RESULT_FILE, lambda handle: handle.write(data))  # noqa: B023 (written at once)
