@@ -28,23 +28,29 @@ import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
-from policy.baselines.sweep_plan import SweepPlan, can_fly, plan_sweep
+from policy.baselines.sweep_plan import SWEEP_PATTERNS, SweepPlan, can_fly, plan_sweep
 from sim.env import SearchEnv
 
 logger = logging.getLogger(__name__)
 
 
 class Lawnmower:
-    """Each UAV follows its looping waypoint plan; see the module docstring."""
+    """Each UAV follows its looping waypoint plan; see the module docstring. ``pattern`` is the
+    lanes' layout (:data:`policy.baselines.sweep_plan.SWEEP_PATTERNS`): ``coverage`` for the
+    lawnmower, ``herding`` for :class:`policy.baselines.herding_sweep.HerdingSweep`."""
 
-    def __init__(self, margin: float | None = None, miss_prob: float = 1e-3, stall_steps: int = 8) -> None:
+    def __init__(self, margin: float | None = None, miss_prob: float = 1e-3, stall_steps: int = 8,
+                 pattern: str = "coverage") -> None:
+        if pattern not in SWEEP_PATTERNS:
+            raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
         self.region_margin = margin
         self.miss_prob = miss_prob
+        self.pattern = pattern
         self.stall_steps = int(stall_steps)
         self.plan: SweepPlan | None = None
 
     def reset(self, env: SearchEnv) -> None:
-        self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob)
+        self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob, pattern=self.pattern)
         self.steering = Steering(env)
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))
         shape = (env.n_envs, env.n_uav)
@@ -76,7 +82,7 @@ class Lawnmower:
         for e in np.flatnonzero((lost & ~self.lost).any(axis=1)):
             survivors = ~lost[e]
             plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob,
-                              starts=env.state.uav_pos[e], members=survivors)
+                              starts=env.state.uav_pos[e], members=survivors, pattern=self.pattern)
             K = plan.waypoints.shape[1]
             if self.waypoints.shape[2] < K:  # grow every world's padding with its last waypoint
                 pad = np.repeat(self.waypoints[:, :, -1:], K - self.waypoints.shape[2], axis=2)

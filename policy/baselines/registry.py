@@ -7,6 +7,7 @@ from collections.abc import Callable
 from policy.baselines.base import Controller
 from policy.baselines.bayes_search import BayesSearch
 from policy.baselines.greedy_frontier import GreedyFrontier
+from policy.baselines.herding_sweep import HerdingSweep
 from policy.baselines.lawnmower import Lawnmower
 from policy.baselines.noisy_lawnmower import NoisyLawnmower
 from policy.baselines.random_baseline import RandomController
@@ -18,6 +19,7 @@ _FACTORIES: dict[str, Callable[[Scenario, int], Controller]] = {
     "greedy-frontier": lambda scenario, seed: GreedyFrontier(),
     "bayes-search": lambda scenario, seed: BayesSearch(),
     "noisy-lawnmower": lambda scenario, seed: NoisyLawnmower(seed),
+    "herding-sweep": lambda scenario, seed: HerdingSweep(),
 }
 
 #: Names accepted by :func:`get_baseline`, in the order tables list them.

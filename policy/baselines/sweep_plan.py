@@ -14,6 +14,30 @@ missed with probability ``(1 - p)^k <= miss_prob``) it must satisfy
 length (ties: fewer layers). Lanes stop ``slack = sqrt(R_eff^2 - (W/2n_x)^2 - (H/2n_z)^2)``
 inside the region's ends, which they still cover.
 
+Two patterns (``pattern``). ``coverage`` (the lawnmower's) is the least flight that sees every
+point of the search region, for targets that stay where they are. ``herding`` is for targets
+that flee the UAVs they sense (``evasive``): a target pushed away by the team's row of lanes
+ends up where the row's radar reaches least, against the floor or the ceiling half-way between
+two lanes (or between the outer lane and a side wall), and pinned against the end wall the row
+flies toward. Those corners are outside the search region (targets start inside it, but flee to
+the walls), and on ``evasive`` the coverage layout misses them by 0.08 units (a lane at 1.8
+reaches 3.08 units to the floor half-way to the next lane; the radar reaches 3), so the
+fleeing targets sit there. The herding layout covers the whole space with the walls: with
+half-gap ``h`` between lanes (a strip of width ``W`` and ``n_x`` lanes: ``h = W / (2 n_x)``) and
+lane ends ``e`` from the end walls (one step, ``e = speed``), the radar at a lane reaches a
+height ``dz = sqrt(R^2 - h^2 - e^2)`` in the corner where the lane boundary meets the end wall;
+the outer layers fly ``dz`` from the floor and the ceiling and the layers between them at most
+``2 dz`` apart, so every point of the space's cross-section is within ``R`` of a lane (``R`` is
+the radar range itself: a pinned target is scanned on many steps, so the per-scan detection
+probability needs no allowance). The least-flight (n_x, n_z) is taken as for coverage. With a
+discrete action set the altitudes and lane ends are moved onto each UAV's step grid (its start
+plus whole steps) toward the wall they face, so the corners stay within reach; ``evasive``: 8
+lanes 5 units apart, layers at 1.6 and 4.4, lane ends 0.2 from the walls. The passes take the
+layers in turn and the plan loops forward (north at the first layer, south at the second, north
+at the first again, ...; an odd number of passes per cycle is doubled), so each turn at an end
+wall changes layer in the corner where the last pass pinned the targets it could not reach; the
+coverage pattern flies its lanes back in reverse instead, which repeats the last pass's layer.
+
 Action sets that can fly south (-Y) sweep north-south lanes (lanes run along y, spaced in x).
 ``paper5`` cannot: one lane per strip simply flies north; otherwise it sweeps east-west rows
 stepping north, each row flown at every altitude layer before the next.
@@ -24,6 +48,7 @@ exactly. World units throughout (x east, y north, z up).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -34,6 +59,8 @@ from sim.scenario import Scenario
 
 DEFAULT_REGION_MARGIN = 0.5
 MAX_LAYERS = 8
+#: Lane patterns of :func:`plan_sweep` (module docstring).
+SWEEP_PATTERNS = ("coverage", "herding")
 
 
 @dataclass(frozen=True)
@@ -127,6 +154,59 @@ def choose_geometry(scenario: Scenario, action_set: ActionSet, margin: float | N
                          north_only=north_only)
 
 
+def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips: int | None = None) -> SweepGeometry:
+    """The least-flight (n_x lanes, n_z layers) layout whose lanes reach every corner of the whole
+    space (the ``herding`` pattern of the module docstring), over ``n_strips`` strips (default:
+    one per UAV). ValueError when the action set cannot fly south (the pattern pins fleeing
+    targets against both end walls, pass after pass) or no layout of at most
+    :data:`MAX_LAYERS` layers reaches the corners."""
+    if not can_fly(action_set, (0.0, -1.0, 0.0)):
+        raise ValueError(f"scenario '{scenario.name}': the herding sweep flies lanes north and south, and action set "
+                         f"'{scenario.uav.action_set}' cannot fly south (use the lawnmower)")
+    size = np.asarray(scenario.space.size, float)
+    width = size[0] / (scenario.n_uav if n_strips is None else max(int(n_strips), 1))
+    height, length = float(size[2]), float(size[1])
+    radar, end_gap = scenario.uav.radar_range, scenario.uav.speed
+    best: tuple[float, int, int, float] | None = None
+    for n_x in range(1, 65):
+        half_w = width / (2 * n_x)
+        budget = radar ** 2 - half_w ** 2 - end_gap ** 2
+        if budget <= 0.0:
+            continue
+        reach = math.sqrt(budget)
+        n_z = 1 if height <= 2.0 * reach else 1 + math.ceil((height - 2.0 * reach) / (2.0 * reach) - 1e-9)
+        if n_z > MAX_LAYERS:
+            continue
+        cost = n_x * n_z * length + n_x * width + height
+        if best is None or cost < best[0] - 1e-9:
+            best = (cost, n_x, n_z, reach)
+    if best is None:
+        raise ValueError(f"scenario '{scenario.name}': radar_range {radar} cannot reach the floor and ceiling between "
+                         f"lanes of strips {width:g} units wide in <= {MAX_LAYERS} layers")
+    _, n_x, n_z, reach = best
+    if n_z == 1:
+        altitudes: tuple[float, ...] = (height / 2.0,)
+    else:
+        altitudes = tuple(reach + k * (height - 2.0 * reach) / (n_z - 1) for k in range(n_z))
+    return SweepGeometry(region_lo=np.zeros(3), region_hi=size.copy(), n_lanes=n_x, altitudes=altitudes,
+                         lane_half_width=width / (2 * n_x), layer_half_height=reach, end_slack=end_gap,
+                         north_only=False)
+
+
+def _toward_walls(points: list[np.ndarray], start: np.ndarray, speed: float, size: np.ndarray) -> list[np.ndarray]:
+    """``points`` with y and z moved onto the step grid of a UAV starting at ``start`` (its start
+    plus whole steps of ``speed``), each toward the wall it is nearer to; x to the nearest grid
+    point. World units."""
+    out = []
+    for point in points:
+        steps = (point - start) / speed
+        near_low = point < size / 2.0
+        snapped = np.where(near_low, np.floor(steps + 1e-6), np.ceil(steps - 1e-6))
+        snapped[0] = np.round(steps[0])
+        out.append(start + snapped * speed)
+    return out
+
+
 def _axis_legs(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     """Waypoints from start to goal moving z, then x, then y (axis-aligned legs)."""
     a = np.array([start[0], start[1], goal[2]])
@@ -190,8 +270,11 @@ def _with_transits(start: np.ndarray, lane_points: list[np.ndarray]) -> list[np.
 
 def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
                miss_prob: float = 1e-3, starts: np.ndarray | None = None,
-               members: np.ndarray | None = None) -> SweepPlan:
+               members: np.ndarray | None = None, pattern: str = "coverage") -> SweepPlan:
     """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
+
+    ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` ignores ``margin`` and ``miss_prob``
+    (it covers the whole space, walls included).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
@@ -205,24 +288,39 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     starts = np.asarray(scenario.uav.starts if starts is None else starts, float)
     members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
     n_members = max(int(members.sum()), 1)
-    geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
+    if pattern == "coverage":
+        geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
+    elif pattern == "herding":
+        geo = choose_herding_geometry(scenario, action_set, n_strips=n_members)
+    else:
+        raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
+    on_grid = pattern == "herding" and action_set.is_discrete
+    size = np.asarray(scenario.space.size, float)
     order = [int(u) for u in np.argsort(starts[:, 0], kind="stable") if members[u]]
     width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
     plans: list[list[np.ndarray]] = [[starts[u].copy()] for u in range(scenario.n_uav)]
     wraps = np.zeros(scenario.n_uav, np.int64)
+    lane_geo = geo
+    if pattern == "herding" and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
+        lane_geo = dataclasses.replace(geo, altitudes=geo.altitudes * 2)
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
-        lanes = (_north_rows if geo.north_only else _ns_lanes)(geo, x_lo, x_lo + width, starts[u])
+        lanes = (_north_rows if geo.north_only else _ns_lanes)(lane_geo, x_lo, x_lo + width, starts[u])
+        if on_grid:
+            lanes = _toward_walls(lanes, starts[u], scenario.uav.speed, size)
         sweep = _with_transits(starts[u], lanes)
         if geo.north_only:
             last = sweep[-1]
             loop = [np.array([x_lo + width * f, last[1], last[2]]) for f in (0.25, 0.75)]
             wraps[u] = len(sweep)
             sweep = sweep + loop
-        else:  # fly the lanes back in reverse, then forward again from the first lane point
+        else:
             first = next(i for i, w in enumerate(sweep) if np.abs(w - lanes[0]).max() <= 1e-9)
             wraps[u] = first + 1
-            sweep = sweep + sweep[-2:first - 1 if first else None:-1]
+            if pattern == "herding":  # the layers in turn, pass after pass: back to the first lane point
+                sweep = sweep + _with_transits(sweep[-1], [lanes[0]])
+            else:  # fly the lanes back in reverse, then forward again from the first lane point
+                sweep = sweep + sweep[-2:first - 1 if first else None:-1]
         plans[u] = sweep
     count = np.array([len(p) for p in plans], np.int64)
     waypoints = np.zeros((scenario.n_uav, int(count.max()), 3))

@@ -56,7 +56,7 @@ from sim.scenario import Scenario
 from sim.world import cell_index
 from sitl_bridge.agent.config import AGENT_BASELINES
 from sitl_bridge.agent.decision import DecisionInputs
-from sitl_bridge.agent.sweep_policy import SWEEP_POLICY_NAMES, LaneSweepPolicy
+from sitl_bridge.agent.sweep_policy import SWEEP_PATTERN_OF, SWEEP_POLICY_NAMES, LaneSweepPolicy
 
 #: The ``--policy`` names flown from the agent's team picture (the lawnmower reads only its own
 #: position: :mod:`sitl_bridge.agent.sweep_policy`).
@@ -193,7 +193,7 @@ def is_agent_baseline(name: str | None) -> bool:
 def make_agent_baseline(name: str, scenario: Scenario, uav: int) -> TeamBaselinePolicy | LaneSweepPolicy:
     """The baseline ``name`` (:data:`~sitl_bridge.agent.config.AGENT_BASELINES`) flown by UAV ``uav``."""
     if name in SWEEP_POLICY_NAMES:
-        return LaneSweepPolicy(scenario, uav)
+        return LaneSweepPolicy(scenario, uav, pattern=SWEEP_PATTERN_OF[name])
     return make_team_baseline(name, scenario, uav)
 
 

@@ -1,4 +1,5 @@
-"""``--policy lawnmower`` for a deployed agent: the lawnmower baseline's lanes, flown by one UAV.
+"""``--policy lawnmower`` (and ``herding-sweep``) for a deployed agent: the lawnmower baseline's
+lanes, flown by one UAV.
 
 The learned policies are trained for a team size (``large.npz``: 8 UAVs); a scenario with more
 starts (``swarm32``) still needs a searcher that flies through the agent's decision path
@@ -67,8 +68,10 @@ log = logging.getLogger(__name__)
 STEERING_MARGIN = 0.1
 #: Stalls (of ``stall_steps`` decisions each) after which an unreachable waypoint is given up.
 GIVE_UP_STALLS = 4
-#: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file.
-SWEEP_POLICY_NAMES = ("lawnmower",)
+#: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file, with the
+#: lane pattern each flies (:data:`policy.baselines.sweep_plan.SWEEP_PATTERNS`).
+SWEEP_PATTERN_OF = {"lawnmower": "coverage", "herding-sweep": "herding"}
+SWEEP_POLICY_NAMES = tuple(SWEEP_PATTERN_OF)
 
 
 @runtime_checkable
@@ -106,13 +109,16 @@ def tracked_obstacles(obs: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, 
 
 
 class LaneSweepPolicy:
-    """UAV ``uav``'s looping lawnmower lanes over ``scenario``; see the module docstring."""
+    """UAV ``uav``'s looping lawnmower lanes over ``scenario``; see the module docstring.
+    ``pattern``: the lanes' layout (``coverage``: ``--policy lawnmower``; ``herding``:
+    ``--policy herding-sweep``, :mod:`policy.baselines.herding_sweep`)."""
 
-    def __init__(self, scenario: Scenario, uav: int, stall_steps: int = 8) -> None:
+    def __init__(self, scenario: Scenario, uav: int, stall_steps: int = 8, pattern: str = "coverage") -> None:
         self.scenario = scenario
         self.uav = uav
+        self.pattern = pattern
         self.action_set = action_set_for(scenario.uav.action_set)
-        plan = plan_sweep(scenario, self.action_set)
+        plan = plan_sweep(scenario, self.action_set, pattern=pattern)
         self.waypoints = plan.waypoints[uav, : int(plan.count[uav])]
         self.wrap_to = int(plan.wrap_to[uav])
         self.index = 0
@@ -135,7 +141,7 @@ class LaneSweepPolicy:
         positions = np.asarray(positions_world, float).reshape(self.scenario.n_uav, 3)
         if not members[self.uav]:
             raise ValueError(f"UAV {self.uav} plans over a team it is not a member of: {members.tolist()}")
-        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members)
+        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members, pattern=self.pattern)
         self.waypoints = plan.waypoints[self.uav, : int(plan.count[self.uav])]
         self.wrap_to = int(plan.wrap_to[self.uav])
         self.index = 0

@@ -134,6 +134,8 @@ def test_the_names_the_agent_knows() -> None:
     assert all(is_agent_baseline(n) for n in AGENT_BASELINES)
     assert not is_agent_baseline("large") and not is_agent_baseline(None)
     assert isinstance(make_agent_baseline("lawnmower", SCENARIO, 0), LaneSweepPolicy)
+    herding = make_agent_baseline("herding-sweep", SCENARIO, 0)
+    assert isinstance(herding, LaneSweepPolicy) and herding.pattern == "herding"
     with pytest.raises(ValueError, match="bayes-search, greedy-frontier"):
         make_agent_baseline("random", SCENARIO, 0)
 
