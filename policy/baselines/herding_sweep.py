@@ -19,11 +19,25 @@ herding-sweep ...``): see the README's dynamic-worlds table. Knowledge used: as 
 
 from __future__ import annotations
 
+import logging
+
 from policy.baselines.lawnmower import Lawnmower
+from policy.baselines.sweep_plan import herding_applies
+from sim.env import SearchEnv
+
+logger = logging.getLogger(__name__)
 
 
 class HerdingSweep(Lawnmower):
-    """The lawnmower with the ``herding`` lane layout (module docstring)."""
+    """The lawnmower with the ``herding`` lane layout (module docstring). With an action set
+    that cannot fly south (``paper5``) it flies the lawnmower's own plan, and says so."""
 
     def __init__(self, stall_steps: int = 8) -> None:
         super().__init__(stall_steps=stall_steps, pattern="herding")
+
+    def reset(self, env: SearchEnv) -> None:
+        if not herding_applies(env.action_set):
+            logger.warning("herding-sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly the "
+                           "herding passes: flying the lawnmower's lanes", env.scenario.uav.action_set,
+                           env.scenario.name)
+        super().reset(env)

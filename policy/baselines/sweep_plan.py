@@ -160,7 +160,7 @@ def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips:
     one per UAV). ValueError when the action set cannot fly south (the pattern pins fleeing
     targets against both end walls, pass after pass) or no layout of at most
     :data:`MAX_LAYERS` layers reaches the corners."""
-    if not can_fly(action_set, (0.0, -1.0, 0.0)):
+    if not herding_applies(action_set):
         raise ValueError(f"scenario '{scenario.name}': the herding sweep flies lanes north and south, and action set "
                          f"'{scenario.uav.action_set}' cannot fly south (use the lawnmower)")
     size = np.asarray(scenario.space.size, float)
@@ -191,6 +191,11 @@ def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips:
     return SweepGeometry(region_lo=np.zeros(3), region_hi=size.copy(), n_lanes=n_x, altitudes=altitudes,
                          lane_half_width=width / (2 * n_x), layer_half_height=reach, end_slack=end_gap,
                          north_only=False)
+
+
+def herding_applies(action_set: ActionSet) -> bool:
+    """Whether the herding pattern can be flown with ``action_set`` (it needs moves south)."""
+    return can_fly(action_set, (0.0, -1.0, 0.0))
 
 
 def _toward_walls(points: list[np.ndarray], start: np.ndarray, speed: float, size: np.ndarray) -> list[np.ndarray]:
@@ -274,7 +279,9 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
 
     ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` ignores ``margin`` and ``miss_prob``
-    (it covers the whole space, walls included).
+    (it covers the whole space, walls included); with an action set that cannot fly south
+    (``paper5``), which cannot fly the herding passes back and forth, it is the coverage plan
+    (:func:`herding_applies` says which).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
@@ -288,6 +295,8 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     starts = np.asarray(scenario.uav.starts if starts is None else starts, float)
     members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
     n_members = max(int(members.sum()), 1)
+    if pattern == "herding" and not herding_applies(action_set):
+        pattern = "coverage"
     if pattern == "coverage":
         geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
     elif pattern == "herding":

@@ -64,7 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "or python:package.module:factory (default: the scenario's name); or a scripted baseline "
                         f"({', '.join(AGENT_BASELINES)}) flown through the same decision path (guard, time budget, "
                         "safety layer), torch-free and for any team size: lawnmower flies this UAV's lanes of the "
-                        "sweep from its own position; bayes-search keeps a target-probability map updated from its "
+                        "sweep from its own position; herding-sweep flies the sweep laid out to corner targets "
+                        "that flee (layers and lane ends that reach the floor, ceiling and walls); bayes-search "
+                        "keeps a target-probability map updated from its "
                         "own radar sweeps and those of the peers it hears, and flies to the most expected "
                         "detection per step of travel; greedy-frontier flies to the nearest least-visited cell of "
                         "its team map")

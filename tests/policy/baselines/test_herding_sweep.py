@@ -6,6 +6,7 @@ lawnmower on seeded ``evasive`` episodes; the deployed agent flies the same lane
 from __future__ import annotations
 
 import itertools
+import logging
 
 import numpy as np
 import pytest
@@ -106,9 +107,19 @@ def test_survivors_plan_the_herding_lanes_over_wider_strips() -> None:
     assert reach.max() <= scenario.uav.radar_range + 1e-9
 
 
-def test_bad_action_sets_and_radars_are_refused_by_name() -> None:
+def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(caplog: pytest.LogCaptureFixture) -> None:
+    scenario = load_scenario("paper")  # paper5: no move south
+    action_set = action_set_for(scenario.uav.action_set)
     with pytest.raises(ValueError, match="cannot fly south"):
-        _plan(scenario_with("paper", uav={"action_set": "paper5"}), "herding")
+        choose_herding_geometry(scenario, action_set)
+    assert np.array_equal(_plan(scenario, "herding").waypoints, _plan(scenario, "coverage").waypoints)
+    with caplog.at_level(logging.WARNING):
+        summary = evaluate(scenario, HerdingSweep, 8, 0).summary
+    assert "cannot fly south" in caplog.text
+    assert summary["success_rate"] == evaluate(scenario, Lawnmower, 8, 0).summary["success_rate"]
+
+
+def test_bad_radars_and_patterns_are_refused_by_name() -> None:
     with pytest.raises(ValueError, match=r"radar_range 0\.2 cannot reach"):  # no further than the lane ends' step
         _plan(scenario_with("evasive", uav={"radar_range": 0.2}), "herding")
     with pytest.raises(ValueError, match="unknown sweep pattern 'spiral'"):
