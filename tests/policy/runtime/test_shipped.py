@@ -16,7 +16,7 @@ REQUIRED = ("paper", "paper-random")
 # The mode each policy's figures are reported in (policy/artifacts/README.md): memoryless
 # policies on random layouts find every target more often when they sample.
 MODES = {"paper": "greedy", "paper-random": "sampled", "large": "greedy", "large-teams": "greedy",
-         "moving-targets": "greedy", "attrition": "greedy", "evasive": "sampled"}
+         "moving-targets": "greedy", "attrition": "greedy", "evasive": "greedy"}
 #: The world a policy trained on a mix of team sizes flies at a given size (``large-<N>uav``).
 TEAM_WORLDS = {"large-teams": "large"}
 
