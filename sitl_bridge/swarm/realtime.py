@@ -65,7 +65,7 @@ def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates
     team-message latency p50/p99 (ms, wall) and largest gap between two messages of a peer.
     ``server_stats``: the server's ``--stats-json`` (real-time factor; None: not checked)."""
     decided = [s for s in summaries if s and s.get("steps")]
-    rates = [None if r is None else r / speed for r in setpoint_rates_hz]
+    rates = [None if r is None else r * speed for r in setpoint_rates_hz]  # per swarm second -> per wall second
     agent_proc = [v for k, v in processes.items() if k.startswith("agent")]
     cpu = [s.get("search_cpu_fraction") for s in decided] or [p.get("cpu_fraction") for p in agent_proc]
     bus = [s.get("bus_timing") or {} for s in decided]

@@ -29,9 +29,11 @@ def test_one_slow_agent_one_thin_stream_or_one_silent_agent_breaks_it_and_is_nam
 
 def test_sped_up_runs_compare_setpoints_and_bus_figures_in_wall_time() -> None:
     # at speed 2 the tlog's swarm seconds run twice as fast: 10 setpoints per swarm second is 20 Hz
-    rt = real_time_figures([_summary(8.0, bus_p99=8.0)], [40.0], {}, speed=2.0,
+    rt = real_time_figures([_summary(8.0, bus_p99=8.0)], [10.0], {}, speed=2.0,
                            bounds=RealTimeBounds(decision_p99_ms=20.0))
     assert rt["holds_real_time"] and rt["setpoint_hz_slowest"] == 20.0 and rt["bus_latency_ms_p99_worst"] == 4.0
+    # and 20 per swarm second at speed 2 would be 40 Hz, not 10 (the report once divided)
+    assert real_time_figures([_summary(8.0)], [20.0], {}, speed=2.0)["setpoint_hz_slowest"] == 40.0
 
 
 def test_a_server_that_fell_behind_the_wall_clock_does_not_hold_real_time() -> None:
