@@ -7,7 +7,7 @@ at 0.8 x the UAV speed) is pushed ahead of the team's row of lanes and away from
 and ends up where the row's radar reaches least: against the floor or the ceiling half-way
 between two lanes, pinned against the end wall the row flies toward. The coverage layout misses
 exactly those corners (on ``evasive`` by 0.08 units), so the fleeing targets sit in them while
-the row passes. The herding layout (:func:`policy.baselines.sweep_plan.choose_herding_geometry`,
+the row passes. The herding layout (:func:`policy.baselines.sweep_plan.choose_whole_space_geometry`,
 the ``herding`` pattern) places the layers and lane ends so that the radar reaches every corner
 of the whole space, walls included; the row then pushes each fleeing target into a corner it
 sees. Everything else is the lawnmower's: the lanes flown back and forth, the obstacle detour,
@@ -19,13 +19,7 @@ herding-sweep ...``): see the README's dynamic-worlds table. Knowledge used: as 
 
 from __future__ import annotations
 
-import logging
-
 from policy.baselines.lawnmower import Lawnmower
-from policy.baselines.sweep_plan import herding_applies
-from sim.env import SearchEnv
-
-logger = logging.getLogger(__name__)
 
 
 class HerdingSweep(Lawnmower):
@@ -34,10 +28,3 @@ class HerdingSweep(Lawnmower):
 
     def __init__(self, stall_steps: int = 8) -> None:
         super().__init__(stall_steps=stall_steps, pattern="herding")
-
-    def reset(self, env: SearchEnv) -> None:
-        if not herding_applies(env.action_set):
-            logger.warning("herding-sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly the "
-                           "herding passes: flying the lawnmower's lanes", env.scenario.uav.action_set,
-                           env.scenario.name)
-        super().reset(env)

@@ -28,7 +28,7 @@ import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
-from policy.baselines.sweep_plan import SWEEP_PATTERNS, SweepPlan, can_fly, plan_sweep
+from policy.baselines.sweep_plan import SWEEP_PATTERNS, SweepPlan, can_fly, flies_north_and_south, plan_sweep
 from sim.env import SearchEnv
 
 logger = logging.getLogger(__name__)
@@ -37,7 +37,8 @@ logger = logging.getLogger(__name__)
 class Lawnmower:
     """Each UAV follows its looping waypoint plan; see the module docstring. ``pattern`` is the
     lanes' layout (:data:`policy.baselines.sweep_plan.SWEEP_PATTERNS`): ``coverage`` for the
-    lawnmower, ``herding`` for :class:`policy.baselines.herding_sweep.HerdingSweep`."""
+    lawnmower, ``herding`` for :class:`policy.baselines.herding_sweep.HerdingSweep`, ``drift`` for
+    :class:`policy.baselines.drift_sweep.DriftSweep`."""
 
     def __init__(self, margin: float | None = None, miss_prob: float = 1e-3, stall_steps: int = 8,
                  pattern: str = "coverage") -> None:
@@ -50,6 +51,10 @@ class Lawnmower:
         self.plan: SweepPlan | None = None
 
     def reset(self, env: SearchEnv) -> None:
+        if self.pattern != "coverage" and not flies_north_and_south(env.action_set):
+            logger.warning("the %s sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly its "
+                           "passes back and forth: flying the lawnmower's lanes", self.pattern,
+                           env.scenario.uav.action_set, env.scenario.name)
         self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob, pattern=self.pattern)
         self.steering = Steering(env)
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))

@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 from policy.baselines.base import Controller
 from policy.baselines.bayes_search import BayesSearch
+from policy.baselines.drift_sweep import DriftSweep
 from policy.baselines.greedy_frontier import GreedyFrontier
 from policy.baselines.herding_sweep import HerdingSweep
 from policy.baselines.lawnmower import Lawnmower
@@ -20,6 +21,7 @@ _FACTORIES: dict[str, Callable[[Scenario, int], Controller]] = {
     "bayes-search": lambda scenario, seed: BayesSearch(),
     "noisy-lawnmower": lambda scenario, seed: NoisyLawnmower(seed),
     "herding-sweep": lambda scenario, seed: HerdingSweep(),
+    "drift-sweep": lambda scenario, seed: DriftSweep(),
 }
 
 #: Names accepted by :func:`get_baseline`, in the order tables list them.

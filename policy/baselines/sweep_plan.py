@@ -14,7 +14,7 @@ missed with probability ``(1 - p)^k <= miss_prob``) it must satisfy
 length (ties: fewer layers). Lanes stop ``slack = sqrt(R_eff^2 - (W/2n_x)^2 - (H/2n_z)^2)``
 inside the region's ends, which they still cover.
 
-Two patterns (``pattern``). ``coverage`` (the lawnmower's) is the least flight that sees every
+Three patterns (``pattern``). ``coverage`` (the lawnmower's) is the least flight that sees every
 point of the search region, for targets that stay where they are. ``herding`` is for targets
 that flee the UAVs they sense (``evasive``): a target pushed away by the team's row of lanes
 ends up where the row's radar reaches least, against the floor or the ceiling half-way between
@@ -38,6 +38,15 @@ at the first again, ...; an odd number of passes per cycle is doubled), so each 
 wall changes layer in the corner where the last pass pinned the targets it could not reach; the
 coverage pattern flies its lanes back in reverse instead, which repeats the last pass's layer.
 
+``drift`` is for targets that wander (random walk): between two passes such a target is
+somewhere else, so what finds it is the share of the cross-section the pass that meets it
+covers, not what the passes cover together. Its lanes and lane ends are the herding pattern's
+(the whole space, one step from the end walls); its layers are the fewest that cover each lane's
+own column from floor to ceiling in every pass (``n_z = ceil(H / 2R)``, at the centres of equal
+bands): on the 6-unit-high worlds one layer at mid-height, whose passes each see 86 % of the
+cross-section where a coverage pass at 1.8 or 4.2 sees 73 %. It never sees the floor and ceiling
+half-way between lanes, so it is for moving targets only. Its passes are flown as herding's.
+
 Action sets that can fly south (-Y) sweep north-south lanes (lanes run along y, spaced in x).
 ``paper5`` cannot: one lane per strip simply flies north; otherwise it sweeps east-west rows
 stepping north, each row flown at every altitude layer before the next.
@@ -60,7 +69,7 @@ from sim.scenario import Scenario
 DEFAULT_REGION_MARGIN = 0.5
 MAX_LAYERS = 8
 #: Lane patterns of :func:`plan_sweep` (module docstring).
-SWEEP_PATTERNS = ("coverage", "herding")
+SWEEP_PATTERNS = ("coverage", "herding", "drift")
 
 
 @dataclass(frozen=True)
@@ -154,14 +163,16 @@ def choose_geometry(scenario: Scenario, action_set: ActionSet, margin: float | N
                          north_only=north_only)
 
 
-def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips: int | None = None) -> SweepGeometry:
-    """The least-flight (n_x lanes, n_z layers) layout whose lanes reach every corner of the whole
-    space (the ``herding`` pattern of the module docstring), over ``n_strips`` strips (default:
-    one per UAV). ValueError when the action set cannot fly south (the pattern pins fleeing
-    targets against both end walls, pass after pass) or no layout of at most
-    :data:`MAX_LAYERS` layers reaches the corners."""
-    if not herding_applies(action_set):
-        raise ValueError(f"scenario '{scenario.name}': the herding sweep flies lanes north and south, and action set "
+def choose_whole_space_geometry(scenario: Scenario, action_set: ActionSet, n_strips: int | None = None,
+                                pattern: str = "herding") -> SweepGeometry:
+    """The layout of the ``herding`` or ``drift`` pattern (module docstring) over the whole space,
+    ``n_strips`` strips (default: one per UAV): the least-flight number of lanes per strip whose
+    radar reaches past the lane boundary at the end walls, lane ends one step from the end walls,
+    and the pattern's layers. ValueError when the action set cannot fly south (both patterns fly
+    their lanes north and south, pass after pass) or no layout of at most :data:`MAX_LAYERS`
+    layers does."""
+    if not flies_north_and_south(action_set):
+        raise ValueError(f"scenario '{scenario.name}': the {pattern} sweep flies lanes north and south, and action set "
                          f"'{scenario.uav.action_set}' cannot fly south (use the lawnmower)")
     size = np.asarray(scenario.space.size, float)
     width = size[0] / (scenario.n_uav if n_strips is None else max(int(n_strips), 1))
@@ -174,7 +185,10 @@ def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips:
         if budget <= 0.0:
             continue
         reach = math.sqrt(budget)
-        n_z = 1 if height <= 2.0 * reach else 1 + math.ceil((height - 2.0 * reach) / (2.0 * reach) - 1e-9)
+        if pattern == "drift":  # the lane's own column, floor to ceiling, in every pass
+            n_z = max(1, math.ceil(height / (2.0 * radar) - 1e-9))
+        else:  # every corner at the lane boundary within reach of the outer layers, layers <= 2 reach apart
+            n_z = 1 if height <= 2.0 * reach else 1 + math.ceil((height - 2.0 * reach) / (2.0 * reach) - 1e-9)
         if n_z > MAX_LAYERS:
             continue
         cost = n_x * n_z * length + n_x * width + height
@@ -184,8 +198,8 @@ def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips:
         raise ValueError(f"scenario '{scenario.name}': radar_range {radar} cannot reach the floor and ceiling between "
                          f"lanes of strips {width:g} units wide in <= {MAX_LAYERS} layers")
     _, n_x, n_z, reach = best
-    if n_z == 1:
-        altitudes: tuple[float, ...] = (height / 2.0,)
+    if pattern == "drift" or n_z == 1:
+        altitudes = tuple(float((k + 0.5) * height / n_z) for k in range(n_z))
     else:
         altitudes = tuple(reach + k * (height - 2.0 * reach) / (n_z - 1) for k in range(n_z))
     return SweepGeometry(region_lo=np.zeros(3), region_hi=size.copy(), n_lanes=n_x, altitudes=altitudes,
@@ -193,8 +207,8 @@ def choose_herding_geometry(scenario: Scenario, action_set: ActionSet, n_strips:
                          north_only=False)
 
 
-def herding_applies(action_set: ActionSet) -> bool:
-    """Whether the herding pattern can be flown with ``action_set`` (it needs moves south)."""
+def flies_north_and_south(action_set: ActionSet) -> bool:
+    """Whether the herding and drift patterns can be flown with ``action_set`` (they need moves south)."""
     return can_fly(action_set, (0.0, -1.0, 0.0))
 
 
@@ -281,7 +295,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` ignores ``margin`` and ``miss_prob``
     (it covers the whole space, walls included); with an action set that cannot fly south
     (``paper5``), which cannot fly the herding passes back and forth, it is the coverage plan
-    (:func:`herding_applies` says which).
+    (:func:`flies_north_and_south` says which).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
@@ -295,22 +309,22 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     starts = np.asarray(scenario.uav.starts if starts is None else starts, float)
     members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
     n_members = max(int(members.sum()), 1)
-    if pattern == "herding" and not herding_applies(action_set):
+    if pattern not in SWEEP_PATTERNS:
+        raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
+    if pattern != "coverage" and not flies_north_and_south(action_set):
         pattern = "coverage"
     if pattern == "coverage":
         geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
-    elif pattern == "herding":
-        geo = choose_herding_geometry(scenario, action_set, n_strips=n_members)
     else:
-        raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
-    on_grid = pattern == "herding" and action_set.is_discrete
+        geo = choose_whole_space_geometry(scenario, action_set, n_strips=n_members, pattern=pattern)
+    on_grid = pattern != "coverage" and action_set.is_discrete
     size = np.asarray(scenario.space.size, float)
     order = [int(u) for u in np.argsort(starts[:, 0], kind="stable") if members[u]]
     width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
     plans: list[list[np.ndarray]] = [[starts[u].copy()] for u in range(scenario.n_uav)]
     wraps = np.zeros(scenario.n_uav, np.int64)
     lane_geo = geo
-    if pattern == "herding" and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
+    if pattern != "coverage" and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
         lane_geo = dataclasses.replace(geo, altitudes=geo.altitudes * 2)
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
@@ -326,7 +340,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
         else:
             first = next(i for i, w in enumerate(sweep) if np.abs(w - lanes[0]).max() <= 1e-9)
             wraps[u] = first + 1
-            if pattern == "herding":  # the layers in turn, pass after pass: back to the first lane point
+            if pattern != "coverage":  # the layers in turn, pass after pass: back to the first lane point
                 sweep = sweep + _with_transits(sweep[-1], [lanes[0]])
             else:  # fly the lanes back in reverse, then forward again from the first lane point
                 sweep = sweep + sweep[-2:first - 1 if first else None:-1]

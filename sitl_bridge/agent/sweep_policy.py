@@ -70,7 +70,7 @@ STEERING_MARGIN = 0.1
 GIVE_UP_STALLS = 4
 #: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file, with the
 #: lane pattern each flies (:data:`policy.baselines.sweep_plan.SWEEP_PATTERNS`).
-SWEEP_PATTERN_OF = {"lawnmower": "coverage", "herding-sweep": "herding"}
+SWEEP_PATTERN_OF = {"lawnmower": "coverage", "herding-sweep": "herding", "drift-sweep": "drift"}
 SWEEP_POLICY_NAMES = tuple(SWEEP_PATTERN_OF)
 
 

@@ -43,7 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
                         "(default: the scenario's), or a scripted baseline the agents fly: lawnmower (its lanes "
                         "planned again over the survivors when a UAV fails), herding-sweep (the lanes laid out "
-                        "to corner fleeing targets), bayes-search or greedy-frontier "
+                        "to corner fleeing targets), drift-sweep (every pass at mid-height, for wandering "
+                        "targets), bayes-search or greedy-frontier "
                         "(see swarmsearch agent --help)")
     add_policy_meta_argument(parser)
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")

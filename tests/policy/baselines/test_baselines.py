@@ -27,7 +27,7 @@ def _summary(scenario, name: str, episodes: int, seed: int = 0, n_envs: int = 50
 def test_registry_names_and_unknown_name() -> None:
     scenario = load_scenario("paper")
     assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier", "bayes-search", "noisy-lawnmower",
-                              "herding-sweep")
+                              "herding-sweep", "drift-sweep")
     for name in BASELINE_NAMES:
         assert isinstance(get_baseline(name, scenario, 0), Controller)
     with pytest.raises(ValueError, match=r"unknown baseline 'zigzag'.*lawnmower"):

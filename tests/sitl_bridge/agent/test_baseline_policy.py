@@ -136,6 +136,7 @@ def test_the_names_the_agent_knows() -> None:
     assert isinstance(make_agent_baseline("lawnmower", SCENARIO, 0), LaneSweepPolicy)
     herding = make_agent_baseline("herding-sweep", SCENARIO, 0)
     assert isinstance(herding, LaneSweepPolicy) and herding.pattern == "herding"
+    assert make_agent_baseline("drift-sweep", SCENARIO, 0).pattern == "drift"
     with pytest.raises(ValueError, match="bayes-search, greedy-frontier"):
         make_agent_baseline("random", SCENARIO, 0)
 

@@ -1,7 +1,10 @@
-"""The herding sweep: its lanes reach every corner of the whole space (where fleeing targets
-end up), which the coverage layout does not on ``evasive``; its waypoints lie on the step grid;
-its passes take the layers in turn; bad action sets and radars are refused; it beats the
-lawnmower on seeded ``evasive`` episodes; the deployed agent flies the same lanes."""
+"""The sweep patterns beside the lawnmower's coverage layout. The herding sweep: its lanes reach
+every corner of the whole space (where fleeing targets end up), which the coverage layout does
+not on ``evasive``; its waypoints lie on the step grid; its passes take the layers in turn; bad
+action sets and radars are refused; it beats the lawnmower on seeded ``evasive`` episodes; the
+deployed agent flies the same lanes. The drift sweep: every pass covers each lane's column from
+floor to ceiling and more of the cross-section than a lawnmower pass; it finds wandering targets
+sooner than the lawnmower."""
 
 from __future__ import annotations
 
@@ -11,9 +14,10 @@ import logging
 import numpy as np
 import pytest
 
+from policy.baselines.drift_sweep import DriftSweep
 from policy.baselines.herding_sweep import HerdingSweep
 from policy.baselines.lawnmower import Lawnmower
-from policy.baselines.sweep_plan import choose_herding_geometry, plan_sweep
+from policy.baselines.sweep_plan import choose_whole_space_geometry, plan_sweep
 from policy.evaluate import evaluate
 from sim.actions import action_set_for
 from sim.scenario import Scenario, load_scenario
@@ -64,7 +68,7 @@ def test_the_coverage_layout_leaves_corners_of_the_space_out_of_reach() -> None:
 
 def test_evasive_layout_and_waypoints_on_each_uavs_step_grid() -> None:
     scenario = load_scenario("evasive")
-    geo = choose_herding_geometry(scenario, action_set_for(scenario.uav.action_set))
+    geo = choose_whole_space_geometry(scenario, action_set_for(scenario.uav.action_set))
     assert geo.n_lanes == 1 and len(geo.altitudes) == 2 and geo.end_slack == pytest.approx(0.2)
     plan = _plan(scenario, "herding")
     speed = scenario.uav.speed
@@ -107,14 +111,17 @@ def test_survivors_plan_the_herding_lanes_over_wider_strips() -> None:
     assert reach.max() <= scenario.uav.radar_range + 1e-9
 
 
-def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(caplog: pytest.LogCaptureFixture) -> None:
+@pytest.mark.parametrize("controller", [HerdingSweep, DriftSweep])
+def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(
+        controller: type, caplog: pytest.LogCaptureFixture) -> None:
     scenario = load_scenario("paper")  # paper5: no move south
     action_set = action_set_for(scenario.uav.action_set)
-    with pytest.raises(ValueError, match="cannot fly south"):
-        choose_herding_geometry(scenario, action_set)
-    assert np.array_equal(_plan(scenario, "herding").waypoints, _plan(scenario, "coverage").waypoints)
+    pattern = controller().pattern
+    with pytest.raises(ValueError, match=f"the {pattern} sweep flies lanes north and south.*cannot fly south"):
+        choose_whole_space_geometry(scenario, action_set, pattern=pattern)
+    assert np.array_equal(_plan(scenario, pattern).waypoints, _plan(scenario, "coverage").waypoints)
     with caplog.at_level(logging.WARNING):
-        summary = evaluate(scenario, HerdingSweep, 8, 0).summary
+        summary = evaluate(scenario, controller, 8, 0).summary
     assert "cannot fly south" in caplog.text
     assert summary["success_rate"] == evaluate(scenario, Lawnmower, 8, 0).summary["success_rate"]
 
@@ -144,3 +151,39 @@ def test_the_deployed_agent_flies_the_same_lanes() -> None:
         agent = LaneSweepPolicy(scenario, uav, pattern="herding")
         assert np.array_equal(agent.waypoints, plan.waypoints[uav, : plan.count[uav]])
         assert agent.wrap_to == plan.wrap_to[uav]
+
+
+def _cross_section_share(scenario: Scenario, plan, y: float) -> float:
+    """Share of the cross-section (x, z) at ``y`` within radar range of the members' lane passes
+    (the legs along y) at the first layer each flies."""
+    size = np.asarray(scenario.space.size, float)
+    xs, zs = np.meshgrid(np.linspace(0, size[0], 401), np.linspace(0, size[2], 61), indexing="ij")
+    covered = np.zeros(xs.shape, bool)
+    for u in range(plan.waypoints.shape[0]):
+        wp = plan.waypoints[u, : int(plan.count[u])]
+        lane = next(b for a, b in itertools.pairwise(wp) if abs(b[1] - a[1]) > size[1] / 2)
+        covered |= (xs - lane[0]) ** 2 + (zs - lane[2]) ** 2 <= scenario.uav.radar_range ** 2
+    return float(covered.mean())
+
+
+def test_drift_passes_cover_each_lanes_column_and_more_of_the_cross_section() -> None:
+    scenario = load_scenario("moving-targets")
+    plan = _plan(scenario, "drift")
+    assert plan.geometry.altitudes == (3.0,) and plan.geometry.n_lanes == 1
+    for u in range(scenario.n_uav):
+        wp = plan.waypoints[u, : plan.count[u]]
+        lanes = [(a, b) for a, b in itertools.pairwise(wp) if abs(b[1] - a[1]) > 30.0]
+        assert len(lanes) >= 2 and {round(float(a[2]), 6) for a, _ in lanes} == {3.0}
+        column = np.array([[lanes[0][0][0], 20.0, z] for z in np.linspace(0.0, 6.0, 13)])
+        assert _lane_distance(column, plan).max() <= scenario.uav.radar_range
+    drift, coverage = (_cross_section_share(scenario, _plan(scenario, p), 20.0) for p in ("drift", "coverage"))
+    assert drift > 0.85 and coverage < 0.75, (drift, coverage)
+
+
+def test_the_drift_sweep_finds_wandering_targets_sooner_than_the_lawnmower() -> None:
+    scenario = load_scenario("moving-targets")
+    drift = evaluate(scenario, DriftSweep, 64, 0).summary
+    lawnmower = evaluate(scenario, Lawnmower, 64, 0).summary
+    assert drift["collisions_per_episode"] == 0.0 and drift["border_crossings_per_episode"] == 0.0
+    assert drift["success_rate"] >= lawnmower["success_rate"]
+    assert drift["mean_steps_to_find_all"] < 0.9 * lawnmower["mean_steps_to_find_all"], (drift, lawnmower)
