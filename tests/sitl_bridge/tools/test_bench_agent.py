@@ -56,7 +56,7 @@ def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_on
     assert not npz["onnxruntime_imported"] and onnx["onnxruntime_imported"]
 
 
-@pytest.mark.parametrize(("policy", "scenario"), [("moving-targets", "moving-targets"), ("large-teams", "large")])
+@pytest.mark.parametrize(("policy", "scenario"), [("attrition", "attrition"), ("large-teams", "large")])
 def test_memory_breakdown_decides_as_the_agent_does_for_team_advisors_and_the_peer_pool(policy: str,
                                                                                         scenario: str) -> None:
     """The policy stage makes its decision through the agent's decision maker: a bayes-search
