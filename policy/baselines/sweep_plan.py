@@ -292,10 +292,10 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
                members: np.ndarray | None = None, pattern: str = "coverage") -> SweepPlan:
     """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
 
-    ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` ignores ``margin`` and ``miss_prob``
-    (it covers the whole space, walls included); with an action set that cannot fly south
-    (``paper5``), which cannot fly the herding passes back and forth, it is the coverage plan
-    (:func:`flies_north_and_south` says which).
+    ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` and ``drift`` ignore ``margin`` and
+    ``miss_prob`` (they lay their lanes over the whole space, walls included); with an action set
+    that cannot fly south (``paper5``), which cannot fly their passes back and forth, they are
+    the coverage plan (:func:`flies_north_and_south` says which).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
