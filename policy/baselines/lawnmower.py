@@ -47,11 +47,13 @@ class Lawnmower:
         self.region_margin = margin
         self.miss_prob = miss_prob
         self.pattern = pattern
+        self._said_fallback = False
         self.stall_steps = int(stall_steps)
         self.plan: SweepPlan | None = None
 
     def reset(self, env: SearchEnv) -> None:
-        if self.pattern != "coverage" and not flies_north_and_south(env.action_set):
+        if self.pattern != "coverage" and not flies_north_and_south(env.action_set) and not self._said_fallback:
+            self._said_fallback = True  # once per controller, not once per evaluation batch
             logger.warning("the %s sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly its "
                            "passes back and forth: flying the lawnmower's lanes", self.pattern,
                            env.scenario.uav.action_set, env.scenario.name)

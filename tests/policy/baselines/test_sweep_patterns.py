@@ -121,8 +121,8 @@ def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(
         choose_whole_space_geometry(scenario, action_set, pattern=pattern)
     assert np.array_equal(_plan(scenario, pattern).waypoints, _plan(scenario, "coverage").waypoints)
     with caplog.at_level(logging.WARNING):
-        summary = evaluate(scenario, controller, 8, 0).summary
-    assert "cannot fly south" in caplog.text
+        summary = evaluate(scenario, controller, 8, 0, n_envs=4).summary  # two batches, one warning
+    assert caplog.text.count("cannot fly south") == 1
     assert summary["success_rate"] == evaluate(scenario, Lawnmower, 8, 0).summary["success_rate"]
 
 
