@@ -1,5 +1,5 @@
-"""``--policy lawnmower`` (and ``herding-sweep``) for a deployed agent: the lawnmower baseline's
-lanes, flown by one UAV.
+"""``--policy lawnmower`` (and ``herding-sweep``, ``drift-sweep``) for a deployed agent: the
+lawnmower baseline's lanes (or those of its other lane patterns), flown by one UAV.
 
 The learned policies are trained for a team size (``large.npz``: 8 UAVs); a scenario with more
 starts (``swarm32``) still needs a searcher that flies through the agent's decision path
@@ -111,7 +111,8 @@ def tracked_obstacles(obs: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, 
 class LaneSweepPolicy:
     """UAV ``uav``'s looping lawnmower lanes over ``scenario``; see the module docstring.
     ``pattern``: the lanes' layout (``coverage``: ``--policy lawnmower``; ``herding``:
-    ``--policy herding-sweep``, :mod:`policy.baselines.herding_sweep`)."""
+    ``--policy herding-sweep``, :mod:`policy.baselines.herding_sweep`; ``drift``: ``--policy
+    drift-sweep``, :mod:`policy.baselines.drift_sweep`)."""
 
     def __init__(self, scenario: Scenario, uav: int, stall_steps: int = 8, pattern: str = "coverage") -> None:
         self.scenario = scenario
