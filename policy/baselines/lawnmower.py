@@ -28,7 +28,7 @@ import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
-from policy.baselines.sweep_plan import SWEEP_PATTERNS, SweepPlan, can_fly, flies_north_and_south, plan_sweep
+from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, check_pattern, pattern_flown, plan_sweep
 from sim.env import SearchEnv
 
 logger = logging.getLogger(__name__)
@@ -42,8 +42,7 @@ class Lawnmower:
 
     def __init__(self, margin: float | None = None, miss_prob: float = 1e-3, stall_steps: int = 8,
                  pattern: str = "coverage") -> None:
-        if pattern not in SWEEP_PATTERNS:
-            raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
+        check_pattern(pattern)
         self.region_margin = margin
         self.miss_prob = miss_prob
         self.pattern = pattern
@@ -52,11 +51,9 @@ class Lawnmower:
         self.plan: SweepPlan | None = None
 
     def reset(self, env: SearchEnv) -> None:
-        if self.pattern != "coverage" and not flies_north_and_south(env.action_set) and not self._said_fallback:
+        if pattern_flown(self.pattern, env.action_set) != self.pattern and not self._said_fallback:
             self._said_fallback = True  # once per controller, not once per evaluation batch
-            logger.warning("the %s sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly its "
-                           "passes back and forth: flying the lawnmower's lanes", self.pattern,
-                           env.scenario.uav.action_set, env.scenario.name)
+            logger.warning(FALLBACK_WARNING, self.pattern, env.scenario.uav.action_set, env.scenario.name)
         self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob, pattern=self.pattern)
         self.steering = Steering(env)
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))

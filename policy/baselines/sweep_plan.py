@@ -171,7 +171,7 @@ def choose_whole_space_geometry(scenario: Scenario, action_set: ActionSet, n_str
     and the pattern's layers. ValueError when the action set cannot fly south (both patterns fly
     their lanes north and south, pass after pass) or no layout of at most :data:`MAX_LAYERS`
     layers does."""
-    if not flies_north_and_south(action_set):
+    if pattern_flown(pattern, action_set) != pattern:
         raise ValueError(f"scenario '{scenario.name}': the {pattern} sweep flies lanes north and south, and action set "
                          f"'{scenario.uav.action_set}' cannot fly south (use the lawnmower)")
     size = np.asarray(scenario.space.size, float)
@@ -207,9 +207,24 @@ def choose_whole_space_geometry(scenario: Scenario, action_set: ActionSet, n_str
                          north_only=False)
 
 
-def flies_north_and_south(action_set: ActionSet) -> bool:
-    """Whether the herding and drift patterns can be flown with ``action_set`` (they need moves south)."""
-    return can_fly(action_set, (0.0, -1.0, 0.0))
+#: What a controller flying a whole-space pattern logs once when :func:`pattern_flown` falls back
+#: (arguments: the pattern, the action set's name, the scenario's name).
+FALLBACK_WARNING = ("the %s sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly its passes "
+                    "back and forth: flying the lawnmower's lanes")
+
+
+def check_pattern(pattern: str) -> None:
+    """ValueError naming :data:`SWEEP_PATTERNS` when ``pattern`` is not one."""
+    if pattern not in SWEEP_PATTERNS:
+        raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
+
+
+def pattern_flown(pattern: str, action_set: ActionSet) -> str:
+    """The pattern :func:`plan_sweep` lays out for ``pattern`` with ``action_set``: ``herding``
+    and ``drift`` need moves south (their passes go back and forth), so with a set that has none
+    (``paper5``) it is ``coverage``. ValueError naming the patterns for an unknown one."""
+    check_pattern(pattern)
+    return pattern if pattern == "coverage" or can_fly(action_set, (0.0, -1.0, 0.0)) else "coverage"
 
 
 def _toward_walls(points: list[np.ndarray], start: np.ndarray, speed: float, size: np.ndarray) -> list[np.ndarray]:
@@ -295,7 +310,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` and ``drift`` ignore ``margin`` and
     ``miss_prob`` (they lay their lanes over the whole space, walls included); with an action set
     that cannot fly south (``paper5``), which cannot fly their passes back and forth, they are
-    the coverage plan (:func:`flies_north_and_south` says which).
+    the coverage plan (:func:`pattern_flown` says which).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.
@@ -309,10 +324,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     starts = np.asarray(scenario.uav.starts if starts is None else starts, float)
     members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
     n_members = max(int(members.sum()), 1)
-    if pattern not in SWEEP_PATTERNS:
-        raise ValueError(f"unknown sweep pattern {pattern!r}: choose one of {', '.join(SWEEP_PATTERNS)}")
-    if pattern != "coverage" and not flies_north_and_south(action_set):
-        pattern = "coverage"
+    pattern = pattern_flown(pattern, action_set)
     if pattern == "coverage":
         geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
     else:

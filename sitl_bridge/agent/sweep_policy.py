@@ -54,7 +54,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from policy.baselines.steering import Steering, leg_displacement
-from policy.baselines.sweep_plan import can_fly, plan_sweep
+from policy.baselines.sweep_plan import FALLBACK_WARNING, can_fly, pattern_flown, plan_sweep
 from sim.actions import ActionSet, action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import K_OBSTACLES, observation_layout
@@ -119,6 +119,8 @@ class LaneSweepPolicy:
         self.uav = uav
         self.pattern = pattern
         self.action_set = action_set_for(scenario.uav.action_set)
+        if pattern_flown(pattern, self.action_set) != pattern:
+            log.warning(FALLBACK_WARNING, pattern, scenario.uav.action_set, scenario.name)
         plan = plan_sweep(scenario, self.action_set, pattern=pattern)
         self.waypoints = plan.waypoints[uav, : int(plan.count[uav])]
         self.wrap_to = int(plan.wrap_to[uav])

@@ -123,6 +123,11 @@ def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(
     with caplog.at_level(logging.WARNING):
         summary = evaluate(scenario, controller, 8, 0, n_envs=4).summary  # two batches, one warning
     assert caplog.text.count("cannot fly south") == 1
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        agent = LaneSweepPolicy(scenario, 0, pattern=pattern)  # the deployed agent says so too
+    assert "cannot fly south" in caplog.text
+    assert np.array_equal(agent.waypoints, _plan(scenario, "coverage").waypoints[0, : agent.waypoints.shape[0]])
     assert summary["success_rate"] == evaluate(scenario, Lawnmower, 8, 0).summary["success_rate"]
 
 
