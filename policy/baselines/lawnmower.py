@@ -14,10 +14,13 @@ Knowledge used: own position, peers' positions and obstacles within radar range 
 Dynamic worlds. The plan loops: at the end of its sweep a UAV flies it back in reverse, and so
 on, for as long as the episode lasts (targets that move into swept ground are met again). When
 the team loses a UAV (:func:`policy.baselines.base.lost_uavs`: crashed, or failed in an
-attrition world) the lanes of that world are planned again over the surviving UAVs, from where
-they are now (:func:`policy.baselines.sweep_plan.plan_sweep` with ``members``), so the strip
-of the lost UAV is searched by the others; the new sweep starts at each survivor's nearest
-lane end.
+attrition world) mid-way through its first sweep, the rest of that sweep is handed to the two
+survivors whose strips are next to it, each flying its half after its own first sweep
+(:mod:`policy.baselines.lane_handover`); the other survivors fly on as planned. A UAV lost
+after its first sweep leaves nothing unswept: then the lanes of that world are planned again
+over the survivors, from where they are (:func:`policy.baselines.sweep_plan.plan_sweep` with
+``members``), so that the loop goes on over the whole space; in a world with moving targets the
+loops after a handover cover only the survivors' own strips.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import logging
 import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
+from policy.baselines.lane_handover import TeamPlan, hand_over, team_plan
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, check_pattern, pattern_flown, plan_sweep
 from sim.env import SearchEnv
@@ -68,6 +72,7 @@ class Lawnmower:
         self.count = np.broadcast_to(self.plan.count, shape).copy()
         self.wrap_to = np.broadcast_to(self.plan.wrap_to, shape).copy()
         self.lost = np.zeros(shape, bool)
+        self.team: list[TeamPlan | None] = [None] * env.n_envs  # a world's plan once it changed
 
     def _restart(self, env: SearchEnv, rows: np.ndarray) -> None:
         assert self.plan is not None
@@ -79,28 +84,58 @@ class Lawnmower:
         self.waypoints[rows] = self.plan.waypoints[:, -1:]  # the padding repeats the last waypoint
         self.waypoints[rows, :, :K] = self.plan.waypoints
         self.count[rows], self.wrap_to[rows], self.lost[rows] = self.plan.count, self.plan.wrap_to, False
+        for e in np.flatnonzero(rows):
+            self.team[e] = None
+
+    def _team_plan(self, env: SearchEnv, e: int) -> TeamPlan:
+        """World ``e``'s current plan (the team plan from the scenario's starts until it changed)."""
+        assert self.plan is not None
+        plan = self.team[e]
+        return team_plan(self.plan, np.asarray(env.scenario.uav.starts, float), 0) if plan is None else plan
+
+    def _set_plan(self, e: int, plan: TeamPlan) -> None:
+        """World ``e`` flies ``plan`` from now on (the UAVs' progress in it is the caller's)."""
+        self.team[e] = plan
+        K = max(len(w) for w in plan.waypoints)
+        if self.waypoints.shape[2] < K:  # grow every world's padding with its last waypoint
+            pad = np.repeat(self.waypoints[:, :, -1:], K - self.waypoints.shape[2], axis=2)
+            self.waypoints = np.concatenate([self.waypoints, pad], axis=2)
+        for u, w in enumerate(plan.waypoints):
+            self.waypoints[e, u, : len(w)] = w
+            self.waypoints[e, u, len(w):] = w[-1]
+            self.count[e, u], self.wrap_to[e, u] = len(w), plan.wrap_to[u]
 
     def _replan_after_losses(self, env: SearchEnv) -> None:
-        """Plan the lanes again over the survivors in worlds that lost a UAV since the last step."""
+        """Hand each newly lost UAV's unswept lanes over (module docstring), or plan the lanes
+        again over the survivors where it had finished its first sweep."""
         lost = lost_uavs(env)
-        for e in np.flatnonzero((lost & ~self.lost).any(axis=1)):
-            survivors = ~lost[e]
-            plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob,
-                              starts=env.state.uav_pos[e], members=survivors, pattern=self.pattern)
-            K = plan.waypoints.shape[1]
-            if self.waypoints.shape[2] < K:  # grow every world's padding with its last waypoint
-                pad = np.repeat(self.waypoints[:, :, -1:], K - self.waypoints.shape[2], axis=2)
-                self.waypoints = np.concatenate([self.waypoints, pad], axis=2)
-            self.waypoints[e, :, :K] = plan.waypoints
-            self.waypoints[e, :, K:] = plan.waypoints[:, -1:]
-            self.count[e], self.wrap_to[e] = plan.count, plan.wrap_to
-            self.index[e] = 0
-            self.origin[e] = env.state.uav_pos[e]
-            self.steering.clear(np.arange(env.n_envs) == e)
-            self.best_remaining[e], self.stalled[e], self.forward_only[e] = np.inf, 0, 0
-            logger.debug("world %d lost UAVs %s: lanes planned again over %d survivors",
-                         e, np.flatnonzero(lost[e]).tolist(), int(survivors.sum()))
+        for e in np.flatnonzero((lost & ~self.lost).any(axis=1)).tolist():
+            step, speed = int(env.state.step[e]), env.scenario.uav.speed
+            for u in np.flatnonzero(lost[e] & ~self.lost[e]).tolist():
+                before = self._team_plan(env, e)
+                after = hand_over(before, u, env.state.uav_pos[e, u], ~lost[e], step, speed)
+                if after is None:
+                    self._replan_over_survivors(env, e, ~lost[e])
+                    break
+                self._set_plan(e, after)
+                for h in np.flatnonzero(~lost[e]).tolist():  # a helper past its first sweep: its share now
+                    if self.index[e, h] >= before.cycle_end[h] and after.cycle_end[h] != before.cycle_end[h]:
+                        self.index[e, h], self.origin[e, h] = before.cycle_end[h], env.state.uav_pos[e, h]
+                        self.best_remaining[e, h], self.stalled[e, h], self.forward_only[e, h] = np.inf, 0, 0
+                        self.steering.clear((np.arange(env.n_envs) == e)[:, None] & (np.arange(env.n_uav) == h))
+                logger.debug("world %d lost UAV %d at step %d: its unswept lanes handed over", e, u, step)
         self.lost = lost
+
+    def _replan_over_survivors(self, env: SearchEnv, e: int, survivors: np.ndarray) -> None:
+        """Plan world ``e``'s lanes again over ``survivors`` (U,) bool, from where they are."""
+        plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob,
+                          starts=env.state.uav_pos[e], members=survivors, pattern=self.pattern)
+        self._set_plan(e, team_plan(plan, env.state.uav_pos[e], int(env.state.step[e])))
+        self.index[e] = 0
+        self.origin[e] = env.state.uav_pos[e]
+        self.steering.clear(np.arange(env.n_envs) == e)
+        self.best_remaining[e], self.stalled[e], self.forward_only[e] = np.inf, 0, 0
+        logger.debug("world %d: lanes planned again over %d survivors", e, int(survivors.sum()))
 
     def _advance(self, arrived: np.ndarray) -> None:
         """Move the UAVs where ``arrived`` (E,U) on to their next waypoint, on a fresh leg."""

@@ -90,12 +90,15 @@ class SweepGeometry:
 @dataclass(frozen=True)
 class SweepPlan:
     """Waypoints per UAV, padded: waypoints (U, K, 3); count (U,) valid entries; wrap_to (U,)
-    the index the sweep continues from after the last waypoint (the plan loops)."""
+    the index the sweep continues from after the last waypoint (the plan loops); cycle_end (U,)
+    the number of waypoints of the first sweep, before the loop's repetition begins (what is
+    left of it is what a lost UAV hands over: :mod:`policy.baselines.lane_handover`)."""
 
     waypoints: np.ndarray
     count: np.ndarray
     wrap_to: np.ndarray
     geometry: SweepGeometry
+    cycle_end: np.ndarray
 
 
 def can_fly(action_set: ActionSet, direction: tuple[float, float, float]) -> bool:
@@ -288,7 +291,7 @@ def _north_rows(geo: SweepGeometry, x_lo: float, x_hi: float, start: np.ndarray)
     return points
 
 
-def _with_transits(start: np.ndarray, lane_points: list[np.ndarray]) -> list[np.ndarray]:
+def with_transits(start: np.ndarray, lane_points: list[np.ndarray]) -> list[np.ndarray]:
     """Insert axis-aligned transit waypoints before and between lane points."""
     out: list[np.ndarray] = []
     here = start
@@ -335,6 +338,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
     plans: list[list[np.ndarray]] = [[starts[u].copy()] for u in range(scenario.n_uav)]
     wraps = np.zeros(scenario.n_uav, np.int64)
+    cycle_end = np.ones(scenario.n_uav, np.int64)
     lane_geo = geo
     if pattern != "coverage" and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
         lane_geo = dataclasses.replace(geo, altitudes=geo.altitudes * 2)
@@ -343,7 +347,8 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
         lanes = (_north_rows if geo.north_only else _ns_lanes)(lane_geo, x_lo, x_lo + width, starts[u])
         if on_grid:
             lanes = _toward_walls(lanes, starts[u], scenario.uav.speed, size)
-        sweep = _with_transits(starts[u], lanes)
+        sweep = with_transits(starts[u], lanes)
+        cycle_end[u] = len(sweep)
         if geo.north_only:
             last = sweep[-1]
             loop = [np.array([x_lo + width * f, last[1], last[2]]) for f in (0.25, 0.75)]
@@ -353,7 +358,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
             first = next(i for i, w in enumerate(sweep) if np.abs(w - lanes[0]).max() <= 1e-9)
             wraps[u] = first + 1
             if pattern != "coverage":  # the layers in turn, pass after pass: back to the first lane point
-                sweep = sweep + _with_transits(sweep[-1], [lanes[0]])
+                sweep = sweep + with_transits(sweep[-1], [lanes[0]])
             else:  # fly the lanes back in reverse, then forward again from the first lane point
                 sweep = sweep + sweep[-2:first - 1 if first else None:-1]
         plans[u] = sweep
@@ -362,4 +367,4 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     for u, plan in enumerate(plans):
         waypoints[u, : len(plan)] = plan
         waypoints[u, len(plan):] = plan[-1]
-    return SweepPlan(waypoints=waypoints, count=count, wrap_to=wraps, geometry=geo)
+    return SweepPlan(waypoints=waypoints, count=count, wrap_to=wraps, geometry=geo, cycle_end=cycle_end)

@@ -49,11 +49,11 @@ class AdvisedPolicy:
         if callable(see_team):
             see_team(inp)
 
-    def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None:
+    def plan_over(self, members: np.ndarray, positions_world: np.ndarray, step: int) -> None:
         """The team after a loss, for an advisor that plans its lanes over it (the lawnmower)."""
         plan_over = getattr(self.advisor, "plan_over", None)
         if callable(plan_over):
-            plan_over(members, positions_world)
+            plan_over(members, positions_world, step)
 
     def advice(self, obs: np.ndarray, agent_index: int) -> np.ndarray:
         """The advisor's action for ``obs`` (D,) (an index, or a (3,) velocity in world units per step)."""

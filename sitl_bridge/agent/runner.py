@@ -33,7 +33,8 @@ outcome ``vehicle failed`` (:mod:`sitl_bridge.agent.exit_codes`: the command exi
 Peers lost (:class:`~sitl_bridge.agent.team_losses.TeamLosses`: status ``failsafe`` or their
 liveliness gone): a policy that plans over its team
 (:class:`~sitl_bridge.agent.sweep_policy.TeamAwarePolicy`, the deployed lawnmower) is told the
-members left and where they are, and plans its lanes again over them.
+members left, where they are (a lost one: its last team message) and the decision step, and
+takes its share of the lost UAV's unswept lanes (or plans its lanes again over the members).
 
 A lost autopilot link stops commanding until the link is back and has stayed up for
 ``relink_settle_wall_s`` (so the telemetry read is the vehicle's present state, not the last
@@ -614,7 +615,7 @@ class AgentRunner:
             positions[peer.uav] = ned_m_to_world(peer.pos_ned_m, self._mpu)
         if telemetry.has_position:
             positions[self.options.uav] = ned_m_to_world(np.asarray(telemetry.position_ned_m, float), self._mpu)
-        self._team_policy.plan_over(members, positions)
+        self._team_policy.plan_over(members, positions, self.summary.steps)
 
     def _publish(self, status: str) -> None:
         telemetry = self.link.telemetry()

@@ -35,13 +35,19 @@ dynamics: a tenth of the cruise speed along the lane). So the legs are followed 
 vehicle would come to rest if it braked now (:meth:`LaneSweepPolicy.resting_point`, from the
 observation's ``own_vel``); the steering still checks moves from where it is.
 
-Losing a peer. As the baseline (:meth:`policy.baselines.lawnmower.Lawnmower._replan_after_losses`)
-the lanes are planned again over the surviving UAVs when the team loses one: the agent's runner
-calls :meth:`LaneSweepPolicy.plan_over` (the :class:`TeamAwarePolicy` hook) with the UAVs it
-still counts as members and where they are, and the strips are split again among them by
-:func:`~policy.baselines.sweep_plan.plan_sweep` with ``members``, the baseline's own call; this
-UAV flies its new strip from where it is. Which peers are lost the runner learns from the bus
-(:class:`sitl_bridge.agent.team_losses.TeamLosses`), so each survivor plans from what it heard.
+Losing a peer. As the baseline (:meth:`policy.baselines.lawnmower.Lawnmower._replan_after_losses`):
+the agent's runner calls :meth:`LaneSweepPolicy.plan_over` (the :class:`TeamAwarePolicy` hook)
+with the UAVs it still counts as members, where they are (a lost peer: where its last team
+message put it) and the decision step; the policy keeps the whole team's plan, hands the lost
+UAV's unswept lanes to the survivors next to it (:func:`policy.baselines.lane_handover.hand_over`,
+the baseline's own call), and flies its own row of the result, so a helper flies its share after
+its first sweep and every other UAV flies on as planned. A peer lost after its first sweep
+leaves nothing to hand over: then the strips are split again among the members by
+:func:`~policy.baselines.sweep_plan.plan_sweep` with ``members`` and this UAV flies its new strip
+from where it is. Which peers are lost the runner learns from the bus
+(:class:`sitl_bridge.agent.team_losses.TeamLosses`), so each survivor plans from what it heard;
+the handover depends only on what they all know alike (the plan, the step, the lost UAV's last
+position), so survivors that heard of the loss a step apart agree on it to within a step's flight.
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from policy.baselines.lane_handover import TeamPlan, hand_over, team_plan
 from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, can_fly, pattern_flown, plan_sweep
 from sim.actions import ActionSet, action_set_for
@@ -78,9 +85,10 @@ SWEEP_POLICY_NAMES = tuple(SWEEP_PATTERN_OF)
 class TeamAwarePolicy(Protocol):
     """A policy that plans over the team it is told of: ``members`` (U,) bool, the UAVs still
     searching (this one among them); ``positions_world`` (U, 3) world units, where each is now
-    (any value for non-members)."""
+    (a lost one: where it was last known); ``step`` the decision step (steps since the search
+    began, the env's step in the simulator)."""
 
-    def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None: ...
+    def plan_over(self, members: np.ndarray, positions_world: np.ndarray, step: int) -> None: ...
 
 
 @dataclass
@@ -121,9 +129,10 @@ class LaneSweepPolicy:
         self.action_set = action_set_for(scenario.uav.action_set)
         if pattern_flown(pattern, self.action_set) != pattern:
             log.warning(FALLBACK_WARNING, pattern, scenario.uav.action_set, scenario.name)
-        plan = plan_sweep(scenario, self.action_set, pattern=pattern)
-        self.waypoints = plan.waypoints[uav, : int(plan.count[uav])]
-        self.wrap_to = int(plan.wrap_to[uav])
+        self.team = team_plan(plan_sweep(scenario, self.action_set, pattern=pattern),
+                              np.asarray(scenario.uav.starts, float), 0)
+        self._members = np.ones(scenario.n_uav, bool)
+        self.waypoints, self.wrap_to = self.team.waypoints[uav], self.team.wrap_to[uav]
         self.index = 0
         self.origin = np.asarray(scenario.uav.starts[uav], float)
         self.can_south = can_fly(self.action_set, (0.0, -1.0, 0.0))
@@ -137,20 +146,44 @@ class LaneSweepPolicy:
         self._limits = MulticopterLimits()  # PX4's defaults, what the simulated autopilot flies
         self.steering = Steering(self._view, margin=STEERING_MARGIN + 0.5 * self.braking_distance())
 
-    def plan_over(self, members: np.ndarray, positions_world: np.ndarray) -> None:
-        """Plan this UAV's lanes again over the team ``members`` (:class:`TeamAwarePolicy`),
-        as the baseline does after a loss: the new plan's strip, from where it is now."""
+    def plan_over(self, members: np.ndarray, positions_world: np.ndarray, step: int) -> None:
+        """The team is now ``members`` (:class:`TeamAwarePolicy`): hand each newly lost UAV's
+        unswept lanes over, or plan the strips again over the members (module docstring)."""
         members = np.asarray(members, bool).reshape(self.scenario.n_uav)
         positions = np.asarray(positions_world, float).reshape(self.scenario.n_uav, 3)
         if not members[self.uav]:
             raise ValueError(f"UAV {self.uav} plans over a team it is not a member of: {members.tolist()}")
-        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members, pattern=self.pattern)
-        self.waypoints = plan.waypoints[self.uav, : int(plan.count[self.uav])]
-        self.wrap_to = int(plan.wrap_to[self.uav])
-        self.index = 0
-        self.origin = positions[self.uav].copy()
+        for lost in np.flatnonzero(self._members & ~members).tolist():
+            before = self.team
+            after = hand_over(before, lost, positions[lost], members, int(step), self.scenario.uav.speed)
+            if after is None:
+                self._replan(members, positions, int(step))
+                break
+            self._fly(after)
+            grown = after.cycle_end[self.uav] - before.cycle_end[self.uav]
+            if grown and self.index >= before.cycle_end[self.uav]:  # past its first sweep: its share now
+                self._new_leg(before.cycle_end[self.uav], positions[self.uav])
+            if grown:
+                log.info("uav %d: takes over part of lost uav %d's lanes (%d waypoints after its first sweep)",
+                         self.uav, lost, grown)
+        self._members = members.copy()
+
+    def _fly(self, team: TeamPlan) -> None:
+        """Fly this UAV's row of ``team`` (its progress, the index, is the caller's)."""
+        self.team = team
+        self.waypoints, self.wrap_to = team.waypoints[self.uav], team.wrap_to[self.uav]
+
+    def _new_leg(self, index: int, here: np.ndarray) -> None:
+        """Fly on from ``here`` (3,) world units toward waypoint ``index``, a fresh leg."""
+        self.index, self.origin = index, np.asarray(here, float).copy()
         self._best_remaining, self._stalled = np.inf, 0
         self.steering.clear(np.ones((1, 1), bool))
+
+    def _replan(self, members: np.ndarray, positions: np.ndarray, step: int) -> None:
+        """The strips split again among ``members``, flown from ``positions`` (U, 3) from ``step``."""
+        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members, pattern=self.pattern)
+        self._fly(team_plan(plan, positions, step))
+        self._new_leg(0, positions[self.uav])
         log.info("uav %d: lanes planned again over %d UAVs %s: strip x %.1f..%.1f", self.uav, int(members.sum()),
                  np.flatnonzero(members).tolist(), float(self.waypoints[:, 0].min()),
                  float(self.waypoints[:, 0].max()))

@@ -1,6 +1,7 @@
 """The lawnmower in dynamic worlds: it sweeps again when its sweep ends, and plans its lanes
-again over the surviving UAVs when the team loses one (a failed flag faked through
-``state.uav_failed``, the field the attrition world provides)."""
+again over the surviving UAVs when the team loses a UAV that had finished its first sweep (a
+failed flag faked through ``state.uav_failed``, the field the attrition world provides; a UAV lost
+mid-sweep hands its lanes over instead: ``test_lane_handover.py``)."""
 
 from __future__ import annotations
 
@@ -63,7 +64,7 @@ def test_lost_uavs_reads_the_failed_flag_and_crashes() -> None:
     assert lost[1, 0] and lost[2, 3] and lost.sum() == 2
 
 
-def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails() -> None:
+def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails_after_its_sweep() -> None:
     scenario = _open_world()
     env = SearchEnv(scenario, n_envs=2, seed=0, autoreset=False)
     obs = env.reset()
@@ -74,6 +75,8 @@ def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails() -> None:
     team_plan = controller.waypoints.copy()
     failed = np.zeros((2, env.n_uav), bool)
     failed[0, 1] = True  # world 0 loses UAV 1; world 1 keeps its team
+    end_of_sweep = controller.plan.waypoints[1, int(controller.plan.cycle_end[1]) - 1]
+    env.state.uav_pos[0, 1] = end_of_sweep  # where UAV 1 fails: its first sweep done
     setattr(env.state, UAV_FAILED_FIELD, failed)
     controller.act(env, obs)
     K = team_plan.shape[2]  # no loss, no new plan (the padding may have grown for world 0)

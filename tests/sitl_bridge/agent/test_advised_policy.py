@@ -59,15 +59,15 @@ def test_a_team_advisor_gets_the_team_picture_before_each_decision(tmp_path) -> 
     _fly_both(DecisionMaker(SCENARIO, policy, OWN), DecisionMaker(SCENARIO, alone, OWN), 10)
 
 
-def test_a_loss_replans_the_advisors_lanes(tmp_path) -> None:
+def test_a_loss_changes_the_advisors_lanes(tmp_path) -> None:
     policy = load_agent_policy(str(save_copying_policy(tmp_path / "copy.npz", SCENARIO)), SCENARIO, OWN)
     alone = LaneSweepPolicy(SCENARIO, OWN)
     members = np.ones(SCENARIO.n_uav, bool)
     members[0] = False
     positions = np.asarray(SCENARIO.uav.starts, float)
     before = policy.advisor.waypoints.copy()
-    policy.plan_over(members, positions)
-    alone.plan_over(members, positions)
+    policy.plan_over(members, positions, 0)
+    alone.plan_over(members, positions, 0)
     np.testing.assert_array_equal(policy.advisor.waypoints, alone.waypoints)
     assert policy.advisor.waypoints.shape != before.shape or not np.array_equal(policy.advisor.waypoints, before)
 

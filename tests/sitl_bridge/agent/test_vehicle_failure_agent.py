@@ -45,7 +45,7 @@ def test_a_peer_is_lost_for_good_by_its_failsafe_status_or_its_liveliness_going(
         TeamLosses(3, own_uav=3)
 
 
-def test_the_deployed_lawnmower_plans_again_over_the_survivors_exactly_as_the_baseline() -> None:
+def test_the_deployed_lawnmower_hands_the_lost_lanes_over_exactly_as_the_baseline() -> None:
     scenario = load_scenario(SMALL)
     env = SearchEnv(scenario, n_envs=1, seed=0, autoreset=False, backend="numpy")
     obs = env.reset()
@@ -54,20 +54,22 @@ def test_the_deployed_lawnmower_plans_again_over_the_survivors_exactly_as_the_ba
     for _ in range(int(env.state.uav_failure_step[0, failing]) + 1):
         obs, *_ = env.step(baseline.act(env, obs))
     assert env.state.uav_failed[0, failing]
-    positions = env.state.uav_pos[0].copy()  # where the baseline plans from, on its next act
+    positions, step = env.state.uav_pos[0].copy(), int(env.state.step[0])  # what the baseline plans from
     baseline.act(env, obs)
     members = ~env.state.uav_failed[0]
+    helped = 0
     for uav in np.flatnonzero(members):
         agent = LaneSweepPolicy(scenario, int(uav))
         assert isinstance(agent, TeamAwarePolicy)
         before = agent.waypoints.copy()
-        agent.plan_over(members, positions)
+        agent.plan_over(members, positions, step)
         count = int(baseline.count[0, uav])
         assert np.array_equal(agent.waypoints, baseline.waypoints[0, uav, :count])
         assert agent.wrap_to == int(baseline.wrap_to[0, uav]) and agent.index == 0
-        assert not np.array_equal(before, agent.waypoints)  # a new, wider strip
+        helped += len(agent.waypoints) > len(before)  # its first sweep, then a share of the lost lanes
+    assert helped >= 1
     with pytest.raises(ValueError, match="not a member"):
-        LaneSweepPolicy(scenario, failing).plan_over(members, positions)
+        LaneSweepPolicy(scenario, failing).plan_over(members, positions, step)
 
 
 @pytest.mark.network

@@ -1,0 +1,228 @@
+"""Handing a lost UAV's unswept lanes to the survivors next to it (``attrition`` worlds).
+
+When a team loses a UAV mid-sweep, what is left unsearched is the rest of that UAV's first
+sweep: its strip from where it stopped to the end. Planning every lane again over the survivors
+(what the lawnmower did before) throws the survivors' progress away: each one starts a new,
+wider strip from scratch and sweeps again ground already swept, and on ``attrition`` (2 of 8
+UAVs lost at 20-60 % of T) most of those new sweeps cannot end inside T. Here the survivors
+keep their own plans, and the lost UAV's remainder is split in two at the point that
+balances the work, and each half is appended to the first sweep of one of the two survivors
+whose strips are next to the lost one (one from each side where there are both): after its
+own strip a helper flies over, sweeps its half, and then goes on with its own plan's loop.
+
+Why a static rule and not an optimiser. Deployed, every survivor computes the handover on its
+own from what it heard (:class:`sitl_bridge.agent.sweep_policy.LaneSweepPolicy`), and two
+survivors that disagree on it leave a gap or fly the same half. So the choices depend only on
+what all survivors know alike: the team plan (from the scenario), the strips' order, the step of
+the loss, and the lost UAV's last known position; the survivors' own progress enters as the
+plan's schedule (``step`` steps at ``speed`` along each plan), not as positions heard over a
+lossy radio. Where a small difference remains (a loss heard a step apart), it moves the split
+point by a step's flight, well inside the radar's reach.
+
+What each piece means, in world units (x east, y north, z up):
+
+- a UAV's *first sweep* is its plan's waypoints ``[0, cycle_end)``, flown from the plan's
+  origin (:attr:`policy.baselines.sweep_plan.SweepPlan.cycle_end`); what follows is the loop;
+- the lost UAV's *remainder* starts at the point of its first sweep nearest (3-D) to where it
+  was last known (a failed UAV stops where it failed; deployed, its last team message), and
+  runs to the end of its first sweep;
+- each helper's *load* is the length of its first sweep left at ``step`` on the schedule, plus
+  the flight to its half and the half itself; the split minimises the larger of the two loads
+  (searched on a grid of the remainder's length, ties to the earlier point).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from policy.baselines.sweep_plan import SweepPlan, with_transits
+
+#: Candidate split points of a lost UAV's remainder: this many equal parts of its length.
+SPLIT_GRID = 64
+#: The most survivors a lost UAV's remainder is split between (the nearest strips in the row).
+MAX_HELPERS = 4
+#: Halvings of the makespan interval when splitting (a few millionths of the remainder).
+BISECTIONS = 24
+
+
+@dataclass(frozen=True)
+class TeamPlan:
+    """Every UAV's plan, unpadded: ``waypoints[u]`` (K_u, 3) world units, ``cycle_end[u]`` the
+    number of them in its first sweep, ``wrap_to[u]`` the index its loop continues from after
+    the last one, ``origin[u]`` (3,) where it started flying the plan, ``start_step`` the env
+    step it started at (every UAV of a team plan starts together), ``rank[u]`` its strip's
+    place in the row, west to east (the order of its first sweep's mean x when the plan was
+    made; kept through handovers, which move a helper's mean toward the lost strip)."""
+
+    waypoints: tuple[np.ndarray, ...]
+    cycle_end: tuple[int, ...]
+    wrap_to: tuple[int, ...]
+    origin: np.ndarray
+    start_step: int
+    rank: np.ndarray
+
+
+def team_plan(plan: SweepPlan, origin: np.ndarray, start_step: int) -> TeamPlan:
+    """The :class:`TeamPlan` of a padded :class:`~policy.baselines.sweep_plan.SweepPlan` flown
+    from ``origin`` (U, 3) world units since env step ``start_step``."""
+    count = [int(c) for c in plan.count]
+    waypoints = tuple(plan.waypoints[u, :c].copy() for u, c in enumerate(count))
+    origin = np.asarray(origin, float).copy()
+    mean_x = np.array([w[:c, 0].mean() if c else o[0]
+                       for w, c, o in zip(waypoints, plan.cycle_end, origin, strict=True)])
+    rank = np.argsort(np.argsort(mean_x, kind="stable"), kind="stable")
+    return TeamPlan(waypoints, tuple(int(c) for c in plan.cycle_end), tuple(int(w) for w in plan.wrap_to),
+                    origin, int(start_step), rank)
+
+
+def leg_lengths(origin: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """(K,) world units: the length of each leg of the path origin -> waypoints[0] -> ..."""
+    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
+    return np.linalg.norm(np.diff(points, axis=0), axis=1)
+
+
+def nearest_arc(origin: np.ndarray, waypoints: np.ndarray, pos: np.ndarray) -> float:
+    """Arc length (world units, from ``origin``) of the point of the path nearest to ``pos``
+    (3,); the first such point where several are as near."""
+    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
+    a, b = points[:-1], points[1:]
+    seg = b - a
+    length2 = np.einsum("ij,ij->i", seg, seg)
+    f = np.clip(np.einsum("ij,ij->i", np.asarray(pos, float) - a, seg) / np.maximum(length2, 1e-18), 0.0, 1.0)
+    dist = np.linalg.norm(a + f[:, None] * seg - pos, axis=1)
+    i = int(np.argmin(dist + 1e-9 * np.arange(len(dist))))
+    return float(leg_lengths(origin, waypoints)[:i].sum() + f[i] * np.sqrt(length2[i]))
+
+
+def sub_path(origin: np.ndarray, waypoints: np.ndarray, s0: float, s1: float) -> np.ndarray:
+    """(M, 3) the points of the path between arc lengths ``s0 <= s1`` (world units from
+    ``origin``): the point at s0, the waypoints strictly between, the point at s1."""
+    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
+    cum = np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
+    s0, s1 = float(np.clip(s0, 0.0, cum[-1])), float(np.clip(s1, 0.0, cum[-1]))
+
+    def at(s: float) -> np.ndarray:
+        i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(cum) - 2)
+        seg = cum[i + 1] - cum[i]
+        return points[i] + (0.0 if seg <= 0 else (s - cum[i]) / seg) * (points[i + 1] - points[i])
+
+    inner = points[(cum > s0 + 1e-9) & (cum < s1 - 1e-9)]
+    return np.vstack([at(s0)[None], inner, at(s1)[None]])
+
+
+def path_length(points: np.ndarray) -> float:
+    """World units along the polyline ``points`` (M, 3)."""
+    return float(np.linalg.norm(np.diff(np.asarray(points, float), axis=0), axis=1).sum()) if len(points) > 1 else 0.0
+
+
+def transit_length(a: np.ndarray, b: np.ndarray) -> float:
+    """World units of the axis-aligned transit a -> b (z, then x, then y: the sweep's legs)."""
+    return float(np.abs(np.asarray(b, float) - np.asarray(a, float)).sum())
+
+
+def helpers_of(plan: TeamPlan, lost: int, members: np.ndarray, most: int = MAX_HELPERS) -> list[int]:
+    """The survivors that take over ``lost``'s remainder: the ``most`` members whose strips are
+    nearest to its strip in the row (by :attr:`TeamPlan.rank`; ties: the western one)."""
+    rank = plan.rank
+    alive = [u for u in range(len(rank)) if members[u] and u != lost]
+    return sorted(alive, key=lambda u: (abs(int(rank[u]) - int(rank[lost])), int(rank[u])))[:most]
+
+
+def first_sweep_left(plan: TeamPlan, uav: int, step: int, speed: float) -> float:
+    """World units of ``uav``'s first sweep still to fly at env ``step`` on the plan's schedule
+    (``speed`` world units a step from ``start_step``)."""
+    total = float(leg_lengths(plan.origin[uav], plan.waypoints[uav][: plan.cycle_end[uav]]).sum())
+    return max(total - max(step - plan.start_step, 0) * speed, 0.0)
+
+
+def _fill(cum: np.ndarray, reach: np.ndarray, loads: np.ndarray, order: tuple[int, ...], makespan: float
+          ) -> list[tuple[int, int, int]] | None:
+    """Greedy pieces of the gridded remainder under ``makespan``: along the remainder, each
+    helper of ``order`` in turn takes the longest piece [a, b] (grid indices) it can finish by
+    then (its load, the transit to the nearer end of the piece, the piece). Returns (helper, a,
+    b) per helper that got a non-empty piece, or None when the remainder does not fit."""
+    pieces, a, last = [], 0, len(cum) - 1
+    for k in order:
+        if a >= last:
+            break
+        ends = np.arange(a + 1, last + 1)
+        cost = loads[k] + np.minimum(reach[k, a], reach[k, ends]) + (cum[ends] - cum[a])
+        fits = ends[cost <= makespan]
+        if fits.size:
+            b = int(fits.max())
+            pieces.append((k, a, b))
+            a = b
+    return pieces if a >= last else None
+
+
+def _split(remainder: np.ndarray, ends: list[np.ndarray], loads: list[float]) -> list[np.ndarray | None]:
+    """Each helper's piece of the remainder (M, 3), flown from the end nearer that helper's first
+    sweep's end (``ends``), or None: the split, on a grid of :data:`SPLIT_GRID` points, and the
+    helpers' order along the remainder that give the least makespan (module docstring)."""
+    total = path_length(remainder)
+    grid = np.linspace(0.0, total, SPLIT_GRID + 1)
+    origin, rest = remainder[0], remainder[1:]
+    points = np.array([sub_path(origin, rest, g, g)[0] for g in grid])
+    reach = np.array([[transit_length(end, p) for p in points] for end in ends])  # (H, G)
+    load = np.asarray(loads, float)
+    best: tuple[float, list[tuple[int, int, int]]] | None = None
+    for order in itertools.permutations(range(len(ends))):
+        lo, hi = float(load.max()), float(load.max() + reach.max() + total)
+        pieces = _fill(grid, reach, load, order, hi)
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            trial = _fill(grid, reach, load, order, mid)
+            if trial is None:
+                lo = mid
+            else:
+                hi, pieces = mid, trial
+        if pieces is not None and (best is None or hi < best[0] - 1e-9):
+            best = (hi, pieces)
+    assert best is not None  # the upper bound always fits: one helper takes everything
+    out: list[np.ndarray | None] = [None] * len(ends)
+    for k, a, b in best[1]:
+        piece = sub_path(origin, rest, grid[a], grid[b])
+        out[k] = piece if reach[k, a] <= reach[k, b] else piece[::-1]
+    return out
+
+
+def hand_over(plan: TeamPlan, lost: int, last_pos: np.ndarray, members: np.ndarray, step: int,
+              speed: float) -> TeamPlan | None:
+    """The team plan after ``lost`` is gone at env ``step``, last known at ``last_pos`` (3,):
+    its remainder split between its helpers (:func:`helpers_of`) and inserted into each
+    helper's plan after its first sweep, with the sweep's axis-aligned transits
+    (:func:`policy.baselines.sweep_plan.with_transits`); ``members`` (U,) bool are the UAVs
+    still searching. The lost UAV's plan becomes its last known position (it stays); nothing
+    changes for the others. None when there is nothing to hand over (its first sweep was done)
+    or no member to hand it to."""
+    members = np.asarray(members, bool)
+    waypoints, cycle_end, wrap_to = list(plan.waypoints), list(plan.cycle_end), list(plan.wrap_to)
+    own, end = np.asarray(plan.waypoints[lost], float), plan.cycle_end[lost]
+    first = own[:end]
+    helpers = helpers_of(plan, lost, members)
+    s_lost = nearest_arc(plan.origin[lost], first, last_pos) if end else 0.0
+    total = float(leg_lengths(plan.origin[lost], first).sum()) if end else 0.0
+    if not helpers or total - s_lost <= 1e-6:
+        return None
+    waypoints[lost], cycle_end[lost], wrap_to[lost] = np.asarray(last_pos, float)[None].copy(), 1, 0
+    remainder = sub_path(plan.origin[lost], first, s_lost, total)
+    ends = [np.asarray(plan.waypoints[h][plan.cycle_end[h] - 1], float) for h in helpers]
+    loads = [first_sweep_left(plan, h, step, speed) for h in helpers]
+    for h, piece, end_point in zip(helpers, _split(remainder, ends, loads), ends, strict=True):
+        if piece is None:
+            continue
+        w, c = np.asarray(plan.waypoints[h], float), plan.cycle_end[h]
+        detour = with_transits(end_point, list(piece))
+        back = with_transits(piece[-1], [w[c]])[:-1] if c < len(w) else []  # w[c] itself follows
+        inserted = detour + back
+        waypoints[h] = np.vstack([w[:c], np.asarray(inserted), w[c:]])
+        cycle_end[h] = c + len(detour)
+        if plan.wrap_to[h] >= c:
+            wrap_to[h] = plan.wrap_to[h] + len(inserted)
+    origin = plan.origin.copy()
+    origin[lost] = np.asarray(last_pos, float)
+    return TeamPlan(tuple(waypoints), tuple(cycle_end), tuple(wrap_to), origin, plan.start_step, plan.rank)
+

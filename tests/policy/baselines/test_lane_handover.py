@@ -1,0 +1,209 @@
+"""Handing a lost UAV's unswept lanes to its neighbours (:mod:`policy.baselines.lane_handover`):
+the pieces are exactly the lost UAV's remainder, split between the nearest strips so that the
+busier helper finishes no later than with any other split; nothing changes for the other UAVs;
+a UAV lost after its first sweep hands nothing over; the batched lawnmower covers the lost strip
+with its helpers' first sweeps; and the deployed agent computes the same plans."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from policy.baselines.lane_handover import (
+    first_sweep_left,
+    hand_over,
+    helpers_of,
+    leg_lengths,
+    nearest_arc,
+    path_length,
+    sub_path,
+    team_plan,
+    transit_length,
+)
+from policy.baselines.lawnmower import Lawnmower
+from policy.baselines.sweep_plan import effective_radius, plan_sweep, search_region
+from sim.actions import action_set_for
+from sim.env import SearchEnv
+from sim.scenario import load_scenario
+from sitl_bridge.agent.sweep_policy import LaneSweepPolicy
+from tests.conftest import scenario_with
+
+
+def _team(name: str = "attrition"):
+    scenario = load_scenario(name)
+    plan = plan_sweep(scenario, action_set_for(scenario.uav.action_set))
+    return scenario, team_plan(plan, np.asarray(scenario.uav.starts, float), 0)
+
+
+def _first_sweep(team, u: int) -> np.ndarray:
+    return np.vstack([team.origin[u][None], team.waypoints[u][: team.cycle_end[u]]])
+
+
+def _distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
+    best = np.full(len(points), np.inf)
+    for a, b in itertools.pairwise(path):
+        ab = b - a
+        t = np.clip((points - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
+    return best
+
+
+def test_path_helpers_measure_and_cut_polylines() -> None:
+    origin, waypoints = np.zeros(3), np.array([[0.0, 4.0, 0.0], [3.0, 4.0, 0.0]])
+    assert leg_lengths(origin, waypoints).tolist() == [4.0, 3.0]
+    assert nearest_arc(origin, waypoints, np.array([1.0, 4.5, 0.0])) == pytest.approx(5.0)
+    piece = sub_path(origin, waypoints, 2.0, 6.0)
+    assert np.allclose(piece, [[0, 2, 0], [0, 4, 0], [2, 4, 0]]) and path_length(piece) == pytest.approx(4.0)
+    assert transit_length(np.zeros(3), np.array([1.0, -2.0, 3.0])) == 6.0
+
+
+def test_helpers_are_the_nearest_strips_in_the_row() -> None:
+    _, team = _team()  # 8 strips west to east, UAV u in strip u
+    members = np.ones(8, bool)
+    members[3] = False
+    assert helpers_of(team, 3, members) == [2, 4, 1, 5]
+    assert helpers_of(team, 3, members, most=2) == [2, 4]
+    members[[0, 1]] = False  # the western edge: the nearest members, from the east
+    assert helpers_of(team, 0, members) == [2, 4, 5, 6]
+    alone = np.zeros(8, bool)
+    assert helpers_of(team, 3, alone) == []
+
+
+@pytest.mark.parametrize("lost, step", [(3, 100), (0, 150), (6, 280)])
+def test_the_pieces_are_the_lost_uavs_remainder_and_only_helpers_change(lost: int, step: int) -> None:
+    scenario, team = _team()
+    speed = scenario.uav.speed
+    first = _first_sweep(team, lost)
+    where = sub_path(first[0], first[1:], step * speed, step * speed)[0]  # on schedule at the loss
+    members = np.ones(8, bool)
+    members[lost] = False
+    after = hand_over(team, lost, where, members, step, speed)
+    assert after is not None
+    helpers = helpers_of(team, lost, members)
+    remainder = sub_path(first[0], first[1:], step * speed, path_length(first))
+    samples = np.array([sub_path(remainder[0], remainder[1:], d, d)[0]
+                        for d in np.linspace(0.0, path_length(remainder), 400)])
+    on_some_share = np.zeros(len(samples), bool)
+    for u in range(8):
+        if u == lost:
+            assert np.allclose(after.waypoints[u], where[None]) and after.cycle_end[u] == 1
+        elif u in helpers and after.cycle_end[u] != team.cycle_end[u]:
+            c = team.cycle_end[u]
+            assert np.array_equal(after.waypoints[u][:c], team.waypoints[u][:c])  # its own sweep first
+            assert np.array_equal(after.waypoints[u][-(len(team.waypoints[u]) - c):], team.waypoints[u][c:])
+            assert after.wrap_to[u] == team.wrap_to[u]  # its loop: unchanged (it wraps inside its own sweep)
+            share = after.waypoints[u][c - 1:after.cycle_end[u]]
+            on_some_share |= _distance_to_path(samples, share) < 1e-6
+            # a transit there and a piece: no longer than the remainder and a flight across the space
+            assert path_length(share) <= path_length(remainder) + float(np.sum(scenario.space.size))
+        else:
+            assert np.array_equal(after.waypoints[u], team.waypoints[u])
+            assert after.cycle_end[u] == team.cycle_end[u]
+    assert on_some_share.all()  # every point of the remainder is flown by a helper
+
+
+def test_the_split_finishes_no_later_than_any_split_between_the_two_neighbours() -> None:
+    scenario, team = _team()
+    speed, lost, step = scenario.uav.speed, 3, 120
+    first = _first_sweep(team, lost)
+    where = sub_path(first[0], first[1:], step * speed, step * speed)[0]
+    members = np.ones(8, bool)
+    members[lost] = False
+    after = hand_over(team, lost, where, members, step, speed)
+    helpers = helpers_of(team, lost, members)
+
+    def finish(u: int) -> float:
+        return first_sweep_left(team, u, step, speed) + path_length(after.waypoints[u][team.cycle_end[u] - 1:
+                                                                                      after.cycle_end[u]])
+    makespan = max(finish(u) for u in helpers)
+    remainder = sub_path(first[0], first[1:], step * speed, path_length(first))
+    ends = {u: team.waypoints[u][team.cycle_end[u] - 1] for u in (2, 4)}
+    loads = {u: first_sweep_left(team, u, step, speed) for u in (2, 4)}
+
+    def cost(u: int, piece: np.ndarray) -> float:  # load, transit to the nearer end, the piece
+        return loads[u] + min(transit_length(ends[u], piece[0]), transit_length(ends[u], piece[-1])) + \
+            path_length(piece)
+    total = path_length(remainder)
+    alternatives = [cost(2, remainder), cost(4, remainder)]  # one neighbour does it all
+    for cut in np.linspace(0.0, total, 97):
+        head, tail = sub_path(remainder[0], remainder[1:], 0, cut), sub_path(remainder[0], remainder[1:], cut, total)
+        alternatives += [max(cost(2, head), cost(4, tail)), max(cost(4, head), cost(2, tail))]
+    assert makespan <= min(alternatives) + 0.02 * total  # the grid's resolution
+    assert makespan < min(cost(2, remainder), cost(4, remainder)) - 0.25 * total  # sharing pays
+
+
+def test_a_uav_lost_after_its_first_sweep_hands_nothing_over() -> None:
+    scenario, team = _team()
+    end = team.waypoints[2][team.cycle_end[2] - 1]
+    members = np.ones(8, bool)
+    members[2] = False
+    assert hand_over(team, 2, end, members, 400, scenario.uav.speed) is None
+    assert hand_over(team, 2, team.origin[2], np.zeros(8, bool), 10, scenario.uav.speed) is None  # no one left
+
+
+def _fail_at(env: SearchEnv, world: int, uav: int, step: int) -> None:
+    """Replace the drawn failures: only ``uav`` of ``world`` fails, at ``step``."""
+    env.state.uav_failure_step[:] = -1
+    env.state.uav_failure_step[world, uav] = step
+
+
+def test_the_lawnmower_covers_a_lost_strip_with_its_helpers_first_sweeps() -> None:
+    scenario = scenario_with("attrition", random_layout={"n_obstacles": 0, "n_moving_obstacles": 0})
+    env = SearchEnv(scenario, n_envs=2, seed=3, autoreset=False)
+    obs = env.reset()
+    _fail_at(env, 0, 5, 90)
+    controller = Lawnmower()
+    controller.reset(env)
+    flown = []
+    for _ in range(scenario.episode.max_steps):
+        obs, *_ = env.step(controller.act(env, obs))
+        flown.append(env.state.uav_pos[0, [u for u in range(8) if u != 5]].copy())
+    assert env.state.uav_failed[0, 5] and not env.state.uav_failed[1].any()
+    assert np.array_equal(controller.count[1], controller.plan.count)  # no loss, no change
+    flown = np.concatenate(flown)
+    lo, hi = search_region(scenario)
+    strip = np.random.default_rng(0).uniform([20.0, lo[1], lo[2]], [25.0, hi[1], hi[2]], size=(2000, 3))
+    r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed, scenario.sensing.target_detection_prob)
+    reach = np.min(np.linalg.norm(strip[:, None, :] - flown[None, ::2, :], axis=-1), axis=1)
+    ahead = strip[:, 1] > env.state.uav_pos[0, 5, 1] + scenario.uav.radar_range  # not seen by UAV 5 itself
+    assert ahead.sum() > 100 and reach[ahead].max() <= r_eff + 0.25  # the helpers swept it
+
+
+def test_the_deployed_lawnmower_hands_over_exactly_as_the_baseline() -> None:
+    scenario = load_scenario("attrition")
+    env = SearchEnv(scenario, n_envs=1, seed=0, autoreset=False, backend="numpy")
+    obs = env.reset()
+    _fail_at(env, 0, 4, 60)
+    baseline = Lawnmower()
+    for _ in range(61):
+        obs, *_ = env.step(baseline.act(env, obs))
+    assert env.state.uav_failed[0, 4]
+    positions, step = env.state.uav_pos[0].copy(), int(env.state.step[0])
+    baseline.act(env, obs)  # hears of the loss and hands over
+    members = ~env.state.uav_failed[0]
+    changed = 0
+    for uav in np.flatnonzero(members).tolist():
+        agent = LaneSweepPolicy(scenario, uav)
+        before = agent.waypoints.copy()
+        agent.plan_over(members, positions, step)
+        count = int(baseline.count[0, uav])
+        assert np.array_equal(agent.waypoints, baseline.waypoints[0, uav, :count])
+        assert agent.wrap_to == int(baseline.wrap_to[0, uav]) and agent.index == 0  # flies on from where it was
+        changed += not np.array_equal(before, agent.waypoints)
+    assert changed >= 2  # the lost strip's neighbours on both sides took a share
+    with pytest.raises(ValueError, match="not a member"):
+        LaneSweepPolicy(scenario, 4).plan_over(members, positions, step)
+
+
+def test_the_deployed_lawnmower_plans_again_when_the_lost_uav_had_swept_its_strip() -> None:
+    scenario, team = _team()
+    members = np.ones(8, bool)
+    members[2] = False
+    positions = np.asarray(scenario.uav.starts, float).copy()
+    positions[2] = team.waypoints[2][team.cycle_end[2] - 1]  # at the end of its first sweep
+    agent = LaneSweepPolicy(scenario, 1)
+    agent.plan_over(members, positions, 400)
+    again = plan_sweep(scenario, action_set_for(scenario.uav.action_set), starts=positions, members=members)
+    assert np.array_equal(agent.waypoints, again.waypoints[1, : int(again.count[1])])  # a wider strip, from here
