@@ -39,7 +39,7 @@ from sim.peer_pool import with_peer_pool
 
 #: The baselines a policy may be advised by: deterministic, and flown by the deployed agent too
 #: (:data:`sitl_bridge.agent.config.AGENT_BASELINES`).
-ADVISORS = ("lawnmower", "greedy-frontier", "bayes-search", "herding-sweep", "drift-sweep")
+ADVISORS = ("lawnmower", "greedy-frontier", "bayes-search", "herding-sweep", "drift-sweep", "pooled-sweep")
 #: The name of the advice part of an advised observation layout.
 ADVICE_PART = "advice"
 

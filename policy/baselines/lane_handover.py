@@ -34,6 +34,7 @@ What each piece means, in world units (x east, y north, z up):
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,16 +200,15 @@ def hand_over(plan: TeamPlan, lost: int, last_pos: np.ndarray, members: np.ndarr
     changes for the others. None when there is nothing to hand over (its first sweep was done)
     or no member to hand it to."""
     members = np.asarray(members, bool)
-    waypoints, cycle_end, wrap_to = list(plan.waypoints), list(plan.cycle_end), list(plan.wrap_to)
-    own, end = np.asarray(plan.waypoints[lost], float), plan.cycle_end[lost]
-    first = own[:end]
+    first, lost_origin = np.asarray(plan.waypoints[lost][: plan.cycle_end[lost]], float), plan.origin[lost]
     helpers = helpers_of(plan, lost, members)
-    s_lost = nearest_arc(plan.origin[lost], first, last_pos) if end else 0.0
-    total = float(leg_lengths(plan.origin[lost], first).sum()) if end else 0.0
+    s_lost = nearest_arc(lost_origin, first, last_pos) if len(first) else 0.0
+    total = float(leg_lengths(lost_origin, first).sum()) if len(first) else 0.0
     if not helpers or total - s_lost <= 1e-6:
         return None
-    waypoints[lost], cycle_end[lost], wrap_to[lost] = np.asarray(last_pos, float)[None].copy(), 1, 0
-    remainder = sub_path(plan.origin[lost], first, s_lost, total)
+    plan = without(plan, lost, last_pos)
+    waypoints, cycle_end, wrap_to = list(plan.waypoints), list(plan.cycle_end), list(plan.wrap_to)
+    remainder = sub_path(lost_origin, first, s_lost, total)
     ends = [np.asarray(plan.waypoints[h][plan.cycle_end[h] - 1], float) for h in helpers]
     loads = [first_sweep_left(plan, h, step, speed) for h in helpers]
     for h, piece, end_point in zip(helpers, _split(remainder, ends, loads), ends, strict=True):
@@ -222,7 +222,45 @@ def hand_over(plan: TeamPlan, lost: int, last_pos: np.ndarray, members: np.ndarr
         cycle_end[h] = c + len(detour)
         if plan.wrap_to[h] >= c:
             wrap_to[h] = plan.wrap_to[h] + len(inserted)
+    return TeamPlan(tuple(waypoints), tuple(cycle_end), tuple(wrap_to), plan.origin, plan.start_step, plan.rank)
+
+
+#: ``(starts (U, 3), members (U,) bool) -> SweepPlan``: the team's sweep over ``members`` from
+#: ``starts`` (:func:`policy.baselines.sweep_plan.plan_sweep` with the controller's settings).
+PlanFn = Callable[[np.ndarray, np.ndarray], SweepPlan]
+
+
+def without(plan: TeamPlan, lost: int, last_pos: np.ndarray) -> TeamPlan:
+    """``plan`` with ``lost``'s row replaced by its last known position (it stays there)."""
+    waypoints, cycle_end, wrap_to = list(plan.waypoints), list(plan.cycle_end), list(plan.wrap_to)
+    waypoints[lost], cycle_end[lost], wrap_to[lost] = np.asarray(last_pos, float)[None].copy(), 1, 0
     origin = plan.origin.copy()
     origin[lost] = np.asarray(last_pos, float)
     return TeamPlan(tuple(waypoints), tuple(cycle_end), tuple(wrap_to), origin, plan.start_step, plan.rank)
 
+
+def with_loops_over(plan: TeamPlan, members: np.ndarray, sweep: PlanFn) -> TeamPlan:
+    """``plan`` with every member's loop (what follows its first sweep) replaced by its row of
+    the team's sweep over ``members`` from where their first sweeps end, so that the loops cover
+    the whole space again without the lost UAVs. The first sweeps stay as they are."""
+    members = np.asarray(members, bool)
+    ends = np.array([w[c - 1] if c else o for w, c, o in zip(plan.waypoints, plan.cycle_end, plan.origin,
+                                                               strict=True)], float)
+    loops = sweep(ends, members)
+    waypoints, wrap_to = list(plan.waypoints), list(plan.wrap_to)
+    for u in np.flatnonzero(members).tolist():
+        c, n = plan.cycle_end[u], int(loops.count[u])
+        waypoints[u] = np.vstack([plan.waypoints[u][:c], loops.waypoints[u, :n]])
+        wrap_to[u] = c + int(loops.wrap_to[u])
+    return TeamPlan(tuple(waypoints), plan.cycle_end, tuple(wrap_to), plan.origin, plan.start_step, plan.rank)
+
+
+def after_loss(plan: TeamPlan, lost: int, last_pos: np.ndarray, members: np.ndarray, step: int, speed: float,
+               sweep: PlanFn) -> TeamPlan:
+    """The team plan once ``lost`` is gone at env ``step``, last known at ``last_pos`` (3,) world
+    units, ``members`` (U,) bool the UAVs still searching: the rest of its first sweep handed
+    over (:func:`hand_over`; nothing when it had flown it all), then the members' loops planned
+    again over the members (:func:`with_loops_over`). A member already flying its loop goes on
+    from where it is to its new loop, or to its share of the lost lanes first."""
+    handed = hand_over(plan, lost, last_pos, members, step, speed)
+    return with_loops_over(handed if handed is not None else without(plan, lost, last_pos), members, sweep)

@@ -14,13 +14,10 @@ Knowledge used: own position, peers' positions and obstacles within radar range 
 Dynamic worlds. The plan loops: at the end of its sweep a UAV flies it back in reverse, and so
 on, for as long as the episode lasts (targets that move into swept ground are met again). When
 the team loses a UAV (:func:`policy.baselines.base.lost_uavs`: crashed, or failed in an
-attrition world) mid-way through its first sweep, the rest of that sweep is handed to the two
-survivors whose strips are next to it, each flying its half after its own first sweep
-(:mod:`policy.baselines.lane_handover`); the other survivors fly on as planned. A UAV lost
-after its first sweep leaves nothing unswept: then the lanes of that world are planned again
-over the survivors, from where they are (:func:`policy.baselines.sweep_plan.plan_sweep` with
-``members``), so that the loop goes on over the whole space; in a world with moving targets the
-loops after a handover cover only the survivors' own strips.
+attrition world), the rest of its first sweep is handed to the survivors whose strips are next
+to it, each flying its share after its own first sweep, and the loops that follow the first
+sweeps are planned again over the survivors (:func:`policy.baselines.lane_handover.after_loss`):
+no survivor loses the progress it made, and the loops cover the whole space again.
 """
 
 from __future__ import annotations
@@ -30,7 +27,7 @@ import logging
 import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
-from policy.baselines.lane_handover import TeamPlan, hand_over, team_plan
+from policy.baselines.lane_handover import TeamPlan, after_loss, team_plan
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, check_pattern, pattern_flown, plan_sweep
 from sim.env import SearchEnv
@@ -58,6 +55,7 @@ class Lawnmower:
         if pattern_flown(self.pattern, env.action_set) != self.pattern and not self._said_fallback:
             self._said_fallback = True  # once per controller, not once per evaluation batch
             logger.warning(FALLBACK_WARNING, self.pattern, env.scenario.uav.action_set, env.scenario.name)
+        self.scenario, self.action_set = env.scenario, env.action_set
         self.plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob, pattern=self.pattern)
         self.steering = Steering(env)
         self.can_south = can_fly(env.action_set, (0.0, -1.0, 0.0))
@@ -106,36 +104,31 @@ class Lawnmower:
             self.count[e, u], self.wrap_to[e, u] = len(w), plan.wrap_to[u]
 
     def _replan_after_losses(self, env: SearchEnv) -> None:
-        """Hand each newly lost UAV's unswept lanes over (module docstring), or plan the lanes
-        again over the survivors where it had finished its first sweep."""
+        """Hand each newly lost UAV's unswept lanes over and plan the loops again over the
+        survivors (module docstring; :func:`policy.baselines.lane_handover.after_loss`)."""
         lost = lost_uavs(env)
         for e in np.flatnonzero((lost & ~self.lost).any(axis=1)).tolist():
-            step, speed = int(env.state.step[e]), env.scenario.uav.speed
+            step, speed, survivors = int(env.state.step[e]), env.scenario.uav.speed, ~lost[e]
             for u in np.flatnonzero(lost[e] & ~self.lost[e]).tolist():
                 before = self._team_plan(env, e)
-                after = hand_over(before, u, env.state.uav_pos[e, u], ~lost[e], step, speed)
-                if after is None:
-                    self._replan_over_survivors(env, e, ~lost[e])
-                    break
-                self._set_plan(e, after)
-                for h in np.flatnonzero(~lost[e]).tolist():  # a helper past its first sweep: its share now
-                    if self.index[e, h] >= before.cycle_end[h] and after.cycle_end[h] != before.cycle_end[h]:
-                        self.index[e, h], self.origin[e, h] = before.cycle_end[h], env.state.uav_pos[e, h]
-                        self.best_remaining[e, h], self.stalled[e, h], self.forward_only[e, h] = np.inf, 0, 0
-                        self.steering.clear((np.arange(env.n_envs) == e)[:, None] & (np.arange(env.n_uav) == h))
-                logger.debug("world %d lost UAV %d at step %d: its unswept lanes handed over", e, u, step)
+                self._set_plan(e, after_loss(before, u, env.state.uav_pos[e, u], survivors, step, speed,
+                                             self._sweep_from))
+                for h in np.flatnonzero(survivors & (self.index[e] >= np.asarray(before.cycle_end))).tolist():
+                    self._new_leg(env, e, h, before.cycle_end[h])  # past its first sweep: on to the new loop
+                logger.debug("world %d lost UAV %d at step %d: lanes handed over, loops planned again", e, u, step)
         self.lost = lost
 
-    def _replan_over_survivors(self, env: SearchEnv, e: int, survivors: np.ndarray) -> None:
-        """Plan world ``e``'s lanes again over ``survivors`` (U,) bool, from where they are."""
-        plan = plan_sweep(env.scenario, env.action_set, self.region_margin, self.miss_prob,
-                          starts=env.state.uav_pos[e], members=survivors, pattern=self.pattern)
-        self._set_plan(e, team_plan(plan, env.state.uav_pos[e], int(env.state.step[e])))
-        self.index[e] = 0
-        self.origin[e] = env.state.uav_pos[e]
-        self.steering.clear(np.arange(env.n_envs) == e)
-        self.best_remaining[e], self.stalled[e], self.forward_only[e] = np.inf, 0, 0
-        logger.debug("world %d: lanes planned again over %d survivors", e, int(survivors.sum()))
+    def _sweep_from(self, starts: np.ndarray, members: np.ndarray) -> SweepPlan:
+        """The team's sweep over ``members`` (U,) bool from ``starts`` (U, 3), this controller's layout."""
+        assert self.plan is not None
+        return plan_sweep(self.scenario, self.action_set, self.region_margin, self.miss_prob, starts=starts,
+                          members=members, pattern=self.pattern)
+
+    def _new_leg(self, env: SearchEnv, e: int, u: int, index: int) -> None:
+        """UAV ``u`` of world ``e`` flies on from where it is toward waypoint ``index``."""
+        self.index[e, u], self.origin[e, u] = index, env.state.uav_pos[e, u]
+        self.best_remaining[e, u], self.stalled[e, u], self.forward_only[e, u] = np.inf, 0, 0
+        self.steering.clear((np.arange(env.n_envs) == e)[:, None] & (np.arange(env.n_uav) == u))
 
     def _advance(self, arrived: np.ndarray) -> None:
         """Move the UAVs where ``arrived`` (E,U) on to their next waypoint, on a fresh leg."""

@@ -11,6 +11,7 @@ from policy.baselines.greedy_frontier import GreedyFrontier
 from policy.baselines.herding_sweep import HerdingSweep
 from policy.baselines.lawnmower import Lawnmower
 from policy.baselines.noisy_lawnmower import NoisyLawnmower
+from policy.baselines.pooled_sweep import PooledSweep
 from policy.baselines.random_baseline import RandomController
 from sim.scenario import Scenario
 
@@ -22,6 +23,7 @@ _FACTORIES: dict[str, Callable[[Scenario, int], Controller]] = {
     "noisy-lawnmower": lambda scenario, seed: NoisyLawnmower(seed),
     "herding-sweep": lambda scenario, seed: HerdingSweep(),
     "drift-sweep": lambda scenario, seed: DriftSweep(),
+    "pooled-sweep": lambda scenario, seed: PooledSweep(),
 }
 
 #: Names accepted by :func:`get_baseline`, in the order tables list them.

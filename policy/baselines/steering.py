@@ -15,7 +15,8 @@ walls (a move out of the space is reset by eq. 16). The env's own reflex then ne
 The detour (a small bug algorithm). When the desired move is unsafe the UAV remembers it as
 the blocked direction B, picks a side step D perpendicular to B that leads away from the
 blocking hazard (ties: toward the larger vertical room), and from then on flies B whenever B
-is safe, else D (a new D when D is blocked too). It resumes normal following once the desired
+is safe, else D (a new D when D is blocked too; a peer dead ahead is passed on the right, so two
+UAVs flying at each other step apart instead of the same way). It resumes normal following once the desired
 move is safe and does not undo D, or once the blocking hazard lies behind it along B, or after
 ``max_detour_steps``. Without this, a sweep that meets an obstacle head-on oscillates.
 """
@@ -198,6 +199,16 @@ class Steering:
         room = np.where(self.size[2] - pos[..., 2] >= pos[..., 2], 1.0, -1.0)
         fallback = np.zeros_like(pos)
         fallback[..., 2] = room
+        # A peer dead ahead: both would step the same way (toward the larger vertical room) and
+        # meet again, for ever. Each keeps to the right of its own blocked direction instead
+        # (B x up; for a vertical B, east when climbing, west when descending), which for two
+        # UAVs flying at each other are opposite sides.
+        peer_ahead = self.hazard >= centres.shape[2] - pos.shape[1]
+        right = np.cross(self.blocked, np.array([0.0, 0.0, 1.0]))
+        vertical = np.linalg.norm(right, axis=-1) < 1e-6
+        right[vertical] = 0.0
+        right[..., 0] = np.where(vertical, np.sign(self.blocked[..., 2] + 1e-12), right[..., 0])
+        fallback = np.where(peer_ahead[..., None], _unit(right), fallback)
         away = np.where(np.linalg.norm(away, axis=-1, keepdims=True) > 1e-3, _unit(away), fallback)
         along_b = np.einsum("euck,euk->euc", unit, self.blocked)
         moving = np.linalg.norm(unit, axis=-1) > 0.5
@@ -254,11 +265,22 @@ class Steering:
             safe, unit = clear > 0.0, _unit(cand)
         *_, blocked_idx = self._candidates(desired, fallback, st.uav_vel)
         safe_b, safe_d = _take(safe, blocked_idx), _take(safe, self.side)
-        renew = self.in_detour & ~safe_b & ~safe_d
+        # A detour round a peer: the peer moves too, so B being safe this step says little about
+        # the next. While the peer is still in the way (within its keep-out of the line along B)
+        # the UAV steps aside first, choosing its side afresh each step.
+        peer_detour = self.in_detour & (self.hazard >= centres.shape[2] - pos.shape[1])
+        hazard_pos = np.take_along_axis(centres, self.hazard[:, :, None, None], axis=2)[:, :, 0]
+        offset = pos - hazard_pos
+        lateral = offset - np.sum(offset * self.blocked, axis=-1, keepdims=True) * self.blocked
+        in_the_way = peer_detour & (np.linalg.norm(lateral, axis=-1) < np.take_along_axis(keep, self.hazard[..., None],
+                                                                                          axis=2)[..., 0])
+        renew = (self.in_detour & ~safe_b & ~safe_d) | peer_detour
         if renew.any():
             self.side = np.where(renew, self._side_step(pos, unit, safe, centres), self.side)
+            safe_d = _take(safe, self.side)
+        aside = in_the_way & safe_d & (np.abs(np.sum(_take(unit, self.side) * self.blocked, axis=-1)) < 0.5)
         plain = np.where(use_fallback, fallback_idx, preferred)
-        choice = np.where(self.in_detour, np.where(safe_b, blocked_idx, self.side), plain)
+        choice = np.where(self.in_detour, np.where(safe_b & ~aside, blocked_idx, self.side), plain)
         bad = ~_take(safe, choice)
         moving = np.linalg.norm(unit, axis=-1) > 0.5
         evade = np.argmax(np.where(moving, clear, clear - 1e-6), axis=2)

@@ -69,7 +69,7 @@ from sim.scenario import Scenario
 DEFAULT_REGION_MARGIN = 0.5
 MAX_LAYERS = 8
 #: Lane patterns of :func:`plan_sweep` (module docstring).
-SWEEP_PATTERNS = ("coverage", "herding", "drift")
+SWEEP_PATTERNS = ("coverage", "herding", "drift", "pooled")
 
 
 @dataclass(frozen=True)
@@ -210,6 +210,47 @@ def choose_whole_space_geometry(scenario: Scenario, action_set: ActionSet, n_str
                          north_only=False)
 
 
+def choose_pooled_geometry(scenario: Scenario, action_set: ActionSet, margin: float | None = None,
+                           miss_prob: float = 1e-3, n_members: int | None = None
+                           ) -> tuple[SweepGeometry, list[float]]:
+    """The ``pooled`` layout (module docstring): lanes over the whole width of the search region
+    (not strip by strip) and the layers, chosen for the fewest passes the busiest UAV flies
+    (``ceil(lanes * layers / n_members)``) and then the fewest passes in all. Returns the
+    geometry (``n_lanes`` the team's lanes in all, ``lane_half_width`` their half-spacing) and
+    the lanes' x, west to east, world units."""
+    lo, hi = search_region(scenario, margin)
+    n = scenario.n_uav if n_members is None else max(int(n_members), 1)
+    width, height = hi[0] - lo[0], hi[2] - lo[2]
+    r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed,
+                             scenario.sensing.target_detection_prob, miss_prob)
+    best: tuple[tuple[int, int], int, int] | None = None
+    for n_z in range(1, MAX_LAYERS + 1):
+        half_h = height / (2 * n_z)
+        if half_h >= r_eff:
+            continue
+        lanes = max(1, math.ceil(width / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9))
+        key = (math.ceil(lanes * n_z / n), lanes * n_z)
+        if best is None or key < best[0]:
+            best = (key, lanes, n_z)
+    if best is None:
+        raise ValueError(f"scenario '{scenario.name}': radar_range {scenario.uav.radar_range} is too short to "
+                         f"sweep a {height:g}-unit-high region in <= {MAX_LAYERS} layers")
+    _, lanes, n_z = best
+    half_w, half_h = width / (2 * lanes), height / (2 * n_z)
+    geo = SweepGeometry(region_lo=lo, region_hi=hi, n_lanes=lanes,
+                        altitudes=tuple(float(lo[2] + (k + 0.5) * height / n_z) for k in range(n_z)),
+                        lane_half_width=half_w, layer_half_height=half_h,
+                        end_slack=math.sqrt(max(r_eff ** 2 - half_w ** 2 - half_h ** 2, 0.0)), north_only=False)
+    return geo, [float(lo[0] + (j + 0.5) * width / lanes) for j in range(lanes)]
+
+
+def dealt_lanes(n_lanes: int, n_members: int) -> list[range]:
+    """The lanes (indices west to east) of each of ``n_members`` UAVs in the row's order: contiguous
+    runs, ``floor(k * L / n)`` to ``floor((k + 1) * L / n)``, so their counts differ by at most one
+    and the larger ones alternate along the row."""
+    return [range(k * n_lanes // n_members, (k + 1) * n_lanes // n_members) for k in range(n_members)]
+
+
 #: What a controller flying a whole-space pattern logs once when :func:`pattern_flown` falls back
 #: (arguments: the pattern, the action set's name, the scenario's name).
 FALLBACK_WARNING = ("the %s sweep: action set '%s' of scenario '%s' cannot fly south, so it cannot fly its passes "
@@ -253,7 +294,12 @@ def _axis_legs(start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
 
 def _ns_lanes(geo: SweepGeometry, x_lo: float, x_hi: float, start: np.ndarray) -> list[np.ndarray]:
     """North-south boustrophedon of one strip: every layer, lanes alternating direction."""
-    xs = [x_lo + (j + 0.5) * (x_hi - x_lo) / geo.n_lanes for j in range(geo.n_lanes)]
+    return _ns_lanes_at(geo, [x_lo + (j + 0.5) * (x_hi - x_lo) / geo.n_lanes for j in range(geo.n_lanes)], start)
+
+
+def _ns_lanes_at(geo: SweepGeometry, xs: list[float], start: np.ndarray) -> list[np.ndarray]:
+    """North-south boustrophedon over the lanes at ``xs`` (world x, west to east): every layer,
+    lanes alternating direction, starting at the lane end nearer ``start``."""
     if abs(xs[-1] - start[0]) < abs(xs[0] - start[0]):
         xs = xs[::-1]
     y_a = min(geo.region_lo[1] + geo.end_slack, (geo.region_lo[1] + geo.region_hi[1]) / 2)
@@ -328,11 +374,15 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     members = np.ones(scenario.n_uav, bool) if members is None else np.asarray(members, bool)
     n_members = max(int(members.sum()), 1)
     pattern = pattern_flown(pattern, action_set)
+    lane_xs: list[float] = []
     if pattern == "coverage":
         geo = choose_geometry(scenario, action_set, margin, miss_prob, n_strips=n_members)
+    elif pattern == "pooled":
+        geo, lane_xs = choose_pooled_geometry(scenario, action_set, margin, miss_prob, n_members)
     else:
         geo = choose_whole_space_geometry(scenario, action_set, n_strips=n_members, pattern=pattern)
-    on_grid = pattern != "coverage" and action_set.is_discrete
+    on_grid = pattern in ("herding", "drift") and action_set.is_discrete
+    whole_space = pattern in ("herding", "drift")
     size = np.asarray(scenario.space.size, float)
     order = [int(u) for u in np.argsort(starts[:, 0], kind="stable") if members[u]]
     width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
@@ -340,14 +390,22 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     wraps = np.zeros(scenario.n_uav, np.int64)
     cycle_end = np.ones(scenario.n_uav, np.int64)
     lane_geo = geo
-    if pattern != "coverage" and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
+    if whole_space and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
         lane_geo = dataclasses.replace(geo, altitudes=geo.altitudes * 2)
+    deal = dealt_lanes(geo.n_lanes, n_members)
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
-        lanes = (_north_rows if geo.north_only else _ns_lanes)(lane_geo, x_lo, x_lo + width, starts[u])
+        if pattern == "pooled":
+            if not deal[strip]:  # more UAVs than lanes: this one waits where it is
+                continue
+            lanes = _ns_lanes_at(lane_geo, [lane_xs[j] for j in deal[strip]], starts[u])
+        else:
+            lanes = (_north_rows if geo.north_only else _ns_lanes)(lane_geo, x_lo, x_lo + width, starts[u])
         if on_grid:
             lanes = _toward_walls(lanes, starts[u], scenario.uav.speed, size)
         sweep = with_transits(starts[u], lanes)
+        if np.abs(sweep[0] - lanes[0]).max() > 1e-9 and np.abs(starts[u] - lanes[0]).max() <= 1e-9:
+            sweep = [lanes[0].copy()] + sweep  # it starts on its first lane point: keep it, the loop returns there
         cycle_end[u] = len(sweep)
         if geo.north_only:
             last = sweep[-1]
@@ -357,7 +415,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
         else:
             first = next(i for i, w in enumerate(sweep) if np.abs(w - lanes[0]).max() <= 1e-9)
             wraps[u] = first + 1
-            if pattern != "coverage":  # the layers in turn, pass after pass: back to the first lane point
+            if whole_space:  # the layers in turn, pass after pass: back to the first lane point
                 sweep = sweep + with_transits(sweep[-1], [lanes[0]])
             else:  # fly the lanes back in reverse, then forward again from the first lane point
                 sweep = sweep + sweep[-2:first - 1 if first else None:-1]

@@ -31,7 +31,7 @@ PPO_ONLY = ("n_steps", "epochs", "minibatches", "ent_coef", "ent_coef_final", "a
             "central_critic", "team_reward", "memory", "imitate", "imitate_uav_steps", "imitate_handover_uav_steps",
             "advisor", "advice_coef", "advice_coef_final", "agent_index", "peer_pool")
 #: ``--imitate`` experts: the scripted baselines a PPO run may start by imitating (policy.baselines)
-IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search", "herding-sweep", "drift-sweep")
+IMITATE_CHOICES = ("lawnmower", "greedy-frontier", "bayes-search", "herding-sweep", "drift-sweep", "pooled-sweep")
 #: ``--imitate-uav-steps`` when only ``--imitate`` is given
 DEFAULT_IMITATE_UAV_STEPS = 5_000_000
 #: ``--memory`` values: none (the memoryless MLP) or gru (the recurrent actor, policy.train.recurrent)

@@ -36,7 +36,7 @@ ON_COMPLETE = ("hold", "land", "rtl")
 COMM_MODELS = ("scenario", "off")
 #: The scripted baselines the agent flies by name (``--policy NAME``) through the decision path
 #: of a trained policy: :mod:`sitl_bridge.agent.sweep_policy` and :mod:`sitl_bridge.agent.baseline_policy`.
-AGENT_BASELINES = ("lawnmower", "herding-sweep", "drift-sweep", "bayes-search", "greedy-frontier")
+AGENT_BASELINES = ("lawnmower", "herding-sweep", "drift-sweep", "pooled-sweep", "bayes-search", "greedy-frontier")
 #: A full team map in every this many own team messages by default (``--map-digest-steps``,
 #: :class:`sitl_bridge.agent.team.TeamKnowledge`): 20 decision steps, 10 s of swarm time at the
 #: shipped scenarios' ``step_s`` of 0.5 s.

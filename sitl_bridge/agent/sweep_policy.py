@@ -1,4 +1,4 @@
-"""``--policy lawnmower`` (and ``herding-sweep``, ``drift-sweep``) for a deployed agent: the
+"""``--policy lawnmower`` (and ``herding-sweep``, ``drift-sweep``, ``pooled-sweep``) for a deployed agent: the
 lawnmower baseline's lanes (or those of its other lane patterns), flown by one UAV.
 
 The learned policies are trained for a team size (``large.npz``: 8 UAVs); a scenario with more
@@ -41,10 +41,9 @@ with the UAVs it still counts as members, where they are (a lost peer: where its
 message put it) and the decision step; the policy keeps the whole team's plan, hands the lost
 UAV's unswept lanes to the survivors next to it (:func:`policy.baselines.lane_handover.hand_over`,
 the baseline's own call), and flies its own row of the result, so a helper flies its share after
-its first sweep and every other UAV flies on as planned. A peer lost after its first sweep
-leaves nothing to hand over: then the strips are split again among the members by
-:func:`~policy.baselines.sweep_plan.plan_sweep` with ``members`` and this UAV flies its new strip
-from where it is. Which peers are lost the runner learns from the bus
+its first sweep and every other UAV flies on as planned; the loops after the first sweeps are
+planned again over the members (:func:`policy.baselines.lane_handover.after_loss`). Which peers
+are lost the runner learns from the bus
 (:class:`sitl_bridge.agent.team_losses.TeamLosses`), so each survivor plans from what it heard;
 the handover depends only on what they all know alike (the plan, the step, the lost UAV's last
 position), so survivors that heard of the loss a step apart agree on it to within a step's flight.
@@ -59,9 +58,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from policy.baselines.lane_handover import TeamPlan, hand_over, team_plan
+from policy.baselines.lane_handover import after_loss, team_plan
 from policy.baselines.steering import Steering, leg_displacement
-from policy.baselines.sweep_plan import FALLBACK_WARNING, can_fly, pattern_flown, plan_sweep
+from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, pattern_flown, plan_sweep
 from sim.actions import ActionSet, action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import K_OBSTACLES, observation_layout
@@ -77,7 +76,8 @@ STEERING_MARGIN = 0.1
 GIVE_UP_STALLS = 4
 #: Policy names the agent resolves to :class:`LaneSweepPolicy` instead of a policy file, with the
 #: lane pattern each flies (:data:`policy.baselines.sweep_plan.SWEEP_PATTERNS`).
-SWEEP_PATTERN_OF = {"lawnmower": "coverage", "herding-sweep": "herding", "drift-sweep": "drift"}
+SWEEP_PATTERN_OF = {"lawnmower": "coverage", "herding-sweep": "herding", "drift-sweep": "drift",
+                    "pooled-sweep": "pooled"}
 SWEEP_POLICY_NAMES = tuple(SWEEP_PATTERN_OF)
 
 
@@ -120,7 +120,8 @@ class LaneSweepPolicy:
     """UAV ``uav``'s looping lawnmower lanes over ``scenario``; see the module docstring.
     ``pattern``: the lanes' layout (``coverage``: ``--policy lawnmower``; ``herding``:
     ``--policy herding-sweep``, :mod:`policy.baselines.herding_sweep`; ``drift``: ``--policy
-    drift-sweep``, :mod:`policy.baselines.drift_sweep`)."""
+    drift-sweep``, :mod:`policy.baselines.drift_sweep`; ``pooled``: ``--policy pooled-sweep``,
+    :mod:`policy.baselines.pooled_sweep`)."""
 
     def __init__(self, scenario: Scenario, uav: int, stall_steps: int = 8, pattern: str = "coverage") -> None:
         self.scenario = scenario
@@ -147,46 +148,29 @@ class LaneSweepPolicy:
         self.steering = Steering(self._view, margin=STEERING_MARGIN + 0.5 * self.braking_distance())
 
     def plan_over(self, members: np.ndarray, positions_world: np.ndarray, step: int) -> None:
-        """The team is now ``members`` (:class:`TeamAwarePolicy`): hand each newly lost UAV's
-        unswept lanes over, or plan the strips again over the members (module docstring)."""
+        """The team is now ``members`` (:class:`TeamAwarePolicy`): each newly lost UAV's unswept
+        lanes handed over and the loops planned again over the members (module docstring)."""
         members = np.asarray(members, bool).reshape(self.scenario.n_uav)
         positions = np.asarray(positions_world, float).reshape(self.scenario.n_uav, 3)
         if not members[self.uav]:
             raise ValueError(f"UAV {self.uav} plans over a team it is not a member of: {members.tolist()}")
         for lost in np.flatnonzero(self._members & ~members).tolist():
             before = self.team
-            after = hand_over(before, lost, positions[lost], members, int(step), self.scenario.uav.speed)
-            if after is None:
-                self._replan(members, positions, int(step))
-                break
-            self._fly(after)
-            grown = after.cycle_end[self.uav] - before.cycle_end[self.uav]
-            if grown and self.index >= before.cycle_end[self.uav]:  # past its first sweep: its share now
-                self._new_leg(before.cycle_end[self.uav], positions[self.uav])
-            if grown:
-                log.info("uav %d: takes over part of lost uav %d's lanes (%d waypoints after its first sweep)",
-                         self.uav, lost, grown)
+            self.team = after_loss(before, lost, positions[lost], members, int(step), self.scenario.uav.speed,
+                                   self._sweep_from)
+            self.waypoints, self.wrap_to = self.team.waypoints[self.uav], self.team.wrap_to[self.uav]
+            own_end = before.cycle_end[self.uav]
+            if self.index >= own_end:  # past its first sweep: on to its share or its new loop, from here
+                self.index, self.origin = own_end, positions[self.uav].copy()
+                self._best_remaining, self._stalled = np.inf, 0
+                self.steering.clear(np.ones((1, 1), bool))
+            log.info("uav %d: lost uav %d; %d waypoints of its lanes taken over here, loops planned over UAVs %s",
+                     self.uav, lost, self.team.cycle_end[self.uav] - own_end, np.flatnonzero(members).tolist())
         self._members = members.copy()
 
-    def _fly(self, team: TeamPlan) -> None:
-        """Fly this UAV's row of ``team`` (its progress, the index, is the caller's)."""
-        self.team = team
-        self.waypoints, self.wrap_to = team.waypoints[self.uav], team.wrap_to[self.uav]
-
-    def _new_leg(self, index: int, here: np.ndarray) -> None:
-        """Fly on from ``here`` (3,) world units toward waypoint ``index``, a fresh leg."""
-        self.index, self.origin = index, np.asarray(here, float).copy()
-        self._best_remaining, self._stalled = np.inf, 0
-        self.steering.clear(np.ones((1, 1), bool))
-
-    def _replan(self, members: np.ndarray, positions: np.ndarray, step: int) -> None:
-        """The strips split again among ``members``, flown from ``positions`` (U, 3) from ``step``."""
-        plan = plan_sweep(self.scenario, self.action_set, starts=positions, members=members, pattern=self.pattern)
-        self._fly(team_plan(plan, positions, step))
-        self._new_leg(0, positions[self.uav])
-        log.info("uav %d: lanes planned again over %d UAVs %s: strip x %.1f..%.1f", self.uav, int(members.sum()),
-                 np.flatnonzero(members).tolist(), float(self.waypoints[:, 0].min()),
-                 float(self.waypoints[:, 0].max()))
+    def _sweep_from(self, starts: np.ndarray, members: np.ndarray) -> SweepPlan:
+        """The team's sweep over ``members`` (U,) bool from ``starts`` (U, 3), this policy's layout."""
+        return plan_sweep(self.scenario, self.action_set, starts=starts, members=members, pattern=self.pattern)
 
     def braking_distance(self) -> float:
         """World units a vehicle at cruise speed needs to stop at the horizontal acceleration

@@ -16,7 +16,7 @@ DESCRIPTION = """Evaluate one or more policies on the same seeded episodes of a 
 (one row per policy) or, with --json, one JSON object.
 
 A policy is a baseline (random, lawnmower, greedy-frontier, bayes-search, noisy-lawnmower,
-herding-sweep, drift-sweep), a shipped trained policy
+herding-sweep, drift-sweep, pooled-sweep), a shipped trained policy
 name, a path to a .npz policy file, an .onnx model (--policy-meta gives the contract of one exported
 without swarmsearch metadata) or python:package.module:factory; without --policy every baseline
 runs. Episodes are paired: with the same --seed and --n-envs every policy meets the same worlds

@@ -41,10 +41,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=None, help="number of UAVs (default: the scenario's)")
     parser.add_argument("--policy", default=None,
                         help="shipped policy name, .npz path, .onnx model or python:package.module:factory "
-                        "(default: the scenario's), or a scripted baseline the agents fly: lawnmower (its lanes "
-                        "planned again over the survivors when a UAV fails), herding-sweep (the lanes laid out "
+                        "(default: the scenario's), or a scripted baseline the agents fly: lawnmower (a failed UAV's "
+                        "unswept lanes handed to the survivors next to it), herding-sweep (the lanes laid out "
                         "to corner fleeing targets), drift-sweep (every pass at mid-height, for wandering "
-                        "targets), bayes-search or greedy-frontier "
+                        "targets), pooled-sweep (lanes pooled over the team, with spare passes for "
+                        "lost UAVs), bayes-search or greedy-frontier "
                         "(see swarmsearch agent --help)")
     add_policy_meta_argument(parser)
     parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second (default 1)")

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from sitl_bridge.agent.config import AGENT_BASELINES
 from sitl_bridge.swarm.proc_sampler import ProcessSampler
 from sitl_bridge.tools.bench.swarm_bench import EXIT_INTERRUPTED
 
@@ -71,8 +72,8 @@ ENV_REFERENCE_EPISODES = 1000
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="paper", help="scenario with a shipped policy (default paper)")
     parser.add_argument("--policy", default=None,
-                        help="policy name, .npz or .onnx path, or a scripted baseline (lawnmower, bayes-search, "
-                        "greedy-frontier) (default: the scenario's name)")
+                        help="policy name, .npz or .onnx path, or a scripted baseline "
+                        f"({', '.join(AGENT_BASELINES)}) (default: the scenario's name)")
     parser.add_argument("--backend", choices=("mavsdk", "pymavlink"), default="mavsdk",
                         help="the agent's MAVLink backend (default mavsdk)")
     parser.add_argument("--seconds", type=float, default=60.0, help="search seconds of the stream run (default 60)")

@@ -12,6 +12,7 @@ import pytest
 from policy.baselines import BASELINE_NAMES, Controller, get_baseline
 from policy.baselines.greedy_frontier import GreedyFrontier
 from policy.baselines.lawnmower import Lawnmower
+from policy.baselines.steering import Steering
 from policy.baselines.sweep_plan import choose_geometry, effective_radius, plan_sweep, search_region
 from policy.evaluate import evaluate
 from sim.actions import action_set_for
@@ -27,7 +28,7 @@ def _summary(scenario, name: str, episodes: int, seed: int = 0, n_envs: int = 50
 def test_registry_names_and_unknown_name() -> None:
     scenario = load_scenario("paper")
     assert BASELINE_NAMES == ("random", "lawnmower", "greedy-frontier", "bayes-search", "noisy-lawnmower",
-                              "herding-sweep", "drift-sweep")
+                              "herding-sweep", "drift-sweep", "pooled-sweep")
     for name in BASELINE_NAMES:
         assert isinstance(get_baseline(name, scenario, 0), Controller)
     with pytest.raises(ValueError, match=r"unknown baseline 'zigzag'.*lawnmower"):
@@ -77,6 +78,28 @@ def test_lawnmower_detours_around_an_obstacle_on_its_lane() -> None:
             break
     assert term[0] and info["episode"]["success"][0]
     assert scenario.uav.avoid_distance < closest < 1.0  # it went round close by, not far away
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_two_uavs_flying_at_each_other_pass_instead_of_stepping_the_same_way(axis: int) -> None:
+    start = np.array([6.0, 7.0, 1.5])
+    offset = np.zeros(3)
+    offset[axis] = 1.0 if axis == 2 else 3.0
+    # without the world's peer reflex, so that the steering alone keeps them apart
+    scenario = scenario_with("paper", uav={"action_set": "axis6+hover", "peer_reflex": False,
+                                           "starts": [list(start - offset), list(start + offset)]},
+                             obstacles=[], targets=[{"position": [1.0, 14.0, 1.0]}])
+    env = SearchEnv(scenario, n_envs=1, seed=0, autoreset=False, backend="numpy")
+    env.reset()
+    steering = Steering(env)
+    goals = env.state.uav_pos[0, ::-1].copy()[None]  # each flies to the other's start, head-on
+    for _ in range(80):
+        desired = np.clip(goals - env.state.uav_pos, -scenario.uav.speed, scenario.uav.speed)
+        env.step(steering.choose(env, desired))
+        gap = float(np.linalg.norm(env.state.uav_pos[0, 0] - env.state.uav_pos[0, 1]))
+        assert gap > scenario.uav.separation and not env.last_events.collided.any()
+    order = np.sign(env.state.uav_pos[0, 1, axis] - env.state.uav_pos[0, 0, axis])
+    assert order == -1.0  # they passed each other (the same way both, they would face off for ever)
 
 
 def test_flying_straight_into_the_obstacle_gets_stuck_in_the_reflex() -> None:

@@ -197,7 +197,7 @@ def test_the_deployed_lawnmower_hands_over_exactly_as_the_baseline() -> None:
         LaneSweepPolicy(scenario, 4).plan_over(members, positions, step)
 
 
-def test_the_deployed_lawnmower_plans_again_when_the_lost_uav_had_swept_its_strip() -> None:
+def test_a_uav_lost_after_its_sweep_changes_only_the_loops_the_same_way_deployed() -> None:
     scenario, team = _team()
     members = np.ones(8, bool)
     members[2] = False
@@ -205,5 +205,10 @@ def test_the_deployed_lawnmower_plans_again_when_the_lost_uav_had_swept_its_stri
     positions[2] = team.waypoints[2][team.cycle_end[2] - 1]  # at the end of its first sweep
     agent = LaneSweepPolicy(scenario, 1)
     agent.plan_over(members, positions, 400)
-    again = plan_sweep(scenario, action_set_for(scenario.uav.action_set), starts=positions, members=members)
-    assert np.array_equal(agent.waypoints, again.waypoints[1, : int(again.count[1])])  # a wider strip, from here
+    c = team.cycle_end[1]
+    assert np.array_equal(agent.waypoints[:c], team.waypoints[1][:c])  # its first sweep as it was
+    ends = np.array([w[k - 1] for w, k in zip(team.waypoints, team.cycle_end, strict=True)])
+    ends[2] = positions[2]
+    loops = plan_sweep(scenario, action_set_for(scenario.uav.action_set), starts=ends, members=members)
+    assert np.array_equal(agent.waypoints[c:], loops.waypoints[1, : int(loops.count[1])])  # the team's new loop
+    assert agent.wrap_to == c + int(loops.wrap_to[1])

@@ -64,7 +64,7 @@ def test_lost_uavs_reads_the_failed_flag_and_crashes() -> None:
     assert lost[1, 0] and lost[2, 3] and lost.sum() == 2
 
 
-def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails_after_its_sweep() -> None:
+def test_after_a_loss_the_survivors_loops_cover_the_whole_region_again() -> None:
     scenario = _open_world()
     env = SearchEnv(scenario, n_envs=2, seed=0, autoreset=False)
     obs = env.reset()
@@ -72,11 +72,12 @@ def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails_after_its_sw
     controller.reset(env)
     for _ in range(30):
         obs, *_ = env.step(controller.act(env, obs))
-    team_plan = controller.waypoints.copy()
+    team_plan, index = controller.waypoints.copy(), controller.index.copy()
     failed = np.zeros((2, env.n_uav), bool)
     failed[0, 1] = True  # world 0 loses UAV 1; world 1 keeps its team
-    end_of_sweep = controller.plan.waypoints[1, int(controller.plan.cycle_end[1]) - 1]
-    env.state.uav_pos[0, 1] = end_of_sweep  # where UAV 1 fails: its first sweep done
+    cycle_end = controller.plan.cycle_end
+    # where it fails: at the end of its first sweep, so there is nothing to hand over
+    env.state.uav_pos[0, 1] = controller.plan.waypoints[1, int(cycle_end[1]) - 1]
     setattr(env.state, UAV_FAILED_FIELD, failed)
     controller.act(env, obs)
     K = team_plan.shape[2]  # no loss, no new plan (the padding may have grown for world 0)
@@ -84,20 +85,18 @@ def test_the_lawnmower_replans_over_the_survivors_when_a_peer_fails_after_its_sw
     assert np.array_equal(controller.count[1], controller.plan.count)
     assert controller.count[0, 1] == 1  # the failed UAV's plan is to stay put
     survivors = [0, 2, 3]
-    assert all(controller.index[0, u] <= 1 for u in survivors)  # the new sweep starts now
-    # between them the survivors' new lanes cover the whole region, UAV 1's strip included
+    for u in survivors:  # their first sweeps stay as they were, and so does their progress in them
+        c = int(cycle_end[u])
+        assert np.array_equal(controller.waypoints[0, u, :c], team_plan[0, u, :c])
+        assert controller.index[0, u] >= index[0, u] and controller.index[0, u] < c
+    # between them the survivors' new loops cover the whole region, UAV 1's strip included
     lo, hi = search_region(scenario)
     points = np.random.default_rng(0).uniform(lo, hi, size=(3000, 3))
-    dist = np.min([_covered(controller.waypoints[0, u], controller.count[0, u], points) for u in survivors], axis=0)
+    loops = [controller.waypoints[0, u, int(cycle_end[u]) - 1:] for u in survivors]
+    lengths = [int(controller.count[0, u] - cycle_end[u]) + 1 for u in survivors]
+    dist = np.min([_covered(w, n, points) for w, n in zip(loops, lengths, strict=True)], axis=0)
     r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed, scenario.sensing.target_detection_prob)
     assert dist.max() <= r_eff + 1e-9
-    strip_1 = (points[:, 0] > 4.0) & (points[:, 0] < 6.5)  # UAV 1's old strip (x from 3.75 to 7)
-    assert dist[strip_1].max() <= r_eff + 1e-9
-    # each survivor's new sweep starts where it is now (its first leg leaves from its position)
-    for u in survivors:
-        first = controller.waypoints[0, u, 0]
-        here = env.state.uav_pos[0, u]
-        assert np.sum(np.abs(first - here) > 1e-9) <= 1  # an axis-aligned leg from here
     # and the survivors fly on: the failed UAV is held, the others move
     obs, *_ = env.step(controller.act(env, obs))
     before = env.state.uav_pos.copy()

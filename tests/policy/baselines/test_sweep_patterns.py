@@ -8,6 +8,7 @@ sooner than the lawnmower."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 
@@ -17,7 +18,14 @@ import pytest
 from policy.baselines.drift_sweep import DriftSweep
 from policy.baselines.herding_sweep import HerdingSweep
 from policy.baselines.lawnmower import Lawnmower
-from policy.baselines.sweep_plan import choose_whole_space_geometry, plan_sweep
+from policy.baselines.pooled_sweep import PooledSweep
+from policy.baselines.sweep_plan import (
+    choose_whole_space_geometry,
+    dealt_lanes,
+    effective_radius,
+    plan_sweep,
+    search_region,
+)
 from policy.evaluate import evaluate
 from sim.actions import action_set_for
 from sim.scenario import Scenario, load_scenario
@@ -111,7 +119,7 @@ def test_survivors_plan_the_herding_lanes_over_wider_strips() -> None:
     assert reach.max() <= scenario.uav.radar_range + 1e-9
 
 
-@pytest.mark.parametrize("controller", [HerdingSweep, DriftSweep])
+@pytest.mark.parametrize("controller", [HerdingSweep, DriftSweep, PooledSweep])
 def test_a_north_only_action_set_flies_the_lawnmowers_lanes_and_says_so(
         controller: type, caplog: pytest.LogCaptureFixture) -> None:
     scenario = load_scenario("paper")  # paper5: no move south
@@ -192,3 +200,43 @@ def test_the_drift_sweep_finds_wandering_targets_sooner_than_the_lawnmower() -> 
     assert drift["collisions_per_episode"] == 0.0 and drift["border_crossings_per_episode"] == 0.0
     assert drift["success_rate"] >= lawnmower["success_rate"]
     assert drift["mean_steps_to_find_all"] < 0.9 * lawnmower["mean_steps_to_find_all"], (drift, lawnmower)
+
+
+def test_lanes_are_dealt_in_contiguous_runs_differing_by_at_most_one() -> None:
+    for n_lanes, n in [(12, 8), (8, 8), (5, 3), (3, 5), (31, 32)]:
+        runs = dealt_lanes(n_lanes, n)
+        assert len(runs) == n and [j for r in runs for j in r] == list(range(n_lanes))
+        sizes = [len(r) for r in runs]
+        assert max(sizes) - min(sizes) <= 1
+    assert [len(r) for r in dealt_lanes(12, 8)] == [1, 2, 1, 2, 1, 2, 1, 2]
+
+
+@pytest.mark.parametrize("name", ["large", "attrition", "moving-targets", "paper-random"])
+def test_the_pooled_layout_covers_the_region_and_never_flies_more_passes_per_uav(name: str) -> None:
+    scenario = load_scenario(name)
+    pooled, coverage = _plan(scenario, "pooled"), _plan(scenario, "coverage")
+    lo, hi = search_region(scenario)
+    points = np.random.default_rng(1).uniform(lo, hi, size=(3000, 3))
+    first = dataclasses.replace(pooled, count=pooled.cycle_end)  # the first sweeps alone
+    r_eff = effective_radius(scenario.uav.radar_range, scenario.uav.speed, scenario.sensing.target_detection_prob)
+    assert _lane_distance(points, first).max() <= r_eff + 1e-9
+
+    def passes(plan) -> np.ndarray:  # per UAV: legs of its first sweep longer than half the region
+        out = []
+        for u in range(scenario.n_uav):
+            wp = plan.waypoints[u, : int(plan.cycle_end[u])]
+            out.append(int((np.linalg.norm(np.diff(wp, axis=0), axis=1) > 0.5 * (hi[1] - lo[1])).sum()))
+        return np.array(out)
+    assert passes(pooled).max() <= passes(coverage).max()
+    assert passes(pooled).sum() <= passes(coverage).sum()
+    if name in ("large", "attrition"):  # 12 lanes at one layer instead of 8 at two
+        assert (pooled.geometry.n_lanes, pooled.geometry.altitudes) == (12, (3.0,))
+        assert passes(pooled).sum() == 12 < passes(coverage).sum() == 16
+
+
+def test_the_deployed_agent_flies_the_pooled_lanes() -> None:
+    scenario = load_scenario("attrition")
+    plan = _plan(scenario, "pooled")
+    for uav in (0, 1, 5):
+        agent = LaneSweepPolicy(scenario, uav, pattern="pooled")
+        assert np.array_equal(agent.waypoints, plan.waypoints[uav, : int(plan.count[uav])])
