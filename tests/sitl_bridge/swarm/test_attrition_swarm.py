@@ -1,7 +1,7 @@
 """``swarmsearch swarm`` with a planned UAV failure (issue 12), end to end: the small attrition
 world of ``tests/scenarios/attrition-small.toml`` (3 UAVs, 1 fails early), the lawnmower flown
-by the agents. The server fails the UAV its seeded plan picks, at its step; the agent leaves
-(exit 3); the survivors plan their lanes again and find every target; report.json lists the
+(or the pooled sweep) by the agents. The server fails the UAV its seeded plan picks, at its
+step; the agent leaves (exit 3); the survivors take over its unswept lanes and find every target; report.json lists the
 failure (the server's record) and calls the run a success; the failed vehicle never moves again
 once down."""
 
@@ -26,12 +26,13 @@ SMALL = Path(__file__).resolve().parents[2] / "scenarios" / "attrition-small.tom
 SEED, SPEED = 0, 4.0
 
 
-def test_a_swarm_loses_its_planned_uav_and_the_survivors_find_every_target(tmp_path: Path) -> None:
+@pytest.mark.parametrize("policy", ["lawnmower", "pooled-sweep"])
+def test_a_swarm_loses_its_planned_uav_and_the_survivors_find_every_target(tmp_path: Path, policy: str) -> None:
     scenario = load_scenario(SMALL)
     plan = ScenarioWorld(scenario, np.random.default_rng(np.random.SeedSequence(SEED).spawn(2)[0])).failure_steps()
     (lost,) = np.flatnonzero(plan >= 0).tolist()
     out = tmp_path / "run"
-    report = run_swarm(SwarmConfig(scenario=str(SMALL), policy="lawnmower", speed=SPEED, seed=SEED, out_dir=out,
+    report = run_swarm(SwarmConfig(scenario=str(SMALL), policy=policy, speed=SPEED, seed=SEED, out_dir=out,
                                    progress_tty=False))
     assert json.loads((out / "report.json").read_text()) == report
     (failure,) = report["uav_failures"]
@@ -45,7 +46,7 @@ def test_a_swarm_loses_its_planned_uav_and_the_survivors_find_every_target(tmp_p
     assert report["targets_found"] == report["targets_total"] == scenario.n_targets
     assert report["collisions"] == 0 and report["agents_failed"] == []
     assert report["success"] is True, report["run"]["stop_reason"]
-    # the survivors heard of the loss and planned again over each other
+    # the survivors heard of the loss, took over its lanes and planned their loops over each other
     for u in survivors:
         team = [r for r in read_events(out / f"agent{u}.jsonl") if r.get("kind") == "team"]
         assert team and team[0]["lost"] == [lost] and team[0]["members"] == survivors, team
