@@ -2,22 +2,24 @@
 
 When a team loses a UAV mid-sweep, what is left unsearched is the rest of that UAV's first
 sweep: its strip from where it stopped to the end. Planning every lane again over the survivors
-(what the lawnmower did before) throws the survivors' progress away: each one starts a new,
-wider strip from scratch and sweeps again ground already swept, and on ``attrition`` (2 of 8
-UAVs lost at 20-60 % of T) most of those new sweeps cannot end inside T. Here the survivors
-keep their own plans, and the lost UAV's remainder is split in two at the point that
-balances the work, and each half is appended to the first sweep of one of the two survivors
-whose strips are next to the lost one (one from each side where there are both): after its
-own strip a helper flies over, sweeps its half, and then goes on with its own plan's loop.
+(what the lawnmower did before 2026-12-18) throws the survivors' progress away: each one starts
+a new, wider strip from scratch and sweeps again ground already swept, and on ``attrition`` (2
+of 8 UAVs lost at 20-60 % of T) most of those new sweeps cannot end inside T. Here
+(:func:`after_loss`) the survivors keep their first sweeps; the lost UAV's remainder is cut
+into contiguous pieces, one for each of up to :data:`MAX_HELPERS` survivors whose strips are
+nearest to the lost one in the row (:func:`helpers_of`), each piece appended to its helper's
+first sweep (:func:`hand_over`); and the loops that follow the first sweeps are planned again
+over the survivors from where their first sweeps now end (:func:`with_loops_over`), so the
+loops cover the whole space without the lost UAV.
 
-Why a static rule and not an optimiser. Deployed, every survivor computes the handover on its
+Why a static rule and not an online one. Deployed, every survivor computes the handover on its
 own from what it heard (:class:`sitl_bridge.agent.sweep_policy.LaneSweepPolicy`), and two
-survivors that disagree on it leave a gap or fly the same half. So the choices depend only on
+survivors that disagree on it leave a gap or fly the same piece. So the choices depend only on
 what all survivors know alike: the team plan (from the scenario), the strips' order, the step of
 the loss, and the lost UAV's last known position; the survivors' own progress enters as the
 plan's schedule (``step`` steps at ``speed`` along each plan), not as positions heard over a
-lossy radio. Where a small difference remains (a loss heard a step apart), it moves the split
-point by a step's flight, well inside the radar's reach.
+lossy radio. Where a small difference remains (a loss heard a step apart), it moves a cut by a
+step's flight, well inside the radar's reach.
 
 What each piece means, in world units (x east, y north, z up):
 
@@ -27,8 +29,10 @@ What each piece means, in world units (x east, y north, z up):
   was last known (a failed UAV stops where it failed; deployed, its last team message), and
   runs to the end of its first sweep;
 - each helper's *load* is the length of its first sweep left at ``step`` on the schedule, plus
-  the flight to its half and the half itself; the split minimises the larger of the two loads
-  (searched on a grid of the remainder's length, ties to the earlier point).
+  the transit (axis-aligned) from its first sweep's end to the nearer end of its piece and the
+  piece itself; the cuts (on a grid of :data:`SPLIT_GRID` parts of the remainder) and the order
+  of the helpers along it minimise the largest load (a bisection on that makespan, each helper
+  in turn taking the longest piece it finishes within it).
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ missed with probability ``(1 - p)^k <= miss_prob``) it must satisfy
 length (ties: fewer layers). Lanes stop ``slack = sqrt(R_eff^2 - (W/2n_x)^2 - (H/2n_z)^2)``
 inside the region's ends, which they still cover.
 
-Three patterns (``pattern``). ``coverage`` (the lawnmower's) is the least flight that sees every
+Four patterns (``pattern``). ``coverage`` (the lawnmower's) is the least flight that sees every
 point of the search region, for targets that stay where they are. ``herding`` is for targets
 that flee the UAVs they sense (``evasive``): a target pushed away by the team's row of lanes
 ends up where the row's radar reaches least, against the floor or the ceiling half-way between
@@ -46,6 +46,18 @@ own column from floor to ceiling in every pass (``n_z = ceil(H / 2R)``, at the c
 bands): on the 6-unit-high worlds one layer at mid-height, whose passes each see 86 % of the
 cross-section where a coverage pass at 1.8 or 4.2 sees 73 %. It never sees the floor and ceiling
 half-way between lanes, so it is for moving targets only. Its passes are flown as herding's.
+
+``pooled`` is for teams that may lose UAVs (``attrition``). The coverage layout is chosen strip by
+strip (every UAV the same lanes and layers over its own strip), so a strip width that almost fits
+one layer gets two. The pooled layout lays the lanes over the whole width of the search region
+(:func:`choose_pooled_geometry`, the coverage condition of the whole region, not of each strip)
+and deals them to the UAVs in the row's order in contiguous runs whose counts differ by at most
+one (:func:`dealt_lanes`); it takes the fewest passes for the busiest UAV, then the fewest in all.
+On the 40 x 40 x 6 worlds: 12 lanes 3.25 apart at one layer at mid-height (12 passes where the
+coverage layout flies 16), dealt 1, 2, 1, 2, ...: the busiest UAVs fly two passes as before, the
+others one, and that spare is what a lost UAV's lanes need
+(:mod:`policy.baselines.lane_handover`). Its passes loop as coverage's do. With more UAVs than
+lanes the extra UAVs wait where they are.
 
 Action sets that can fly south (-Y) sweep north-south lanes (lanes run along y, spaced in x).
 ``paper5`` cannot: one lane per strip simply flies north; otherwise it sweeps east-west rows
@@ -357,9 +369,10 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     """Each UAV's looping waypoint list (see :class:`SweepPlan` and the module docstring).
 
     ``pattern``: one of :data:`SWEEP_PATTERNS`; ``herding`` and ``drift`` ignore ``margin`` and
-    ``miss_prob`` (they lay their lanes over the whole space, walls included); with an action set
-    that cannot fly south (``paper5``), which cannot fly their passes back and forth, they are
-    the coverage plan (:func:`pattern_flown` says which).
+    ``miss_prob`` (they lay their lanes over the whole space, walls included); ``pooled`` deals
+    lanes laid out over the whole region's width; with an action set that cannot fly south
+    (``paper5``), which cannot fly their passes back and forth, the three are the coverage plan
+    (:func:`pattern_flown` says which).
 
     After its sweep a UAV that can fly south flies it back in reverse (and so on); a north-only
     UAV patrols east-west along its last row.

@@ -56,14 +56,18 @@ def test_memory_breakdown_loads_onnxruntime_only_for_an_onnx_policy_and_never_on
     assert not npz["onnxruntime_imported"] and onnx["onnxruntime_imported"]
 
 
-@pytest.mark.parametrize(("policy", "scenario"), [("attrition", "attrition"), ("large-teams", "large")])
-def test_memory_breakdown_decides_as_the_agent_does_for_team_advisors_and_the_peer_pool(policy: str,
-                                                                                        scenario: str) -> None:
+@pytest.mark.parametrize(("policy", "scenario"), [("bayes-advised", "attrition"), ("large-teams", "large")])
+def test_memory_breakdown_decides_as_the_agent_does_for_team_advisors_and_the_peer_pool(
+        policy: str, scenario: str, tmp_path: Path) -> None:
     """The policy stage makes its decision through the agent's decision maker: a bayes-search
     advisor gets its team picture first and a pooled policy its pooled peers (both failed when
     the stage called the policy with the bare observation)."""
+    from sim.scenario import load_scenario
     from sitl_bridge.tools.bench.agent_memory import STAGES, measure_in_subprocess
+    from tests.policy.advised_artifacts import save_copying_policy
 
+    if policy == "bayes-advised":  # a policy file whose advisor is bayes-search
+        policy = str(save_copying_policy(tmp_path / "bayes.npz", load_scenario(scenario), advisor="bayes-search"))
     result = measure_in_subprocess(policy, "pymavlink", scenario)
     assert [s["stage"] for s in result["stages"]] == list(STAGES) and not result["torch_imported"]
 
