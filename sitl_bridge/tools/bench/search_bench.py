@@ -12,7 +12,8 @@ evaluation summary, or ``refused`` with the reason for a policy that cannot fly 
 interval, mean steps to find all over successful episodes and mean targets found, collisions per
 episode). Both files are
 rewritten atomically after every row, and a row already in ``search.json`` with the same episodes
-and n_envs is not run again: an interrupted benchmark goes on where it stopped.
+and n_envs is not run again: an interrupted benchmark goes on where it stopped. A refused row is
+run again (and replaced): the policy file it missed may be there now.
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ examples:
       --policy runs/large-gru/policy.npz --seeds 0 --episodes 200 --out results/team-sizes
 
 A trained policy flies in the mode its artifact recommends (--mode overrides it). Rows already in
-OUT/search.json (same scenario, team size, seed, policy, mode, episodes and n_envs) are kept, so
+OUT/search.json (same scenario, team size, seed, policy, mode, episodes and n_envs) are kept (a
+refused one is tried again), so
 running the same command again after an interruption only runs what is missing."""
 
 log = logging.getLogger(__name__)
@@ -159,8 +161,9 @@ def run(args: argparse.Namespace) -> int:
     for name in args.scenarios:  # every scenario and team size is checked before the first episode
         for uavs in args.uavs or [None]:
             plan.append((load_scenario(name, n_uav=uavs), uavs))
+    # a refused row (a policy file not there yet, a team size it was not built for) is tried again
     rows = _load_rows(args.out / "search.json")
-    done = {row_key(r) for r in rows}
+    done = {row_key(r) for r in rows if "refused" not in r}
     for scenario, uavs in plan:
         team = uavs if uavs is not None else scenario.n_uav
         for seed in args.seeds:
@@ -183,7 +186,7 @@ def run(args: argparse.Namespace) -> int:
                     result = evaluate(scenario, factory, args.episodes, seed, n_envs=args.n_envs, policy_name=policy,
                                       progress=Progress(f"{policy} ({mode}) on {scenario.name}, seed {seed}"))
                     row["summary"] = {k: result.summary.get(k) for k in SUMMARY_KEYS}
-                rows.append(row)
+                rows = [r for r in rows if row_key(r) != row_key(row)] + [row]
                 done.add(row_key(row))
                 _write(args.out, rows)
     _write(args.out, rows)

@@ -9,6 +9,8 @@ import pytest
 
 from sitl_bridge.cli import main
 
+REPO = Path(__file__).resolve().parents[3]
+
 
 def _search(out: Path, *extra: str) -> int:
     return main(["bench", "search", "--scenario", "paper", "--policy", "lawnmower", "--policy", "paper",
@@ -39,6 +41,19 @@ def test_a_second_run_keeps_the_rows_it_has(tmp_path: Path, caplog: pytest.LogCa
     rows = json.loads((tmp_path / "search.json").read_text())["rows"]
     assert rows[:2] == first and [r["seed"] for r in rows[2:]] == [1, 1]
     assert sum("kept" in m for m in caplog.messages) == 2
+
+
+def test_a_refused_row_is_tried_again_on_the_next_run(tmp_path: Path) -> None:
+    policy = tmp_path / "later.npz"  # not there on the first run
+    args = ["bench", "search", "--scenario", "paper", "--policy", str(policy), "--seeds", "0", "--episodes", "3",
+            "--n-envs", "3", "--out", str(tmp_path / "out")]
+    assert main(args) == 0
+    (row,) = json.loads((tmp_path / "out" / "search.json").read_text())["rows"]
+    assert "no such policy file" in row["refused"]
+    policy.write_bytes((REPO / "policy" / "artifacts" / "paper.npz").read_bytes())
+    assert main(args) == 0
+    (row,) = json.loads((tmp_path / "out" / "search.json").read_text())["rows"]  # replaced, not added
+    assert "refused" not in row and row["summary"]["episodes"] == 3
 
 
 def test_a_foreign_results_file_is_refused_and_left_alone(tmp_path: Path,
