@@ -15,8 +15,9 @@ obstacle's surface). It reads only its observation (:mod:`sim.observation`): its
 obstacles (``obstacles``: the K nearest, relative position and velocity, surface distance,
 from which the radius follows; one clipped at the radar range is too far to matter), which it
 hands the steering as a one-UAV world (:class:`OwnView`), so it is an ordinary
-:class:`~sitl_bridge.agent.decision.Policy`. The baseline steers around peers too; here the
-agent's safety layer keeps the separation. The detour matters more here than in the
+:class:`~sitl_bridge.agent.decision.Policy`. The baseline steers around peers too, and so does this one, around
+the nearest peers of its observation (the steering's rule for a peer dead ahead: pass it on the
+right); the agent's safety layer keeps the separation whatever the policy asks. The detour matters more here than in the
 simulator: a multicopter at cruise speed needs a few metres to stop (about 2.7 m from 4 m/s at
 3 m/s^2), more than the reflex's ``avoid_distance`` (eq. 14, which the safety layer keeps, as
 the world does); the steering's margin grows by half the braking distance at cruise speed
@@ -63,7 +64,7 @@ from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, pattern_flown, plan_sweep
 from sim.actions import ActionSet, action_set_for
 from sim.geo import ned_m_to_world, world_to_ned_m
-from sim.observation import K_OBSTACLES, observation_layout
+from sim.observation import K_OBSTACLES, M_PEERS, observation_layout
 from sim.scenario import Scenario
 from sim.state import WorldState, allocate_state
 from sim.vehicle import MulticopterLimits, stopping_point_ned_m
@@ -93,16 +94,24 @@ class TeamAwarePolicy(Protocol):
 
 @dataclass
 class OwnView:
-    """One world with one UAV, as :class:`~policy.baselines.steering.Steering` reads a batch of
-    worlds (:class:`policy.baselines.base.TeamWorld`): ``state`` holds this UAV's position and
-    last move ((1, 1, 3) world units, units/step) and the obstacles it tracks ((1, O, 3)
-    positions and velocities per step, (1, O) radii); the rest of the state is unused."""
+    """One world as this UAV sees it, as :class:`~policy.baselines.steering.Steering` reads a batch
+    of worlds (:class:`policy.baselines.base.TeamWorld`): ``state`` holds this UAV (row 0) and the
+    nearest peers of its observation (rows 1..M: position, zero move, active when present), (1,
+    1 + M, 3) world units and units/step, and the obstacles it tracks ((1, O, 3) positions and
+    velocities per step, (1, O) radii); the rest of the state is unused."""
 
     scenario: Scenario
     action_set: ActionSet
     state: WorldState
     n_envs: int = 1
-    n_uav: int = 1
+    n_uav: int = 1 + M_PEERS
+
+
+def observed_peers(obs: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """The peers of an observation's ``peers`` slice (:mod:`sim.observation`): relative positions
+    (M, 3) world units (the slots' ``rel / size``) and present flags (M,) bool."""
+    feats = np.asarray(obs, float)[observation_layout(scenario).slice("peers")].reshape(M_PEERS, 8)
+    return feats[:, 0:3] * np.asarray(scenario.space.size, float), feats[:, 7] > 0.5
 
 
 def tracked_obstacles(obs: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -144,6 +153,8 @@ class LaneSweepPolicy:
         self._own, self._own_vel = layout.slice("own_pos"), layout.slice("own_vel")
         self._size = np.asarray(scenario.space.size, float)
         self._view = OwnView(scenario, self.action_set, allocate_state(scenario, 1))
+        self._own_row = np.zeros((1, 1 + M_PEERS), bool)  # the steering's row of this UAV
+        self._own_row[0, 0] = True
         self._limits = MulticopterLimits()  # PX4's defaults, what the simulated autopilot flies
         self.steering = Steering(self._view, margin=STEERING_MARGIN + 0.5 * self.braking_distance())
 
@@ -163,7 +174,7 @@ class LaneSweepPolicy:
             if self.index >= own_end:  # past its first sweep: on to its share or its new loop, from here
                 self.index, self.origin = own_end, positions[self.uav].copy()
                 self._best_remaining, self._stalled = np.inf, 0
-                self.steering.clear(np.ones((1, 1), bool))
+                self.steering.clear(self._own_row)
             log.info("uav %d: lost uav %d; %d waypoints of its lanes taken over here, loops planned over UAVs %s",
                      self.uav, lost, self.team.cycle_end[self.uav] - own_end, np.flatnonzero(members).tolist())
         self._members = members.copy()
@@ -195,16 +206,20 @@ class LaneSweepPolicy:
         self.origin = self.waypoints[self.index].copy()
         self.index = self.wrap_to if self.index + 1 >= len(self.waypoints) else self.index + 1
         self._best_remaining, self._stalled = np.inf, 0
-        self.steering.clear(np.ones((1, 1), bool))  # a new leg: the old detour no longer applies
+        self.steering.clear(self._own_row)  # a new leg: the old detour no longer applies
 
     def _own_view(self, obs: np.ndarray, pos: np.ndarray) -> OwnView:
-        """This UAV and the obstacles it tracks, as the steering reads them (:class:`OwnView`)."""
+        """This UAV, the peers and the obstacles of its observation, placed relative to ``pos``
+        (the steering checks moves from where the UAV is), as the steering reads them
+        (:class:`OwnView`)."""
         rel, vel, radius = tracked_obstacles(obs, self.scenario)
+        peer_rel, present = observed_peers(obs, self.scenario)
         last_move = np.asarray(obs, float)[self._own_vel] * self.scenario.uav.speed
+        uav_pos = np.vstack([pos[None], pos + peer_rel])[None]
+        uav_vel = np.vstack([last_move[None], np.zeros((M_PEERS, 3))])[None]
         self._view.state = dataclasses.replace(
-            self._view.state, uav_pos=pos.reshape(1, 1, 3), uav_vel=last_move.reshape(1, 1, 3),
-            uav_active=np.ones((1, 1), bool), obstacle_pos=(pos + rel)[None], obstacle_vel=vel[None],
-            obstacle_radius=radius[None])
+            self._view.state, uav_pos=uav_pos, uav_vel=uav_vel, uav_active=np.concatenate([[True], present])[None],
+            obstacle_pos=(pos + rel)[None], obstacle_vel=vel[None], obstacle_radius=radius[None])
         return self._view
 
     def act(self, obs: np.ndarray, greedy: bool = True, rng: np.random.Generator | None = None,
@@ -227,7 +242,9 @@ class LaneSweepPolicy:
         remaining = float(leg.remaining[0, 0])
         self._stalled = 0 if remaining < self._best_remaining - 1e-6 else self._stalled + 1
         self._best_remaining = min(self._best_remaining, remaining)
-        choice = self.steering.choose(self._own_view(obs, pos[0, 0]), leg.desired, leg.forward)
+        pad = np.zeros((1, M_PEERS, 3))  # the peers' rows: the steering's choice for them is not used
+        choice = self.steering.choose(self._own_view(obs, pos[0, 0]), np.concatenate([leg.desired, pad], axis=1),
+                                      np.concatenate([leg.forward, pad], axis=1))
         if self.action_set.is_discrete:
             return np.asarray(choice[0, 0], np.int64)
         return np.asarray(choice[0, 0], np.float32)

@@ -10,8 +10,8 @@ from sim.geo import ned_m_to_world, world_to_ned_m
 from sim.observation import observation_layout
 from sim.scenario import load_scenario
 from sim.vehicle import MulticopterBatch, MulticopterLimits
-from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker
-from sitl_bridge.agent.safety import ObstacleEstimate
+from sitl_bridge.agent.decision import DecisionInputs, DecisionMaker, safety_config_for
+from sitl_bridge.agent.safety import ObstacleEstimate, PeerEstimate
 from sitl_bridge.agent.sweep_policy import LaneSweepPolicy, is_sweep_policy, tracked_obstacles
 
 
@@ -119,3 +119,41 @@ def test_the_lanes_are_held_on_the_servers_multicopter_dynamics(uav: int) -> Non
     lane_x, lane_z = policy.waypoints[3, 0], policy.waypoints[3, 2]  # the first north-south lane
     on_lane = track[(track[:, 1] > 5.0) & (track[:, 1] < 35.0) & (np.abs(track[:, 2] - lane_z) < 0.5)]
     assert len(on_lane) > 50 and np.abs(on_lane[:, 0] - lane_x).max() < 0.3
+
+
+def test_two_deployed_sweeps_flying_at_each_other_pass_on_the_vehicle_model() -> None:
+    """Two agents' lanes lead them at each other along one line (a transit of the lane handover,
+    or two sweeps' lane ends): each steers round the peer its observation shows, on the right,
+    through the decision path and the safety layer, on the server's vehicle model; they pass
+    each other and keep their separation (before, the safety layer's reversals alone kept them
+    facing each other until they collided)."""
+    scenario = load_scenario("attrition")
+    mpu, step_s = scenario.space.meters_per_unit, scenario.space.step_s
+    starts = np.array([[16.0, 39.4, 3.0], [24.0, 39.4, 3.0]])
+    limits = MulticopterLimits()  # the agents' braking model at the vehicles' acceleration, as deployed
+    safety = safety_config_for(scenario, brake_accel_m_s2=float(np.asarray(limits.accel_xy_m_s2)))
+    policies, makers = [], []
+    for uav, goal in ((4, starts[1] + [4.0, 0.0, 0.0]), (5, starts[0] - [4.0, 0.0, 0.0])):
+        policy = LaneSweepPolicy(scenario, uav, pattern="pooled")
+        policy.waypoints, policy.wrap_to, policy.index = np.array([goal]), 0, 0
+        policy.origin = starts[len(policies)].copy()
+        policies.append(policy)
+        makers.append(DecisionMaker(scenario, policy, uav, safety=safety))
+    vehicles = MulticopterBatch(world_to_ned_m(starts, mpu))
+    vehicles.on_ground[:] = False
+    visits = np.zeros(scenario.space.grid_shape, np.int64)
+    gaps, xs = [], []
+    for k in range(120):
+        commands = []
+        for me, maker in enumerate(makers):
+            peer = PeerEstimate(vehicles.pos_ned_m[1 - me].copy(), vehicles.vel_ned_m_s[1 - me].copy())
+            decision = maker.decide(DecisionInputs(vehicles.pos_ned_m[me].copy(), vehicles.vel_ned_m_s[me].copy(), [],
+                                                   [peer], visits, 0, k))
+            commands.append(decision.safe_vel_ned_m_s)
+        for _ in range(int(step_s * 100)):
+            vehicles.step(np.array(commands), np.zeros(2), np.full(2, np.nan), np.ones(2, bool), limits=limits,
+                          dt_s=0.01)
+            gaps.append(float(np.linalg.norm(vehicles.pos_ned_m[0] - vehicles.pos_ned_m[1])) / mpu)
+        xs.append(ned_m_to_world(vehicles.pos_ned_m, mpu)[:, 0])
+    assert min(gaps) > scenario.uav.separation, min(gaps)
+    assert xs[-1][0] > xs[-1][1] + 2.0, xs[-1]  # they passed each other
