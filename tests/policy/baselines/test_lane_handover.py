@@ -6,8 +6,6 @@ with its helpers' first sweeps; and the deployed agent computes the same plans."
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 
@@ -29,6 +27,7 @@ from sim.env import SearchEnv
 from sim.scenario import load_scenario
 from sitl_bridge.agent.sweep_policy import LaneSweepPolicy
 from tests.conftest import scenario_with
+from tests.policy.baselines.polylines import distance_to_polyline
 
 
 def _team(name: str = "attrition"):
@@ -39,15 +38,6 @@ def _team(name: str = "attrition"):
 
 def _first_sweep(team, u: int) -> np.ndarray:
     return np.vstack([team.origin[u][None], team.waypoints[u][: team.cycle_end[u]]])
-
-
-def _distance_to_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
-    best = np.full(len(points), np.inf)
-    for a, b in itertools.pairwise(path):
-        ab = b - a
-        t = np.clip((points - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
-    return best
 
 
 def test_path_helpers_measure_and_cut_polylines() -> None:
@@ -95,7 +85,7 @@ def test_the_pieces_are_the_lost_uavs_remainder_and_only_helpers_change(lost: in
             assert np.array_equal(after.waypoints[u][-(len(team.waypoints[u]) - c):], team.waypoints[u][c:])
             assert after.wrap_to[u] == team.wrap_to[u]  # its loop: unchanged (it wraps inside its own sweep)
             share = after.waypoints[u][c - 1:after.cycle_end[u]]
-            on_some_share |= _distance_to_path(samples, share) < 1e-6
+            on_some_share |= distance_to_polyline(samples, share) < 1e-6
             # a transit there and a piece: no longer than the remainder and a flight across the space
             assert path_length(share) <= path_length(remainder) + float(np.sum(scenario.space.size))
         else:

@@ -5,8 +5,6 @@ mid-sweep hands its lanes over instead: ``test_lane_handover.py``)."""
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
 from policy.baselines.base import UAV_FAILED_FIELD, lost_uavs
@@ -14,6 +12,7 @@ from policy.baselines.lawnmower import Lawnmower
 from policy.baselines.sweep_plan import effective_radius, search_region
 from sim.env import SearchEnv
 from tests.conftest import scenario_with
+from tests.policy.baselines.polylines import distance_to_polyline
 
 
 def _open_world(**tables):
@@ -43,13 +42,7 @@ def test_the_lawnmower_sweeps_again_when_its_sweep_ends() -> None:
 
 def _covered(waypoints: np.ndarray, count: int, points: np.ndarray) -> np.ndarray:
     """Distance from points (N,3) to the polyline of the first ``count`` waypoints."""
-    best = np.full(len(points), np.inf)
-    wp = waypoints[:count]
-    for a, b in itertools.pairwise(wp):
-        ab = b - a
-        t = np.clip((points - a) @ ab / max(ab @ ab, 1e-12), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * ab), axis=1))
-    return best
+    return distance_to_polyline(points, waypoints[:count])
 
 
 def test_lost_uavs_reads_the_failed_flag_and_crashes() -> None:
