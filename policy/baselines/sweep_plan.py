@@ -56,8 +56,9 @@ one (:func:`dealt_lanes`); it takes the fewest passes for the busiest UAV, then 
 On the 40 x 40 x 6 worlds: 12 lanes 3.25 apart at one layer at mid-height (12 passes where the
 coverage layout flies 16), dealt 1, 2, 1, 2, ...: the busiest UAVs fly two passes as before, the
 others one, and that spare is what a lost UAV's lanes need
-(:mod:`policy.baselines.lane_handover`). Its passes loop as coverage's do. With more UAVs than
-lanes the extra UAVs wait where they are.
+(:mod:`policy.baselines.lane_handover`). Its passes loop as coverage's do. A team with more UAVs
+than the region needs lanes gets a lane each (narrower spacing), so that no UAV waits idle in
+the start row while the others' lanes begin beside it.
 
 Action sets that can fly south (-Y) sweep north-south lanes (lanes run along y, spaced in x).
 ``paper5`` cannot: one lane per strip simply flies north; otherwise it sweeps east-west rows
@@ -227,7 +228,8 @@ def choose_pooled_geometry(scenario: Scenario, action_set: ActionSet, margin: fl
                            ) -> tuple[SweepGeometry, list[float]]:
     """The ``pooled`` layout (module docstring): lanes over the whole width of the search region
     (not strip by strip) and the layers, chosen for the fewest passes the busiest UAV flies
-    (``ceil(lanes * layers / n_members)``) and then the fewest passes in all. Returns the
+    (``ceil(lanes * layers / n_members)``) and then the fewest passes in all; at least one lane
+    per member. Returns the
     geometry (``n_lanes`` the team's lanes in all, ``lane_half_width`` their half-spacing) and
     the lanes' x, west to east, world units."""
     lo, hi = search_region(scenario, margin)
@@ -240,7 +242,7 @@ def choose_pooled_geometry(scenario: Scenario, action_set: ActionSet, margin: fl
         half_h = height / (2 * n_z)
         if half_h >= r_eff:
             continue
-        lanes = max(1, math.ceil(width / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9))
+        lanes = max(1, math.ceil(width / (2.0 * math.sqrt(r_eff ** 2 - half_h ** 2)) - 1e-9), n)  # none idle
         key = (math.ceil(lanes * n_z / n), lanes * n_z)
         if best is None or key < best[0]:
             best = (key, lanes, n_z)
@@ -409,8 +411,6 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
         if pattern == "pooled":
-            if not deal[strip]:  # more UAVs than lanes: this one waits where it is
-                continue
             lanes = _ns_lanes_at(lane_geo, [lane_xs[j] for j in deal[strip]], starts[u])
         else:
             lanes = (_north_rows if geo.north_only else _ns_lanes)(lane_geo, x_lo, x_lo + width, starts[u])

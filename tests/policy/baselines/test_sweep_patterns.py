@@ -240,3 +240,10 @@ def test_the_deployed_agent_flies_the_pooled_lanes() -> None:
     for uav in (0, 1, 5):
         agent = LaneSweepPolicy(scenario, uav, pattern="pooled")
         assert np.array_equal(agent.waypoints, plan.waypoints[uav, : int(plan.count[uav])])
+
+
+def test_the_pooled_layout_gives_every_uav_a_lane_in_a_large_team() -> None:
+    scenario = load_scenario("large", n_uav=32)
+    plan = _plan(scenario, "pooled")
+    assert plan.geometry.n_lanes >= 32
+    assert (plan.count > 1).all()  # nobody's plan is to wait at its start
