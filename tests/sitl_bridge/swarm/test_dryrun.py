@@ -40,7 +40,8 @@ def test_dry_run_sends_no_arming_and_no_setpoints(tmp_path: Path, launcher: str,
     log = tmp_path / "agent0.jsonl"
     options = ["--uav", "0", "--scenario", "paper", "--policy", policy, "--backend", backend,
                "--connect", f"udpin://127.0.0.1:{port}", "--speed", "4", "--no-multicast",
-               "--zenoh-listen", "tcp/127.0.0.1:0", "--log", str(log)]
+               "--zenoh-listen", "tcp/127.0.0.1:0", "--log", str(log),
+               "--max-mission-s", "3600"]  # the test stops it: the scenario's 75 s are 19 s of wall at speed 4
     argv = swarm_cli("agent", "--dry-run", *options) if launcher == "cli" else ["bash", HIL_AGENT, *options]
     agent = start(argv, tmp_path / "agent.out")
     try:
