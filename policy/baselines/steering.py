@@ -15,10 +15,11 @@ walls (a move out of the space is reset by eq. 16). The env's own reflex then ne
 The detour (a small bug algorithm). When the desired move is unsafe the UAV remembers it as
 the blocked direction B, picks a side step D perpendicular to B that leads away from the
 blocking hazard (ties: toward the larger vertical room), and from then on flies B whenever B
-is safe, else D (a new D when D is blocked too; a peer dead ahead is passed on the right, so two
-UAVs flying at each other step apart instead of the same way). It resumes normal following once the desired
-move is safe and does not undo D, or once the blocking hazard lies behind it along B, or after
-``max_detour_steps``. Without this, a sweep that meets an obstacle head-on oscillates.
+is safe, else D (a new D when D is blocked too; a peer dead ahead is passed on the right, so
+two UAVs flying at each other step apart instead of the same way, and stepped round before B
+is flown again). It resumes normal following once the desired move is safe and does not undo
+D, or once the blocking hazard lies behind it along B, or after ``max_detour_steps``. Without
+this, a sweep that meets an obstacle head-on oscillates.
 """
 
 from __future__ import annotations
@@ -190,11 +191,19 @@ class Steering:
         inside = ((proposed >= 1e-6) & (proposed <= self.size - 1e-6)).all(axis=-1)
         return np.where(inside, low, -np.inf), worst
 
+    # ----------------------------------------------------------------- the detour's hazard
+    def _hazard_pos(self, centres: np.ndarray) -> np.ndarray:
+        """(E,U,3) the centre of the hazard each UAV's detour is about (``centres`` (E,U,H,3))."""
+        return np.take_along_axis(centres, self.hazard[:, :, None, None], axis=2)[:, :, 0]
+
+    def _hazard_is_peer(self, centres: np.ndarray) -> np.ndarray:
+        """(E,U) bool: the detour's hazard is a peer (hazards are the obstacles, then the U UAVs)."""
+        return self.hazard >= centres.shape[2] - centres.shape[1]
+
     # ----------------------------------------------------------------- the choice
     def _side_step(self, pos: np.ndarray, unit: np.ndarray, safe: np.ndarray, centres: np.ndarray) -> np.ndarray:
         """Index (E,U) of the side step D for the current detours (module docstring)."""
-        hazard_pos = np.take_along_axis(centres, self.hazard[:, :, None, None], axis=2)[:, :, 0]
-        away = pos - hazard_pos
+        away = pos - self._hazard_pos(centres)
         away -= np.sum(away * self.blocked, axis=-1, keepdims=True) * self.blocked
         room = np.where(self.size[2] - pos[..., 2] >= pos[..., 2], 1.0, -1.0)
         fallback = np.zeros_like(pos)
@@ -203,7 +212,7 @@ class Steering:
         # meet again, for ever. Each keeps to the right of its own blocked direction instead
         # (B x up; for a vertical B, east when climbing, west when descending), which for two
         # UAVs flying at each other are opposite sides.
-        peer_ahead = self.hazard >= centres.shape[2] - pos.shape[1]
+        peer_ahead = self._hazard_is_peer(centres)
         right = np.cross(self.blocked, np.array([0.0, 0.0, 1.0]))
         vertical = np.linalg.norm(right, axis=-1) < 1e-6
         right[vertical] = 0.0
@@ -228,8 +237,7 @@ class Steering:
         safe_p = _take(safe, preferred)
         p_unit = _take(unit, preferred)
         still = np.linalg.norm(p_unit, axis=-1) < 0.5
-        hazard_pos = np.take_along_axis(centres, self.hazard[:, :, None, None], axis=2)[:, :, 0]
-        behind = np.sum((hazard_pos - pos) * self.blocked, axis=-1) < 0.0
+        behind = np.sum((self._hazard_pos(centres) - pos) * self.blocked, axis=-1) < 0.0
         undo = np.sum(p_unit * _take(unit, self.side), axis=-1) < -0.5
         leave = self.in_detour & ((safe_p & (~undo | behind)) | (self.detour_steps >= self.max_detour_steps))
         self.in_detour &= ~leave
@@ -268,9 +276,8 @@ class Steering:
         # A detour round a peer: the peer moves too, so B being safe this step says little about
         # the next. While the peer is still in the way (within its keep-out of the line along B)
         # the UAV steps aside first, choosing its side afresh each step.
-        peer_detour = self.in_detour & (self.hazard >= centres.shape[2] - pos.shape[1])
-        hazard_pos = np.take_along_axis(centres, self.hazard[:, :, None, None], axis=2)[:, :, 0]
-        offset = pos - hazard_pos
+        peer_detour = self.in_detour & self._hazard_is_peer(centres)
+        offset = pos - self._hazard_pos(centres)
         lateral = offset - np.sum(offset * self.blocked, axis=-1, keepdims=True) * self.blocked
         in_the_way = peer_detour & (np.linalg.norm(lateral, axis=-1) < np.take_along_axis(keep, self.hazard[..., None],
                                                                                           axis=2)[..., 0])

@@ -396,8 +396,8 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
         geo, lane_xs = choose_pooled_geometry(scenario, action_set, margin, miss_prob, n_members)
     else:
         geo = choose_whole_space_geometry(scenario, action_set, n_strips=n_members, pattern=pattern)
-    on_grid = pattern in ("herding", "drift") and action_set.is_discrete
     whole_space = pattern in ("herding", "drift")
+    on_grid = whole_space and action_set.is_discrete
     size = np.asarray(scenario.space.size, float)
     order = [int(u) for u in np.argsort(starts[:, 0], kind="stable") if members[u]]
     width = (geo.region_hi[0] - geo.region_lo[0]) / n_members
@@ -407,7 +407,7 @@ def plan_sweep(scenario: Scenario, action_set: ActionSet, margin: float | None =
     lane_geo = geo
     if whole_space and (geo.n_lanes * len(geo.altitudes)) % 2:  # an even number of passes per cycle
         lane_geo = dataclasses.replace(geo, altitudes=geo.altitudes * 2)
-    deal = dealt_lanes(geo.n_lanes, n_members)
+    deal = dealt_lanes(geo.n_lanes, n_members) if pattern == "pooled" else []
     for strip, u in enumerate(order):
         x_lo = geo.region_lo[0] + strip * width
         if pattern == "pooled":
