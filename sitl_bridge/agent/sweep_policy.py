@@ -15,12 +15,13 @@ obstacle's surface). It reads only its observation (:mod:`sim.observation`): its
 obstacles (``obstacles``: the K nearest, relative position and velocity, surface distance,
 from which the radius follows; one clipped at the radar range is too far to matter), which it
 hands the steering as a one-UAV world (:class:`OwnView`), so it is an ordinary
-:class:`~sitl_bridge.agent.decision.Policy`. The baseline steers around peers too, and so does this one, around
-the nearest peers of its observation (the steering's rule for a peer dead ahead: pass it on the
-right); the agent's safety layer keeps the separation whatever the policy asks. The detour matters more here than in the
-simulator: a multicopter at cruise speed needs a few metres to stop (about 2.7 m from 4 m/s at
-3 m/s^2), more than the reflex's ``avoid_distance`` (eq. 14, which the safety layer keeps, as
-the world does); the steering's margin grows by half the braking distance at cruise speed
+:class:`~sitl_bridge.agent.decision.Policy`. The baseline steers around peers too, and so does
+this one, around the nearest peers of its observation (the steering's rule for a peer dead
+ahead: pass it on the right); the agent's safety layer keeps the separation whatever the policy
+asks. The detour matters more here than in the simulator: a multicopter at cruise speed needs
+a few metres to stop (about 2.7 m from 4 m/s at 3 m/s^2), more than the reflex's
+``avoid_distance`` (eq. 14, which the safety layer keeps, as the world does); the steering's
+margin grows by half the braking distance at cruise speed
 (:meth:`LaneSweepPolicy.braking_distance`; the whole of it leaves no room to side-step a large
 obstacle). A waypoint it cannot reach counts as reached once the UAV has passed level with it
 (``stall_steps`` decisions without progress), and one it has not come closer to in
@@ -44,8 +45,8 @@ UAV's unswept lanes to the survivors next to it (:func:`policy.baselines.lane_ha
 the baseline's own call), and flies its own row of the result, so a helper flies its share after
 its first sweep and every other UAV flies on as planned; the loops after the first sweeps are
 planned again over the members (:func:`policy.baselines.lane_handover.after_loss`). Which peers
-are lost the runner learns from the bus
-(:class:`sitl_bridge.agent.team_losses.TeamLosses`), so each survivor plans from what it heard;
+are lost the runner learns from the bus (:class:`sitl_bridge.agent.team_losses.TeamLosses`),
+so each survivor plans from what it heard;
 the handover depends only on what they all know alike (the plan, the step, the lost UAV's last
 position), so survivors that heard of the loss a step apart agree on it to within a step's flight.
 """
