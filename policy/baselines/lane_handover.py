@@ -5,7 +5,7 @@ sweep: its strip from where it stopped to the end. Planning every lane again ove
 (what the lawnmower did before 2026-12-18) throws the survivors' progress away: each one starts
 a new, wider strip from scratch and sweeps again ground already swept, and on ``attrition`` (2
 of 8 UAVs lost at 20-60 % of T) most of those new sweeps cannot end inside T. Here
-(:func:`after_loss`) the survivors keep their first sweeps; the lost UAV's remainder is cut
+(:func:`after_losses`) the survivors keep their first sweeps; the lost UAV's remainder is cut
 into contiguous pieces, one for each of up to :data:`MAX_HELPERS` survivors whose strips are
 nearest to the lost one in the row (:func:`helpers_of`), each piece appended to its helper's
 first sweep (:func:`hand_over`); and the loops that follow the first sweeps are planned again
@@ -38,7 +38,7 @@ What each piece means, in world units (x east, y north, z up):
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,20 +102,26 @@ def nearest_arc(origin: np.ndarray, waypoints: np.ndarray, pos: np.ndarray) -> f
     return float(leg_lengths(origin, waypoints)[:i].sum() + f[i] * np.sqrt(length2[i]))
 
 
+def points_at(origin: np.ndarray, waypoints: np.ndarray, arcs: np.ndarray) -> np.ndarray:
+    """(N, 3) the points of the path origin -> waypoints[0] -> ... at arc lengths ``arcs`` (N,)
+    world units from ``origin`` (clipped to the path)."""
+    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
+    cum = np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
+    s = np.clip(np.asarray(arcs, float).reshape(-1), 0.0, cum[-1])
+    i = np.minimum(np.searchsorted(cum, s, side="right") - 1, len(cum) - 2)
+    seg = cum[i + 1] - cum[i]
+    frac = np.divide(s - cum[i], seg, out=np.zeros_like(s), where=seg > 0)
+    return points[i] + frac[:, None] * (points[i + 1] - points[i])
+
+
 def sub_path(origin: np.ndarray, waypoints: np.ndarray, s0: float, s1: float) -> np.ndarray:
     """(M, 3) the points of the path between arc lengths ``s0 <= s1`` (world units from
     ``origin``): the point at s0, the waypoints strictly between, the point at s1."""
-    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
     cum = np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
     s0, s1 = float(np.clip(s0, 0.0, cum[-1])), float(np.clip(s1, 0.0, cum[-1]))
-
-    def at(s: float) -> np.ndarray:
-        i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(cum) - 2)
-        seg = cum[i + 1] - cum[i]
-        return points[i] + (0.0 if seg <= 0 else (s - cum[i]) / seg) * (points[i + 1] - points[i])
-
-    inner = points[(cum > s0 + 1e-9) & (cum < s1 - 1e-9)]
-    return np.vstack([at(s0)[None], inner, at(s1)[None]])
+    inner = np.asarray(waypoints, float).reshape(-1, 3)[(cum[1:] > s0 + 1e-9) & (cum[1:] < s1 - 1e-9)]
+    ends = points_at(origin, waypoints, np.array([s0, s1]))
+    return np.vstack([ends[:1], inner, ends[1:]])
 
 
 def path_length(points: np.ndarray) -> float:
@@ -143,52 +149,70 @@ def first_sweep_left(plan: TeamPlan, uav: int, step: int, speed: float) -> float
     return max(total - max(step - plan.start_step, 0) * speed, 0.0)
 
 
-def _fill(cum: np.ndarray, reach: np.ndarray, loads: np.ndarray, order: tuple[int, ...], makespan: float
-          ) -> list[tuple[int, int, int]] | None:
-    """Greedy pieces of the gridded remainder under ``makespan``: along the remainder, each
-    helper of ``order`` in turn takes the longest piece [a, b] (grid indices) it can finish by
-    then (its load, the transit to the nearer end of the piece, the piece). Returns (helper, a,
-    b) per helper that got a non-empty piece, or None when the remainder does not fit."""
-    pieces, a, last = [], 0, len(cum) - 1
-    for k in order:
-        if a >= last:
-            break
-        ends = np.arange(a + 1, last + 1)
-        cost = loads[k] + np.minimum(reach[k, a], reach[k, ends]) + (cum[ends] - cum[a])
-        fits = ends[cost <= makespan]
-        if fits.size:
-            b = int(fits.max())
-            pieces.append((k, a, b))
-            a = b
-    return pieces if a >= last else None
+def _piece_costs(cum: np.ndarray, reach: np.ndarray, loads: np.ndarray) -> np.ndarray:
+    """(H, G, G): ``[k, a, b]`` the least load of helper k over the pieces [a, b'] with b' >= b
+    of the gridded remainder (grid indices, ``cum`` (G,) arc lengths); a piece's load is the
+    helper's load now, the transit from its first sweep's end to the nearer end of the piece
+    (``reach`` (H, G)) and the piece; pieces with b' <= a cost inf. Non-decreasing in b, so the
+    longest piece from a that fits a makespan ends at the count of entries within it, less one."""
+    cost = (loads[:, None, None] + np.minimum(reach[:, :, None], reach[:, None, :])
+            + (cum[None, None, :] - cum[None, :, None]))
+    cost[:, ~np.triu(np.ones((len(cum), len(cum)), bool), k=1)] = np.inf
+    return np.minimum.accumulate(cost[:, :, ::-1], axis=2)[:, :, ::-1]
+
+
+def _fill(least: np.ndarray, orders: np.ndarray, makespans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy pieces of the gridded remainder under ``makespans`` (P,), one fill per order of
+    the helpers (``orders`` (P, H)): along the remainder, each helper in turn takes the longest
+    piece [a, b] it can finish by then (``least``: :func:`_piece_costs`). Returns (fits (P,)
+    bool: the pieces reach the remainder's end, pieces (P, H, 2): grid indices [a, b] of the
+    piece of the order's j-th helper, b = -1 where it got none)."""
+    n_orders, n_helpers = orders.shape
+    n_grid = least.shape[-1]
+    rows = least.reshape(-1, n_grid)  # row k * G + a: helper k's pieces from a
+    a = np.zeros(n_orders, int)
+    pieces = np.full((n_orders, n_helpers, 2), -1)
+    limit = makespans[:, None]
+    for j in range(n_helpers):
+        b = np.count_nonzero(rows[orders[:, j] * n_grid + a] <= limit, axis=1) - 1
+        took = b > a
+        pieces[:, j, 0] = a
+        pieces[:, j, 1] = np.where(took, b, -1)
+        a = np.where(took, b, a)
+    return a >= n_grid - 1, pieces
 
 
 def _split(remainder: np.ndarray, ends: list[np.ndarray], loads: list[float]) -> list[np.ndarray | None]:
     """Each helper's piece of the remainder (M, 3), flown from the end nearer that helper's first
     sweep's end (``ends``), or None: the split, on a grid of :data:`SPLIT_GRID` points, and the
-    helpers' order along the remainder that give the least makespan (module docstring)."""
+    helpers' order along the remainder that give the least makespan (module docstring; every
+    order's bisection at once)."""
     total = path_length(remainder)
     grid = np.linspace(0.0, total, SPLIT_GRID + 1)
     origin, rest = remainder[0], remainder[1:]
-    points = np.array([sub_path(origin, rest, g, g)[0] for g in grid])
-    reach = np.array([[transit_length(end, p) for p in points] for end in ends])  # (H, G)
+    points = points_at(origin, rest, grid)
+    reach = np.abs(points[None, :, :] - np.asarray(ends, float)[:, None, :]).sum(axis=2)  # (H, G)
     load = np.asarray(loads, float)
-    best: tuple[float, list[tuple[int, int, int]]] | None = None
-    for order in itertools.permutations(range(len(ends))):
-        lo, hi = float(load.max()), float(load.max() + reach.max() + total)
-        pieces = _fill(grid, reach, load, order, hi)
-        for _ in range(BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            trial = _fill(grid, reach, load, order, mid)
-            if trial is None:
-                lo = mid
-            else:
-                hi, pieces = mid, trial
-        if pieces is not None and (best is None or hi < best[0] - 1e-9):
-            best = (hi, pieces)
+    least = _piece_costs(grid, reach, load)
+    orders = np.array(list(itertools.permutations(range(len(ends)))), int)
+    lo = np.full(len(orders), float(load.max()))
+    hi = np.full(len(orders), float(load.max() + reach.max() + total))
+    found, pieces = _fill(least, orders, hi)
+    for _ in range(BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        fits, trial = _fill(least, orders, mid)
+        lo, hi = np.where(fits, lo, mid), np.where(fits, mid, hi)
+        pieces[fits] = trial[fits]
+        found |= fits
+    best: int | None = None
+    for p in np.flatnonzero(found).tolist():  # the first order of the least makespan
+        if best is None or hi[p] < hi[best] - 1e-9:
+            best = p
     assert best is not None  # the upper bound always fits: one helper takes everything
     out: list[np.ndarray | None] = [None] * len(ends)
-    for k, a, b in best[1]:
+    for k, (a, b) in zip(orders[best].tolist(), pieces[best].tolist(), strict=True):
+        if b < 0:
+            continue
         piece = sub_path(origin, rest, grid[a], grid[b])
         out[k] = piece if reach[k, a] <= reach[k, b] else piece[::-1]
     return out
@@ -259,12 +283,17 @@ def with_loops_over(plan: TeamPlan, members: np.ndarray, sweep: PlanFn) -> TeamP
     return TeamPlan(tuple(waypoints), plan.cycle_end, tuple(wrap_to), plan.origin, plan.start_step, plan.rank)
 
 
-def after_loss(plan: TeamPlan, lost: int, last_pos: np.ndarray, members: np.ndarray, step: int, speed: float,
-               sweep: PlanFn) -> TeamPlan:
-    """The team plan once ``lost`` is gone at env ``step``, last known at ``last_pos`` (3,) world
-    units, ``members`` (U,) bool the UAVs still searching: the rest of its first sweep handed
-    over (:func:`hand_over`; nothing when it had flown it all), then the members' loops planned
-    again over the members (:func:`with_loops_over`). A member already flying its loop goes on
-    from where it is to its new loop, or to its share of the lost lanes first."""
-    handed = hand_over(plan, lost, last_pos, members, step, speed)
-    return with_loops_over(handed if handed is not None else without(plan, lost, last_pos), members, sweep)
+def after_losses(plan: TeamPlan, lost: Sequence[int], positions: np.ndarray, members: np.ndarray, step: int,
+                 speed: float, sweep: PlanFn) -> TeamPlan:
+    """The team plan once the UAVs ``lost`` are gone at env ``step``, last known at their rows of
+    ``positions`` (U, 3) world units, ``members`` (U,) bool the UAVs still searching: the rest
+    of each one's first sweep handed over in turn (:func:`hand_over`; nothing when it had flown
+    it all), then the members' loops planned again over the members, once
+    (:func:`with_loops_over`: a loop planned between two handovers would be replaced by the
+    next, which changes only what follows the first sweeps). A member already flying its loop
+    goes on from where it is to its new loop, or to its share of the lost lanes first."""
+    positions = np.asarray(positions, float)
+    for u in lost:
+        handed = hand_over(plan, u, positions[u], members, step, speed)
+        plan = handed if handed is not None else without(plan, u, positions[u])
+    return with_loops_over(plan, members, sweep)

@@ -16,7 +16,7 @@ on, for as long as the episode lasts (targets that move into swept ground are me
 the team loses a UAV (:func:`policy.baselines.base.lost_uavs`: crashed, or failed in an
 attrition world), the rest of its first sweep is handed to the survivors whose strips are next
 to it, each flying its share after its own first sweep, and the loops that follow the first
-sweeps are planned again over the survivors (:func:`policy.baselines.lane_handover.after_loss`):
+sweeps are planned again over the survivors (:func:`policy.baselines.lane_handover.after_losses`):
 no survivor loses the progress it made, and the loops cover the whole space again.
 """
 
@@ -27,7 +27,7 @@ import logging
 import numpy as np
 
 from policy.baselines.base import lost_uavs, restarted_rows
-from policy.baselines.lane_handover import TeamPlan, after_loss, team_plan
+from policy.baselines.lane_handover import TeamPlan, after_losses, team_plan
 from policy.baselines.steering import LegCommand, Steering, blocked_points, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, check_pattern, pattern_flown, plan_sweep
 from sim.env import SearchEnv
@@ -105,17 +105,17 @@ class Lawnmower:
 
     def _replan_after_losses(self, env: SearchEnv) -> None:
         """Hand each newly lost UAV's unswept lanes over and plan the loops again over the
-        survivors (module docstring; :func:`policy.baselines.lane_handover.after_loss`)."""
+        survivors (module docstring; :func:`policy.baselines.lane_handover.after_losses`)."""
         lost = lost_uavs(env)
         for e in np.flatnonzero((lost & ~self.lost).any(axis=1)).tolist():
             step, speed, survivors = int(env.state.step[e]), env.scenario.uav.speed, ~lost[e]
-            for u in np.flatnonzero(lost[e] & ~self.lost[e]).tolist():
-                before = self._team_plan(env, e)
-                self._set_plan(e, after_loss(before, u, env.state.uav_pos[e, u], survivors, step, speed,
-                                             self._sweep_from))
-                for h in np.flatnonzero(survivors & (self.index[e] >= np.asarray(before.cycle_end))).tolist():
-                    self._new_leg(env, e, h, before.cycle_end[h])  # past its first sweep: on to the new loop
-                logger.debug("world %d lost UAV %d at step %d: lanes handed over, loops planned again", e, u, step)
+            newly = np.flatnonzero(lost[e] & ~self.lost[e]).tolist()
+            before = self._team_plan(env, e)
+            self._set_plan(e, after_losses(before, newly, env.state.uav_pos[e], survivors, step, speed,
+                                           self._sweep_from))
+            for h in np.flatnonzero(survivors & (self.index[e] >= np.asarray(before.cycle_end))).tolist():
+                self._new_leg(env, e, h, before.cycle_end[h])  # past its first sweep: on to the new loop
+            logger.debug("world %d lost UAVs %s at step %d: lanes handed over, loops planned again", e, newly, step)
         self.lost = lost
 
     def _sweep_from(self, starts: np.ndarray, members: np.ndarray) -> SweepPlan:

@@ -44,7 +44,7 @@ message put it) and the decision step; the policy keeps the whole team's plan, h
 UAV's unswept lanes to the survivors next to it (:func:`policy.baselines.lane_handover.hand_over`,
 the baseline's own call), and flies its own row of the result, so a helper flies its share after
 its first sweep and every other UAV flies on as planned; the loops after the first sweeps are
-planned again over the members (:func:`policy.baselines.lane_handover.after_loss`). Which peers
+planned again over the members (:func:`policy.baselines.lane_handover.after_losses`). Which peers
 are lost the runner learns from the bus (:class:`sitl_bridge.agent.team_losses.TeamLosses`),
 so each survivor plans from what it heard;
 the handover depends only on what they all know alike (the plan, the step, the lost UAV's last
@@ -60,7 +60,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from policy.baselines.lane_handover import after_loss, team_plan
+from policy.baselines.lane_handover import after_losses, team_plan
 from policy.baselines.steering import Steering, leg_displacement
 from policy.baselines.sweep_plan import FALLBACK_WARNING, SweepPlan, can_fly, pattern_flown, plan_sweep
 from sim.actions import ActionSet, action_set_for
@@ -166,18 +166,20 @@ class LaneSweepPolicy:
         positions = np.asarray(positions_world, float).reshape(self.scenario.n_uav, 3)
         if not members[self.uav]:
             raise ValueError(f"UAV {self.uav} plans over a team it is not a member of: {members.tolist()}")
-        for lost in np.flatnonzero(self._members & ~members).tolist():
+        newly = np.flatnonzero(self._members & ~members).tolist()
+        if newly:
             before = self.team
-            self.team = after_loss(before, lost, positions[lost], members, int(step), self.scenario.uav.speed,
-                                   self._sweep_from)
+            self.team = after_losses(before, newly, positions, members, int(step), self.scenario.uav.speed,
+                                     self._sweep_from)
             self.waypoints, self.wrap_to = self.team.waypoints[self.uav], self.team.wrap_to[self.uav]
             own_end = before.cycle_end[self.uav]
             if self.index >= own_end:  # past its first sweep: on to its share or its new loop, from here
                 self.index, self.origin = own_end, positions[self.uav].copy()
                 self._best_remaining, self._stalled = np.inf, 0
                 self.steering.clear(self._own_row)
-            log.info("uav %d: lost uav %d; %d waypoints of its lanes taken over here, loops planned over UAVs %s",
-                     self.uav, lost, self.team.cycle_end[self.uav] - own_end, np.flatnonzero(members).tolist())
+            log.info("uav %d: lost uav(s) %s; %d waypoints of their lanes taken over here, loops planned over "
+                     "UAVs %s", self.uav, newly, self.team.cycle_end[self.uav] - own_end,
+                     np.flatnonzero(members).tolist())
         self._members = members.copy()
 
     def _sweep_from(self, starts: np.ndarray, members: np.ndarray) -> SweepPlan:

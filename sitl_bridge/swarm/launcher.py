@@ -299,7 +299,8 @@ def _write_outputs(config: SwarmConfig, scenario: Scenario, n: int, out: Path, s
     tlog_paths = [out / "tlogs" / f"vehicle{i + 1}.tlog" for i in range(n)]
     rates = [setpoint_rate_hz(p, i + 1) if p.exists() else None for i, p in enumerate(tlog_paths)]
     report["real_time"] = real_time_figures([a.summary for a in agents], rates, run_info.get("processes", {}),
-                                            speed=config.speed, server_stats=report.get("server"))
+                                            speed=config.speed, server_stats=report.get("server"),
+                                            agent_logs=agent_logs)
     report["holds_real_time"] = report["real_time"]["holds_real_time"]
     rep.write_report(out / "report.json", report)
     return report

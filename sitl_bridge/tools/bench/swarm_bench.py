@@ -3,11 +3,14 @@
 For each size N of ``--uavs``, the whole swarm as deployed: the autopilot server and one agent
 process per UAV (:func:`sitl_bridge.swarm.launcher.run_swarm`, ``--vehicles N``), at speed 1,
 each agent searching ``--seconds`` (its ``--max-mission-s``). From the run's report
-(:mod:`sitl_bridge.swarm.realtime`): per-agent decision latency p50/p99 (the worst agent's),
-the slowest setpoint stream at the vehicles (tlogs), CPU fraction per agent (its own
-``getrusage`` over its search) and of the server (``/proc`` samples, second half of the run),
-RSS per agent, the bus's team-message latency p50/p99 (publish stamp to receive stamp, both on
-the swarm clock) and largest gap between two messages of a peer, and ``holds_real_time``.
+(:mod:`sitl_bridge.swarm.realtime`): per-agent decision latency p50/p99 (the worst agent's)
+over the swarm window, while every agent flies (from the last agent's first decision to the
+first orderly end: the agents that end first tear their processes down beside the others on the
+same cores; the whole run's p99 is reported beside it), the slowest setpoint stream at the
+vehicles (tlogs), CPU fraction per agent (its own ``getrusage`` over its search) and of the
+server (``/proc`` samples, second half of the run), RSS per agent, the bus's team-message
+latency p50/p99 (publish stamp to receive stamp, both on the swarm clock) and largest gap
+between two messages of a peer, and ``holds_real_time``.
 ``largest_realtime_uavs`` is the largest N that held. Every size is checked against the
 scenario's starts and the open-files limit before the first run starts.
 
@@ -45,8 +48,9 @@ from typing import Any
 
 HELP = "swarm figures: real-time decision latency, setpoint rate, CPU and RSS per agent, bus latency per team size"
 DESCRIPTION = """Fly the whole swarm (server + one agent process per UAV) at real time for each team size
-and report whether it held: every agent's decision p99 <= 20 ms and every vehicle's setpoints
->= 95 % of 20 Hz.
+and report whether it held: every agent's decision p99 <= 20 ms while the whole swarm flies
+(decision_window_s; the whole run's p99 is decision_ms_p99_worst_whole_run) and every
+vehicle's setpoints >= 95 % of 20 Hz.
 
 examples:
   swarmsearch bench swarm --uavs 4,8 --seconds 20 --json
@@ -188,7 +192,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         for r in runs:
             print(f"{r['uavs']:3d} UAVs: holds_real_time={r['holds_real_time']} "  # noqa: T201
-                  f"decision p50/p99 {r['decision_ms_p50_worst']}/{r['decision_ms_p99_worst']} ms, "
+                  f"decision p50/p99 {r['decision_ms_p50_worst']}/{r['decision_ms_p99_worst']} ms "
+                  f"(whole run p99 {r['decision_ms_p99_worst_whole_run']} ms), "
                   f"setpoints {r['setpoint_hz_slowest']} Hz, agent CPU max {r['agent_cpu_fraction_max']}, "
                   f"server CPU {r['server_cpu_fraction']}, RSS max {r['agent_rss_mb_max']} MB, "
                   f"bus p50/p99 {r['bus_latency_ms_p50_worst']}/{r['bus_latency_ms_p99_worst']} ms")

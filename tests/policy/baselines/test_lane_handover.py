@@ -6,10 +6,17 @@ with its helpers' first sweeps; and the deployed agent computes the same plans."
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from policy.baselines.lane_handover import (
+    BISECTIONS,
+    MAX_HELPERS,
+    SPLIT_GRID,
+    _split,
+    after_losses,
     first_sweep_left,
     hand_over,
     helpers_of,
@@ -202,3 +209,77 @@ def test_a_uav_lost_after_its_sweep_changes_only_the_loops_the_same_way_deployed
     loops = plan_sweep(scenario, action_set_for(scenario.uav.action_set), starts=ends, members=members)
     assert np.array_equal(agent.waypoints[c:], loops.waypoints[1, : int(loops.count[1])])  # the team's new loop
     assert agent.wrap_to == c + int(loops.wrap_to[1])
+
+
+def _greedy_split_one_order_at_a_time(remainder: np.ndarray, ends: list[np.ndarray],
+                                      loads: list[float]) -> list[np.ndarray | None]:
+    """The split as the module docstring words it, one order and one helper at a time (the
+    reference the batched bisection of :func:`_split` must equal)."""
+    total = path_length(remainder)
+    grid = np.linspace(0.0, total, SPLIT_GRID + 1)
+    points = np.array([sub_path(remainder[0], remainder[1:], g, g)[0] for g in grid])
+    reach = np.array([[transit_length(end, p) for p in points] for end in ends])
+    load = np.asarray(loads, float)
+
+    def fill(order: tuple[int, ...], makespan: float) -> list[tuple[int, int, int]] | None:
+        pieces, a = [], 0
+        for k in order:
+            if a >= SPLIT_GRID:
+                break
+            fits = [b for b in range(a + 1, SPLIT_GRID + 1)
+                    if load[k] + min(reach[k, a], reach[k, b]) + (grid[b] - grid[a]) <= makespan]
+            if fits:
+                pieces.append((k, a, max(fits)))
+                a = max(fits)
+        return pieces if a >= SPLIT_GRID else None
+
+    best = None
+    for order in itertools.permutations(range(len(ends))):
+        lo, hi = float(load.max()), float(load.max() + reach.max() + total)
+        pieces = fill(order, hi)
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            trial = fill(order, mid)
+            lo, hi, pieces = (mid, hi, pieces) if trial is None else (lo, mid, trial)
+        if pieces is not None and (best is None or hi < best[0] - 1e-9):
+            best = (hi, pieces)
+    out: list[np.ndarray | None] = [None] * len(ends)
+    for k, a, b in best[1]:
+        piece = sub_path(remainder[0], remainder[1:], grid[a], grid[b])
+        out[k] = piece if reach[k, a] <= reach[k, b] else piece[::-1]
+    return out
+
+
+def test_the_batched_split_equals_the_greedy_bisection_one_order_at_a_time() -> None:
+    rng = np.random.default_rng(7)
+    for case in range(40):
+        m = int(rng.integers(2, 9))
+        remainder = np.cumsum(rng.normal(size=(m, 3)) * rng.choice([0.0, 1.0, 5.0], size=(m, 3)), axis=0)
+        if m > 2 and case % 5 == 0:
+            remainder[2] = remainder[1]  # a leg of zero length
+        helpers = int(rng.integers(1, MAX_HELPERS + 1))
+        ends = [rng.uniform(-10.0, 10.0, 3) for _ in range(helpers)]
+        loads = list(rng.uniform(0.0, 30.0, helpers) * rng.integers(0, 2, helpers))
+        expected = _greedy_split_one_order_at_a_time(remainder, ends, loads)
+        got = _split(remainder, ends, loads)
+        assert [p is None for p in got] == [p is None for p in expected], case
+        for g, e in zip(got, expected, strict=True):
+            assert g is None or np.allclose(g, e, rtol=0.0, atol=1e-9), case
+
+
+def test_several_losses_at_once_plan_as_one_after_the_other() -> None:
+    scenario, team = _team()
+    speed, step = scenario.uav.speed, 110
+    members = np.ones(8, bool)
+    members[[2, 3, 6]] = False
+    positions = np.array([sub_path(_first_sweep(team, u)[0], _first_sweep(team, u)[1:], step * speed,
+                                   step * speed)[0] for u in range(8)])
+    sweep = LaneSweepPolicy(scenario, 0)._sweep_from
+    together = after_losses(team, [2, 3, 6], positions, members, step, speed, sweep)
+    one_by_one = team
+    for u in (2, 3, 6):
+        one_by_one = after_losses(one_by_one, [u], positions, members, step, speed, sweep)
+    assert together.cycle_end == one_by_one.cycle_end and together.wrap_to == one_by_one.wrap_to
+    for a, b in zip(together.waypoints, one_by_one.waypoints, strict=True):
+        assert np.array_equal(a, b)
+    assert sum(together.cycle_end[u] > team.cycle_end[u] for u in np.flatnonzero(members)) >= 3  # helpers took shares

@@ -45,7 +45,7 @@ def _rates_late_hz(tlog: Path, sysid: int, last_s: float = 4.0) -> Counter:
     return Counter({k: v / last_s for k, v in Counter(m for t, m in sent if t > end - last_s).items()})
 
 
-def _check_size(run: dict, n: int) -> None:
+def _check_size(run: dict, n: int, seconds: float) -> None:
     assert run["uavs"] == n and run["agents_deciding"] == n and run["agents_failed"] == []
     assert run["scenario"] == ("swarm32" if n == 32 else f"swarm32-{n}uav")
     bounds = run["bounds"]
@@ -53,6 +53,8 @@ def _check_size(run: dict, n: int) -> None:
               and run["setpoint_hz_slowest"] >= bounds["setpoint_hz_min"]
               and run["server_real_time_factor"] >= bounds["server_real_time_factor_min"])
     assert run["holds_real_time"] is within
+    # the swarm window: every agent deciding, inside each agent's search (it ends at the first orderly end)
+    assert 0.0 < run["decision_window_s"] <= seconds + 0.5 and run["decision_ms_p99_worst_whole_run"] is not None
     assert 0 < run["agent_cpu_fraction_max"] < 1.0 and run["server_cpu_fraction"] is not None
     assert run["agent_rss_mb_max"] > 20 and run["bus_team_received"] > 0
     assert run["bus_latency_ms_p50_worst"] is not None and run["bus_latency_ms_p50_worst"] >= 0
@@ -75,7 +77,7 @@ def test_bench_swarm_4_and_8_uavs(tmp_path: Path) -> None:
     saved = json.loads((tmp_path / "bench_swarm.json").read_text())  # the file people open
     assert [r["uavs"] for r in saved["sizes"]] == [4, 8] and saved["interrupted"] is False
     for run, n in zip(result["sizes"], (4, 8), strict=True):
-        _check_size(run, n)
+        _check_size(run, n, 8.0)
     held = [r["uavs"] for r in result["sizes"] if r["holds_real_time"]]
     assert result["largest_realtime_uavs"] == (max(held) if held else 0)
 
@@ -108,4 +110,4 @@ def test_ctrl_c_stops_the_whole_bench_and_keeps_the_sizes_done(tmp_path: Path) -
 def test_bench_swarm_32_uavs(tmp_path: Path) -> None:
     result = _bench("32", 30.0, tmp_path, timeout_s=880)
     print("bench swarm 32:", json.dumps(result, default=str))  # noqa: T201
-    _check_size(result["sizes"][0], 32)
+    _check_size(result["sizes"][0], 32, 30.0)
