@@ -118,6 +118,8 @@ class AgentSummary:
     link_losses: int = 0
     safety_counts: dict[str, int] = field(default_factory=dict)
     latency_ms: list[float] = field(default_factory=list)
+    #: the decision thread's own CPU time of each decision (ms; latency less this is waiting)
+    cpu_ms: list[float] = field(default_factory=list)
     watchdog_stops: int = 0
     relaunches: int = 0
     #: swarm seconds the last take-off waited on the pad (the tracker's settling included);
@@ -137,8 +139,10 @@ class AgentSummary:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: ``search_cpu_fraction`` is the process's CPU time over wall time while it
-        searched (1.0 = one core); ``blas_threads`` the loaded BLAS/OpenMP pools' sizes."""
+        searched (1.0 = one core); ``blas_threads`` the loaded BLAS/OpenMP pools' sizes;
+        ``decision_cpu_ms_p50``/``_p99`` the decision thread's own CPU time per decision."""
         lat = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
+        cpu = np.asarray(self.cpu_ms) if self.cpu_ms else np.zeros(1)
         return {"uav": self.uav, "outcome": self.outcome, "steps": self.steps,
                 "targets_found": self.targets_found, "mission_complete": self.mission_complete,
                 "took_off": self.took_off, "link_losses": self.link_losses,
@@ -146,6 +150,8 @@ class AgentSummary:
                 "relaunches": self.relaunches, "policy_refusals": self.policy_refusals,
                 "takeoff_hold_s": self.takeoff_hold_s, "takeoff_guided": self.takeoff_guided,
                 "latency_ms_p50": float(np.percentile(lat, 50)), "latency_ms_p99": float(np.percentile(lat, 99)),
+                "decision_cpu_ms_p50": float(np.percentile(cpu, 50)),
+                "decision_cpu_ms_p99": float(np.percentile(cpu, 99)),
                 "rss_peak_mb": own_peak_rss_mb(),
                 "torch_imported": "torch" in sys.modules,
                 "search_cpu_fraction": self.search_cpu_s / self.search_wall_s if self.search_wall_s > 0 else None,
@@ -445,7 +451,7 @@ class AgentRunner:
     # ----------------------------------------------------------------- one step
     def _tick(self) -> bool:
         """One decision step; True when the run ends here (the mission complete or the vehicle failed)."""
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
         now = self.clock.now()
         if self._vehicle_failed_now():
             return True
@@ -467,14 +473,16 @@ class AgentRunner:
         if not complete and self._commanding:
             self.link.set_velocity_ned(*decision.safe_vel_ned_m_s.tolist())
             self._last_command_wall_s = time.monotonic()
-        latency_ms = (time.perf_counter() - t0) * 1e3
+        latency_ms, cpu_ms = (time.perf_counter() - t0) * 1e3, (time.thread_time() - cpu0) * 1e3
         self.summary.latency_ms.append(latency_ms)
+        self.summary.cpu_ms.append(cpu_ms)
         for rule in decision.safety_fired:
             self.summary.safety_counts[rule] = self.summary.safety_counts.get(rule, 0) + 1
         self.events.write("decision", now, step=self.summary.steps, pos_ned_m=pos, action=decision.action,
                           vel_ned_m_s=decision.safe_vel_ned_m_s, policy_vel_ned_m_s=decision.policy_vel_ned_m_s,
                           safety=decision.safety_fired, tracks=len(inputs.obstacles), peers=len(inputs.peers),
                           found=len(self.team.found_targets), explored=self.team.explored_cells, latency_ms=latency_ms,
+                          cpu_ms=cpu_ms,
                           sent=bool(self._commanding and not complete), vehicle_vel_ned_m_s=inputs.vel_ned_m_s,
                           **reflex_context(decision.safety_fired, inputs.obstacles))
         self.summary.steps += 1

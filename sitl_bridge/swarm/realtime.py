@@ -150,6 +150,8 @@ def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates
         "decision_ms_p50_worst": p50,
         "decision_ms_p99_worst": p99,
         "decision_ms_p99_worst_whole_run": whole_p99,
+        # the decision thread's own CPU per decision (whole run; the rest of a decision's latency is waiting)
+        "decision_cpu_ms_p99_worst": _worst([s.get("decision_cpu_ms_p99") for s in decided]),
         "setpoint_hz_slowest": slowest_rate,
         "agent_cpu_fraction_max": _worst(cpu),
         "agent_cpu_fraction_mean": float(np.mean([c for c in cpu if c is not None])) if any(
