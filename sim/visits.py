@@ -19,6 +19,8 @@ cells entered each step, at a cost independent of the grid size.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 #: Code of a visit count n (saturating at 8): log1p(n) / log1p(8).
@@ -52,9 +54,11 @@ def slab_matrix(grid_shape: tuple[int, int, int]) -> np.ndarray:
 
 
 def unvisited_slabs(visits: np.ndarray) -> np.ndarray:
-    """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)."""
-    unvisited = (visits.reshape(visits.shape[0], -1) == 0).astype(np.float32)
-    return unvisited @ slab_matrix(tuple(visits.shape[1:]))
+    """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)
+    (the counts :func:`slab_matrix` sums, summed along the axes)."""
+    unvisited = visits == 0
+    return np.concatenate([np.count_nonzero(unvisited, axis=(2, 3)), np.count_nonzero(unvisited, axis=(1, 3)),
+                           np.count_nonzero(unvisited, axis=(1, 2))], axis=1).astype(np.float32)
 
 
 #: Blocks per horizontal axis of :func:`unvisited_blocks`.
@@ -63,10 +67,18 @@ N_BLOCKS = BLOCKS_PER_AXIS * BLOCKS_PER_AXIS
 
 
 def column_blocks(grid_shape: tuple[int, int, int]) -> np.ndarray:
-    """Block index (gx*gy,) int of every column (ix, iy), flattened x-major (ix*gy + iy)."""
+    """Block index (gx*gy,) int of every column (ix, iy), flattened x-major (ix*gy + iy);
+    read-only (one array per grid shape, shared)."""
+    return _column_blocks(tuple(int(n) for n in grid_shape))
+
+
+@functools.lru_cache(maxsize=16)
+def _column_blocks(grid_shape: tuple[int, ...]) -> np.ndarray:
     gx, gy, _ = grid_shape
     ix, iy = np.meshgrid(np.arange(gx), np.arange(gy), indexing="ij")
-    return ((ix * BLOCKS_PER_AXIS // gx) * BLOCKS_PER_AXIS + iy * BLOCKS_PER_AXIS // gy).ravel()
+    blocks = ((ix * BLOCKS_PER_AXIS // gx) * BLOCKS_PER_AXIS + iy * BLOCKS_PER_AXIS // gy).ravel()
+    blocks.setflags(write=False)
+    return blocks
 
 
 def block_sizes(grid_shape: tuple[int, int, int]) -> np.ndarray:

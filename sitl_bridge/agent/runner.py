@@ -75,6 +75,7 @@ from sitl_bridge.agent.takeoff_guard import DONE, GUIDE, HAND_OVER, HOLD, TAKE_O
 from sitl_bridge.agent.team import TeamKnowledge
 from sitl_bridge.agent.team_losses import FAILED_STATUS, TeamLosses
 from sitl_bridge.agent.thread_pools import blas_thread_counts
+from sitl_bridge.agent.tick_profile import TickProfiler
 from sitl_bridge.bus.messages import TeamMessage
 from sitl_bridge.bus.session import SwarmBus
 from sitl_bridge.links.base import AutopilotLink, CommandRejectedError, LinkError, VehicleTelemetry, takeoff_done
@@ -185,6 +186,7 @@ class AgentRunner:
         self.options = options
         self.clock = clock
         self.events = events
+        self._profile = TickProfiler(options.uav)
         self.maker = DecisionMaker(scenario, policy, options.uav,
                                    safety or safety_config_for(scenario, options.max_speed_m_s,
                                                                brake_accel_m_s2=options.brake_accel_m_s2),
@@ -396,8 +398,9 @@ class AgentRunner:
         limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s
         while not self.stop_event.is_set():
             try:
-                if self._tick():
-                    return
+                with self._profile:
+                    if self._tick():
+                        return
             except LinkError as exc:
                 log.warning("autopilot link error: %s", exc)
                 self._log_link(f"link error: {exc}")
@@ -413,6 +416,7 @@ class AgentRunner:
                 return
 
     def _finish(self) -> None:
+        self._profile.dump()
         try:
             if self._commanding and self.link.link_alive():
                 self._complete_action()
@@ -573,14 +577,14 @@ class AgentRunner:
             if not event.alive:
                 self.bus_timing.forget(event.uav)
             self.events.write("bus", now, peer=event.uav, alive=event.alive)
-        own_pos = telemetry.position_ned_m if telemetry.has_position else world_to_ned_m(
-            np.asarray(self.scenario.uav.starts[self.options.uav]), self._mpu)
+        own_pos = np.nan_to_num(telemetry.position_ned_m if telemetry.has_position else world_to_ned_m(
+            np.asarray(self.scenario.uav.starts[self.options.uav]), self._mpu))
         for msg, heard in self.bus.poll_team():
             if msg.status == "searching":  # take-off and the end are silent by design: not gaps
                 self.bus_timing.record(msg.uav, msg.stamp_s, heard)  # the bus's timing, before the radio model
             else:
                 self.bus_timing.forget(msg.uav)
-            self.intake.offer(msg, heard, np.nan_to_num(own_pos), self.summary.steps)
+            self.intake.offer(msg, heard, own_pos, self.summary.steps)
         for msg, heard in self.intake.deliver(self.summary.steps, now):  # what the radio carried
             self.losses.note_status(msg.uav, msg.status)  # a peer's failure is heard through the radio too
             self._merge_team(now, msg, heard)
