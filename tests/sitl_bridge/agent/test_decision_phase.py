@@ -14,6 +14,7 @@ from sim.scenario import load_scenario
 from sitl_bridge.agent.config import AgentOptions
 from sitl_bridge.agent.runner import AgentRunner, AgentSummary
 from sitl_bridge.agent.swarm_clock import SwarmClock, decision_phase_s
+from sitl_bridge.agent.tick_profile import TickProfiler
 
 SPEED = 2.0
 EXACT_S = 1e-9
@@ -62,6 +63,7 @@ def _run_loop(uav: int, ticks: int, slow_tick: int | None = None,
     runner.clock = SwarmClock(speed=SPEED, unix=lambda: 1_000.123, monotonic=manual.read)
     runner.stop_event = WaitingAdvancesTime(manual)  # type: ignore[assignment]
     runner.summary = AgentSummary(uav=uav)
+    runner._profile = TickProfiler(uav, "")  # not profiled
     runner.start_s = runner.clock.now()
     stamps: list[float] = []
 
