@@ -392,7 +392,8 @@ class AgentRunner:
         decision, which stays on the phase grid (no burst of catch-up decisions)."""
         step_s = self.scenario.space.step_s
         period_wall_s = self.clock.wall_seconds(step_s)
-        if self.stop_event.wait(self.clock.wall_until_phase(decision_phase_s(self.options.uav, step_s), step_s)):
+        if self.stop_event.wait(self.clock.wall_until_phase(
+                decision_phase_s(self.options.uav, step_s, self.scenario.n_uav), step_s)):
             return
         next_wall = self.clock.monotonic_s()
         limit_s = self.options.max_mission_s or self.scenario.episode.max_steps * step_s

@@ -78,10 +78,11 @@ def _run_loop(uav: int, ticks: int, slow_tick: int | None = None,
     return stamps, step_s
 
 
-@pytest.mark.parametrize("uav", [1, 6])
+@pytest.mark.parametrize("uav", [1, 3])
 def test_every_decision_starts_at_the_uavs_phase_of_the_step(uav: int) -> None:
     stamps, step_s = _run_loop(uav, ticks=6)
-    phase_s = decision_phase_s(uav, step_s)
+    phase_s = decision_phase_s(uav, step_s, load_scenario("paper").n_uav)  # 4 UAVs: a quarter step apart
+    assert phase_s == pytest.approx(uav * step_s / 4)
     offsets = [_offset_s(t, phase_s, step_s) for t in stamps]
     assert all(abs(off) <= EXACT_S for off in offsets), offsets
     gaps = [b - a for a, b in itertools.pairwise(stamps)]
@@ -90,7 +91,7 @@ def test_every_decision_starts_at_the_uavs_phase_of_the_step(uav: int) -> None:
 
 def test_after_an_overrun_it_decides_at_once_then_goes_back_to_its_slot() -> None:
     stamps, step_s = _run_loop(3, ticks=6, slow_tick=2)
-    phase_s = decision_phase_s(3, step_s)
+    phase_s = decision_phase_s(3, step_s, load_scenario("paper").n_uav)
     assert stamps[2] - stamps[1] == pytest.approx(1.4 * step_s, abs=EXACT_S)  # the next one follows at once
     assert abs(_offset_s(stamps[2], phase_s, step_s)) > 0.1 * step_s  # off the grid while catching up ...
     for t in stamps[3:]:  # ... and back on it from the next decision, with no burst in between

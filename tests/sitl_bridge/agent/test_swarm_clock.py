@@ -71,3 +71,13 @@ def test_decision_phases_of_any_team_spread_over_the_step(n_uav: int) -> None:
     gaps = [b - a for a, b in itertools.pairwise(phases)] + [step_s - phases[-1] + phases[0]]
     assert min(gaps) >= 0.45 * step_s / n_uav
     assert max(gaps) <= 1.9 * step_s / n_uav
+
+
+@pytest.mark.parametrize("n_uav", [1, 3, 16, 32])
+def test_a_team_of_known_size_decides_evenly_spread_over_the_step(n_uav: int) -> None:
+    step_s = 0.5
+    phases = [decision_phase_s(uav, step_s, n_uav) for uav in range(n_uav)]
+    gaps = [b - a for a, b in itertools.pairwise(phases)] + [step_s - phases[-1] + phases[0]]
+    assert phases[0] == 0.0 and gaps == pytest.approx([step_s / n_uav] * n_uav)
+    with pytest.raises(ValueError, match="not one of a team of"):
+        decision_phase_s(n_uav, step_s, n_uav)
