@@ -41,21 +41,8 @@ def visit_code(visits: np.ndarray) -> np.ndarray:
     return code
 
 
-def slab_matrix(grid_shape: tuple[int, int, int]) -> np.ndarray:
-    """(gx*gy*gz, gx+gy+gz) 0/1 float32 matrix summing a flattened grid into its slabs."""
-    gx, gy, gz = grid_shape
-    ix, iy, iz = np.meshgrid(np.arange(gx), np.arange(gy), np.arange(gz), indexing="ij")
-    proj = np.zeros((gx * gy * gz, gx + gy + gz), np.float32)
-    rows = np.arange(gx * gy * gz)
-    proj[rows, ix.ravel()] = 1.0
-    proj[rows, gx + iy.ravel()] = 1.0
-    proj[rows, gx + gy + iz.ravel()] = 1.0
-    return proj
-
-
 def unvisited_slabs(visits: np.ndarray) -> np.ndarray:
-    """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)
-    (the counts :func:`slab_matrix` sums, summed along the axes)."""
+    """Never-visited cells per x, y and z slab, (G, gx+gy+gz) float32, of grids (G, gx, gy, gz)."""
     unvisited = visits == 0
     return np.concatenate([np.count_nonzero(unvisited, axis=(2, 3)), np.count_nonzero(unvisited, axis=(1, 3)),
                            np.count_nonzero(unvisited, axis=(1, 2))], axis=1).astype(np.float32)

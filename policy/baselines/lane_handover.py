@@ -83,16 +83,20 @@ def team_plan(plan: SweepPlan, origin: np.ndarray, start_step: int) -> TeamPlan:
                     origin, int(start_step), rank)
 
 
+def _vertices(origin: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """(K + 1, 3) the path origin -> waypoints[0] -> ... as one array of vertices."""
+    return np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float).reshape(-1, 3)])
+
+
 def leg_lengths(origin: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     """(K,) world units: the length of each leg of the path origin -> waypoints[0] -> ..."""
-    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
-    return np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.linalg.norm(np.diff(_vertices(origin, waypoints), axis=0), axis=1)
 
 
 def nearest_arc(origin: np.ndarray, waypoints: np.ndarray, pos: np.ndarray) -> float:
     """Arc length (world units, from ``origin``) of the point of the path nearest to ``pos``
     (3,); the first such point where several are as near."""
-    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
+    points = _vertices(origin, waypoints)
     a, b = points[:-1], points[1:]
     seg = b - a
     length2 = np.einsum("ij,ij->i", seg, seg)
@@ -102,11 +106,13 @@ def nearest_arc(origin: np.ndarray, waypoints: np.ndarray, pos: np.ndarray) -> f
     return float(leg_lengths(origin, waypoints)[:i].sum() + f[i] * np.sqrt(length2[i]))
 
 
-def points_at(origin: np.ndarray, waypoints: np.ndarray, arcs: np.ndarray) -> np.ndarray:
-    """(N, 3) the points of the path origin -> waypoints[0] -> ... at arc lengths ``arcs`` (N,)
-    world units from ``origin`` (clipped to the path)."""
-    points = np.vstack([np.asarray(origin, float)[None], np.asarray(waypoints, float)])
-    cum = np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
+def _cumulative(origin: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The path's vertices (K + 1, 3) and their arc lengths (K + 1,) world units from ``origin``."""
+    return _vertices(origin, waypoints), np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
+
+
+def _interpolate(points: np.ndarray, cum: np.ndarray, arcs: np.ndarray) -> np.ndarray:
+    """(N, 3) the points at arc lengths ``arcs`` (N,) of the path ``points`` with arcs ``cum``."""
     s = np.clip(np.asarray(arcs, float).reshape(-1), 0.0, cum[-1])
     i = np.minimum(np.searchsorted(cum, s, side="right") - 1, len(cum) - 2)
     seg = cum[i + 1] - cum[i]
@@ -114,13 +120,19 @@ def points_at(origin: np.ndarray, waypoints: np.ndarray, arcs: np.ndarray) -> np
     return points[i] + frac[:, None] * (points[i + 1] - points[i])
 
 
+def points_at(origin: np.ndarray, waypoints: np.ndarray, arcs: np.ndarray) -> np.ndarray:
+    """(N, 3) the points of the path origin -> waypoints[0] -> ... at arc lengths ``arcs`` (N,)
+    world units from ``origin`` (clipped to the path)."""
+    return _interpolate(*_cumulative(origin, waypoints), arcs)
+
+
 def sub_path(origin: np.ndarray, waypoints: np.ndarray, s0: float, s1: float) -> np.ndarray:
     """(M, 3) the points of the path between arc lengths ``s0 <= s1`` (world units from
     ``origin``): the point at s0, the waypoints strictly between, the point at s1."""
-    cum = np.concatenate([[0.0], np.cumsum(leg_lengths(origin, waypoints))])
+    points, cum = _cumulative(origin, waypoints)
     s0, s1 = float(np.clip(s0, 0.0, cum[-1])), float(np.clip(s1, 0.0, cum[-1]))
-    inner = np.asarray(waypoints, float).reshape(-1, 3)[(cum[1:] > s0 + 1e-9) & (cum[1:] < s1 - 1e-9)]
-    ends = points_at(origin, waypoints, np.array([s0, s1]))
+    inner = points[1:][(cum[1:] > s0 + 1e-9) & (cum[1:] < s1 - 1e-9)]
+    ends = _interpolate(points, cum, np.array([s0, s1]))
     return np.vstack([ends[:1], inner, ends[1:]])
 
 
@@ -129,9 +141,10 @@ def path_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(np.asarray(points, float), axis=0), axis=1).sum()) if len(points) > 1 else 0.0
 
 
-def transit_length(a: np.ndarray, b: np.ndarray) -> float:
-    """World units of the axis-aligned transit a -> b (z, then x, then y: the sweep's legs)."""
-    return float(np.abs(np.asarray(b, float) - np.asarray(a, float)).sum())
+def transit_length(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """World units of the axis-aligned transit a -> b (z, then x, then y: the sweep's legs):
+    (...,) for points a, b (..., 3) that broadcast, a 0-d array for two points."""
+    return np.abs(np.asarray(b, float) - np.asarray(a, float)).sum(axis=-1)
 
 
 def helpers_of(plan: TeamPlan, lost: int, members: np.ndarray, most: int = MAX_HELPERS) -> list[int]:
@@ -191,7 +204,7 @@ def _split(remainder: np.ndarray, ends: list[np.ndarray], loads: list[float]) ->
     grid = np.linspace(0.0, total, SPLIT_GRID + 1)
     origin, rest = remainder[0], remainder[1:]
     points = points_at(origin, rest, grid)
-    reach = np.abs(points[None, :, :] - np.asarray(ends, float)[:, None, :]).sum(axis=2)  # (H, G)
+    reach = transit_length(np.asarray(ends, float)[:, None, :], points[None, :, :])  # (H, G)
     load = np.asarray(loads, float)
     least = _piece_costs(grid, reach, load)
     orders = np.array(list(itertools.permutations(range(len(ends)))), int)

@@ -13,32 +13,24 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-#: The golden ratio's fractional part, ``(sqrt(5) - 1) / 2``: the spacing of the UAVs' decision
-#: phases (:func:`decision_phase_s`).
-GOLDEN_FRACTION = 0.6180339887498949
 
-
-def decision_phase_s(uav: int, step_s: float, n_uav: int | None = None) -> float:
-    """Where in each decision step UAV ``uav`` decides: swarm seconds after a multiple of
-    ``step_s`` on the swarm clock: ``uav / n_uav * step_s`` for a team of ``n_uav`` (every
-    agent knows its scenario's), else ``frac(uav * GOLDEN_FRACTION) * step_s``.
+def decision_phase_s(uav: int, step_s: float, n_uav: int) -> float:
+    """Where in each decision step UAV ``uav`` of a team of ``n_uav`` decides: swarm seconds
+    ``uav / n_uav * step_s`` after a multiple of ``step_s`` on the swarm clock (every agent knows
+    its scenario's team size).
 
     Agents that decide at the same instant wake together and queue for the machine's cores:
     a swarm whose agents took off together decided within a few tens of milliseconds of each
     other every step (measured: 10 of 16 agents inside 65 ms of a 500 ms step), and the last
     one of the bunch waited for the others' decisions before its own ran (issue 15). Spread
-    evenly, the gaps are all 1 / N of the step. Spread by the golden ratio (no team size
-    given), the first N UAVs of any team split the step into gaps of at most three sizes (the
-    three-gap theorem), each between 0.45 / N and 1.9 / N of the step (checked for every N up
-    to 128): at 16 UAVs the agent deciding 17 ms after another (0.55 / N) waited 2-3 ms at the
-    median while the other agents decoded that one's team message, the rest 0.2-0.5 ms
-    (``bench swarm``, 2026-12-18).
+    evenly, the gaps are all 1 / N of the step. The golden-ratio spacing used before (no team
+    size needed, gaps 0.45 / N to 1.9 / N) left at 16 UAVs one agent deciding 17 ms after
+    another: it waited 2-3 ms at the median while the other agents decoded that one's team
+    message, the rest 0.2-0.5 ms (``bench swarm``, 2026-12-18).
     """
-    if n_uav is not None:
-        if n_uav < 1 or not 0 <= uav < n_uav:
-            raise ValueError(f"uav {uav} is not one of a team of {n_uav}")
-        return uav / n_uav * step_s
-    return (uav * GOLDEN_FRACTION) % 1.0 * step_s
+    if n_uav < 1 or not 0 <= uav < n_uav:
+        raise ValueError(f"uav {uav} is not one of a team of {n_uav}")
+    return uav / n_uav * step_s
 
 
 class SwarmClock:

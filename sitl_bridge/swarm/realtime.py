@@ -72,17 +72,15 @@ def _decisions(records: Sequence[dict[str, Any]]) -> list[tuple[float, float]]:
             if r.get("kind") == "decision" and "t_s" in r and "latency_ms" in r]
 
 
-def _outcome(records: Sequence[dict[str, Any]]) -> str | None:
-    summary = next((r for r in reversed(records) if r.get("kind") == "summary"), None)
-    return None if summary is None else summary.get("outcome")
-
-
-def swarm_window_s(agent_logs: Sequence[Sequence[dict[str, Any]]]) -> tuple[float, float] | None:
+def swarm_window_s(agent_logs: Sequence[Sequence[dict[str, Any]]],
+                   summaries: Sequence[dict[str, Any] | None]) -> tuple[float, float] | None:
     """(start, end) swarm seconds in which every agent that decided was deciding: from the
-    latest first decision to the earliest last decision of an agent that ended in order (module
-    docstring; the latest last decision when none did); None when no agent decided or the
-    spans do not overlap."""
-    decisions = [(_decisions(records), _outcome(records)) for records in agent_logs]
+    latest first decision to the earliest last decision of an agent that ended in order (its
+    summary's outcome, ``summaries`` in the order of ``agent_logs``, None for an agent that left
+    none; module docstring; the latest last decision when none did); None when no agent decided
+    or the spans do not overlap."""
+    decisions = [(_decisions(records), None if summary is None else summary.get("outcome"))
+                 for records, summary in zip(agent_logs, summaries, strict=True)]
     decided = [(d, outcome) for d, outcome in decisions if d]
     if not decided:
         return None
@@ -123,7 +121,7 @@ def real_time_figures(summaries: Sequence[dict[str, Any] | None], setpoint_rates
     bus = [s.get("bus_timing") or {} for s in decided]
     whole_p50 = _worst([s.get("latency_ms_p50") for s in decided])
     whole_p99 = _worst([s.get("latency_ms_p99") for s in decided])
-    window = None if agent_logs is None else swarm_window_s(agent_logs)
+    window = None if agent_logs is None else swarm_window_s(agent_logs, summaries)
     if window is None:
         p50, p99 = whole_p50, whole_p99
     else:

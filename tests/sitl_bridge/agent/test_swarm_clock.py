@@ -63,16 +63,6 @@ def test_wall_until_phase_waits_for_the_next_slot_at_the_clock_speed() -> None:
     assert clock.wall_until_phase(0.1, 0.5) == pytest.approx(0.2)
 
 
-@pytest.mark.parametrize("n_uav", [2, 4, 8, 16, 32, 64])
-def test_decision_phases_of_any_team_spread_over_the_step(n_uav: int) -> None:
-    step_s = 0.5
-    phases = sorted(decision_phase_s(uav, step_s) for uav in range(n_uav))
-    assert all(0.0 <= p < step_s for p in phases)
-    gaps = [b - a for a, b in itertools.pairwise(phases)] + [step_s - phases[-1] + phases[0]]
-    assert min(gaps) >= 0.45 * step_s / n_uav
-    assert max(gaps) <= 1.9 * step_s / n_uav
-
-
 @pytest.mark.parametrize("n_uav", [1, 3, 16, 32])
 def test_a_team_of_known_size_decides_evenly_spread_over_the_step(n_uav: int) -> None:
     step_s = 0.5

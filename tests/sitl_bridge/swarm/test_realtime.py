@@ -45,25 +45,30 @@ def test_a_server_that_fell_behind_the_wall_clock_does_not_hold_real_time() -> N
 
 def _log(first_s: float, last_s: float, outcome: str, slow_at_s: dict[float, float] | None = None) -> list[dict]:
     """An agent's event records: a decision every 0.5 s from first_s to last_s (5 ms each, or
-    slow_at_s[t] ms), then its summary."""
+    slow_at_s[t] ms), then its summary (with ``outcome``, and the whole run's p99)."""
     slow = slow_at_s or {}
     times = [first_s + 0.5 * k for k in range(round((last_s - first_s) / 0.5) + 1)]
-    return [{"t_s": t, "kind": "decision", "latency_ms": slow.get(t, 5.0)} for t in times] + \
-        [{"t_s": last_s + 0.1, "kind": "summary", "outcome": outcome}]
+    summary = {**_summary(max([5.0, *slow.values()])), "outcome": outcome, "kind": "summary", "t_s": last_s + 0.1}
+    return [{"t_s": t, "kind": "decision", "latency_ms": slow.get(t, 5.0)} for t in times] + [summary]
+
+
+def _summaries(logs: list[list[dict]]) -> list[dict | None]:
+    """Each log's summary record (its last), None for a log that has none (a killed agent)."""
+    return [log[-1] if log and log[-1]["kind"] == "summary" else None for log in logs]
 
 
 def test_the_decisions_of_the_swarm_window_decide_and_the_whole_run_is_reported_beside() -> None:
     # agent 1 starts 2 s late; agent 0 ends first (its time limit) at 30 s; agent 1's decision at
     # 30.5 s, beside agent 0's teardown, took 300 ms: outside the window in which both flew
     logs = [_log(0.0, 30.0, "time limit"), _log(2.0, 31.0, "time limit", {30.5: 300.0, 10.0: 12.0})]
-    summaries = [_summary(5.0), _summary(300.0)]
+    summaries = _summaries(logs)
     rt = real_time_figures(summaries, [20.0, 20.0], {}, agent_logs=logs)
     assert rt["decision_window_s"] == 28.0 and rt["holds_real_time"]
     assert rt["decision_ms_p99_worst"] < 20.0 and rt["decision_ms_p99_worst_whole_run"] == 300.0
     assert not real_time_figures(summaries, [20.0, 20.0], {})["holds_real_time"]  # without the logs: the whole run
     # a slow decision inside the window counts
     logs[1] = _log(2.0, 31.0, "time limit", {20.0: 300.0})
-    assert not real_time_figures(summaries, [20.0, 20.0], {}, agent_logs=logs)["holds_real_time"]
+    assert not real_time_figures(_summaries(logs), [20.0, 20.0], {}, agent_logs=logs)["holds_real_time"]
 
 
 def test_a_failed_vehicle_or_a_killed_agent_does_not_close_the_window() -> None:
@@ -72,6 +77,8 @@ def test_a_failed_vehicle_or_a_killed_agent_does_not_close_the_window() -> None:
     killed = _log(0.0, 12.0, "")[:-1]
     logs = [_log(0.0, 10.0, "vehicle failed"), _log(0.0, 30.0, "time limit", {10.5: 90.0}), killed,
             _log(0.0, 30.0, "time limit")]
-    rt = real_time_figures([_summary(5.0), _summary(90.0), _summary(5.0), _summary(5.0)], [20.0] * 4, {},
-                           agent_logs=logs)
+    rt = real_time_figures(_summaries(logs), [20.0] * 4, {}, agent_logs=logs)
     assert rt["decision_window_s"] == 30.0 and rt["decision_ms_p99_worst"] > 20.0 and not rt["holds_real_time"]
+    # the killed agent aside, the verdict is the window's: agent 1's slow decision breaks it
+    survivors = [logs[0], logs[1], logs[3]]
+    assert not real_time_figures(_summaries(survivors), [20.0] * 3, {}, agent_logs=survivors)["holds_real_time"]
